@@ -1,0 +1,3 @@
+"""calbench: a calibration workbench for vision-guided harvesting robots."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,3 @@
+from calbench.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Frames, SE(3) transforms, rotations and rigid fits (numpy only)."""

@@ -1,0 +1,105 @@
+"""SE(3) helpers: 4x4 homogeneous transforms named destination-first.
+
+`T_a_b` maps points in frame b to frame a: `p_a = T_a_b @ p_b`, so `T_a_b @ T_b_c == T_a_c`.
+Transforms are (4, 4) float64 arrays; batches are (N, 4, 4). Rotation vectors are axis * angle
+in radians; quaternions are scalar-last (x, y, z, w) as scipy gives them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from calbench.errors import InvalidInputError
+
+
+def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
+    """Return `T` as a (4, 4) or (N, 4, 4) float64 array, or raise InvalidInputError."""
+    arr = np.asarray(T, dtype=np.float64)
+    if arr.shape[-2:] != (4, 4) or arr.ndim not in (2, 3):
+        raise InvalidInputError(f"{name} must be a 4x4 transform, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} contains NaN or infinite values")
+    return arr
+
+
+def from_R_t(R: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
+    """Build transforms from rotations R (..., 3, 3) and translations t (..., 3) in metres."""
+    R = np.asarray(R, dtype=np.float64)
+    t = np.asarray(t, dtype=np.float64)
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def from_rotvec_t(rotvec: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
+    """Build transforms from rotation vectors (..., 3) in rad and translations (..., 3) in m."""
+    rotvec = np.asarray(rotvec, dtype=np.float64)
+    R = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(rotvec.shape[:-1] + (3, 3))
+    return from_R_t(R, t)
+
+
+def to_rotvec_t(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Split transforms (..., 4, 4) into rotation vectors (..., 3) in rad and translations."""
+    T = np.asarray(T, dtype=np.float64)
+    rv = Rotation.from_matrix(T[..., :3, :3].reshape(-1, 3, 3)).as_rotvec()
+    return rv.reshape(T.shape[:-2] + (3,)), T[..., :3, 3].copy()
+
+
+def from_quat_t(quat_xyzw: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
+    """Build transforms from scalar-last quaternions (..., 4) and translations (..., 3)."""
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    R = Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    return from_R_t(R, t)
+
+
+def to_quat_t(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Split transforms (..., 4, 4) into scalar-last quaternions (..., 4) and translations."""
+    T = np.asarray(T, dtype=np.float64)
+    q = Rotation.from_matrix(T[..., :3, :3].reshape(-1, 3, 3)).as_quat()
+    return q.reshape(T.shape[:-2] + (4,)), T[..., :3, 3].copy()
+
+
+def invert(T: ArrayLike) -> NDArray[np.float64]:
+    """Invert rigid transforms (..., 4, 4) in closed form: T_b_a from T_a_b."""
+    T = np.asarray(T, dtype=np.float64)
+    R_inv = np.swapaxes(T[..., :3, :3], -1, -2)
+    t_inv = -np.einsum("...ij,...j->...i", R_inv, T[..., :3, 3])
+    return from_R_t(R_inv, t_inv)
+
+
+def compose(*Ts: ArrayLike) -> NDArray[np.float64]:
+    """Compose transforms left to right: compose(T_a_b, T_b_c) == T_a_c (broadcasts batches)."""
+    if not Ts:
+        return np.eye(4)
+    out = np.asarray(Ts[0], dtype=np.float64)
+    for T in Ts[1:]:
+        out = out @ np.asarray(T, dtype=np.float64)
+    return out
+
+
+def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float64]:
+    """Map points (N, 3) in frame b to frame a with T_a_b (4, 4)."""
+    T = np.asarray(T_a_b, dtype=np.float64)
+    p = np.asarray(points_b, dtype=np.float64)
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def rotation_angle(R: ArrayLike) -> NDArray[np.float64]:
+    """Rotation angle in rad of rotation matrices (..., 3, 3), robust near 0 and pi."""
+    R = np.asarray(R, dtype=np.float64)
+    rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec()
+    return np.linalg.norm(rv, axis=-1).reshape(R.shape[:-2])
+
+
+def skew(v: ArrayLike) -> NDArray[np.float64]:
+    """Skew-symmetric matrices (..., 3, 3) with skew(a) @ b == cross(a, b)."""
+    v = np.asarray(v, dtype=np.float64)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S

@@ -1,0 +1,1 @@
+"""Hardware adapters: the Robot and StereoCamera protocols, the simulator and real drivers."""

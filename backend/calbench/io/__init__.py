@@ -1,0 +1,1 @@
+"""Reading and writing the wire formats of FORMATS.md (dicts and files <-> core dataclasses)."""

@@ -1,0 +1,1 @@
+"""Arm models: forward kinematics, Jacobians, inverse kinematics and joint limits."""

@@ -1,0 +1,1 @@
+"""Calibrations built from the geometry, vision and robot cores."""

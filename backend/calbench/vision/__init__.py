@@ -1,0 +1,1 @@
+"""Camera model, detectors, intrinsics, stereo, triangulation, rendering and sphere finding."""
