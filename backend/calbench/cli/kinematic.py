@@ -1,0 +1,60 @@
+"""`calbench calibrate kinematic` and `calbench evaluate kinematic` (FORMATS.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from calbench.cli import calibrate_app, evaluate_app
+from calbench.errors import InvalidInputError
+from calbench.io.kinematic_format import (
+    read_kinematic_dataset,
+    read_kinematic_result,
+    result_to_dict,
+    write_json,
+)
+from calbench.solve.kinematic import calibrate, evaluate
+
+
+@calibrate_app.command("kinematic")
+def calibrate_kinematic(
+    dataset: Annotated[Path, typer.Argument(help="calbench/kinematic-dataset@1 JSON file")],
+    out: Annotated[Path, typer.Option("--out", help="where to write the result JSON")],
+    variant: Annotated[str, typer.Option(help="full | offsets")] = "full",
+) -> None:
+    """Calibrate an arm from joint readings and measured tool points."""
+    if variant not in ("full", "offsets"):
+        raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
+    data = read_kinematic_dataset(dataset)
+    before = evaluate(data.robot, data)
+    result = calibrate(data, variant)
+    write_json(out, result_to_dict(result))
+    fit = result.fit
+    typer.echo(f"kinematic calibration ({result.variant}) of {data.robot.name}: "
+               f"{fit.n} samples, {len(result.parameters)} parameters estimated")
+    typer.echo(f"  before: mean {before.fit.mean * 1e3:.3f} mm, max {before.fit.max * 1e3:.3f} mm")
+    typer.echo(f"  after:  mean {fit.mean * 1e3:.3f} mm, max {fit.max * 1e3:.3f} mm, "
+               f"rms {fit.rms * 1e3:.3f} mm")
+    if result.unidentifiable:
+        typer.echo(f"  held at nominal (unidentifiable): {', '.join(result.unidentifiable)}")
+    typer.echo(f"  solve {result.solve_seconds * 1e3:.1f} ms; result written to {out}")
+
+
+@evaluate_app.command("kinematic")
+def evaluate_kinematic(
+    result: Annotated[Path, typer.Argument(help="calbench/kinematic-result@1 JSON file")],
+    dataset: Annotated[Path, typer.Argument(help="calbench/kinematic-dataset@1 JSON file")],
+    verbose: Annotated[bool, typer.Option("--verbose", help="print every sample")] = False,
+) -> None:
+    """Errors of a calibrated arm on a data set (distances in mm)."""
+    res = read_kinematic_result(result)
+    data = read_kinematic_dataset(dataset)
+    ev = evaluate(res, data)
+    if verbose:
+        for sid, err, r in zip(ev.ids, ev.errors, ev.residuals, strict=True):
+            typer.echo(f"{sid}\t{err * 1e3:.3f} mm\t"
+                       f"({r[0] * 1e3:+.3f}, {r[1] * 1e3:+.3f}, {r[2] * 1e3:+.3f})")
+    typer.echo(f"mean {ev.fit.mean * 1e3:.3f} mm, max {ev.fit.max * 1e3:.3f} mm, "
+               f"rms {ev.fit.rms * 1e3:.3f} mm, n {ev.fit.n}")

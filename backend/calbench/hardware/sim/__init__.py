@@ -1,0 +1,116 @@
+"""The simulator: harvester modules good enough to calibrate against (DESIGN.md, Real parts).
+
+`open_adapter(role, settings)` is the `sim` entry point of the `calbench.hardware` group.
+settings: "preset" (kiwifruit | robonaut | rvm1 | harvester, default kiwifruit), "seed" (int,
+default 0), "module" (default "m1"; m1-m4 for a harvester), "speed_factor" (time compression
+of arm motion, default 1), "camera_scale" (image size relative to the preset's real cameras;
+default 1/3 for the kiwifruit Basler cameras, 1 otherwise). A robot and a camera opened with
+the same preset, seed and module share one `SimModule` in the process, so the images follow
+the arm (a rig on a neck or a waist) and `get_module(...)` gives its ground truth.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from calbench.errors import InvalidInputError
+from calbench.hardware.sim.arm import SimArm
+from calbench.hardware.sim.faults import SimFaults
+from calbench.hardware.sim.module import KinematicSamples, ModuleSpec, SimModule, SimTruth
+from calbench.hardware.sim.presets import PRESETS, module_specs
+from calbench.hardware.sim.rig import RenderSettings, SimStereoRig, StereoRigTruth
+
+__all__ = [
+    "PRESETS",
+    "KinematicSamples",
+    "ModuleSpec",
+    "RenderSettings",
+    "SimArm",
+    "SimFaults",
+    "SimModule",
+    "SimStereoRig",
+    "SimTruth",
+    "StereoRigTruth",
+    "build_modules",
+    "get_module",
+    "open_adapter",
+    "reset_modules",
+]
+
+_MODULES: dict[tuple[str, int, float | None], dict[str, SimModule]] = {}
+_LOCK = threading.Lock()
+
+
+def build_modules(
+    preset: str, seed: int = 0, *, speed_factor: float = 1.0, camera_scale: float | None = None
+) -> dict[str, SimModule]:
+    """Fresh simulated modules of `preset` by module id ("m1", or "m1".."m4"), from `seed`."""
+    specs = module_specs(preset, seed, camera_scale)
+    return {
+        spec.module_id: SimModule(spec, np.random.default_rng([seed, k, 7]), speed_factor=speed_factor)
+        for k, spec in enumerate(specs)
+    }
+
+
+def get_module(
+    preset: str = "kiwifruit",
+    seed: int = 0,
+    module: str = "m1",
+    *,
+    camera_scale: float | None = None,
+) -> SimModule:
+    """The process's shared simulated module of (preset, seed, camera_scale), made on first use."""
+    key = (preset, int(seed), camera_scale)
+    with _LOCK:
+        if key not in _MODULES:
+            _MODULES[key] = build_modules(preset, int(seed), camera_scale=camera_scale)
+        group = _MODULES[key]
+    if module not in group:
+        raise InvalidInputError(
+            f"simulator preset '{preset}' has modules {sorted(group)}, not '{module}'"
+        )
+    return group[module]
+
+
+def reset_modules() -> None:
+    """Forget every shared module (tests, or a demo restarting its simulation)."""
+    with _LOCK:
+        _MODULES.clear()
+
+
+def _setting(settings: Mapping[str, Any], key: str, kind: type, default: Any) -> Any:
+    value = settings.get(key, default)
+    if value is None:
+        return None
+    try:
+        return kind(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"simulator setting '{key}' must be a {kind.__name__}, got {value!r}"
+        ) from exc
+
+
+def open_adapter(role: str, settings: Mapping[str, Any]) -> SimArm | SimStereoRig:
+    """The `sim` adapter: role "robot" gives the module's SimArm (a Robot), "camera" its
+    SimStereoRig (a StereoCamera); settings as in the package docstring."""
+    if role not in ("robot", "camera"):
+        raise InvalidInputError(f"the sim adapter offers roles 'robot' and 'camera', not {role!r}")
+    module = get_module(
+        str(settings.get("preset", "kiwifruit")),
+        _setting(settings, "seed", int, 0),
+        str(settings.get("module", "m1")),
+        camera_scale=_setting(settings, "camera_scale", float, None),
+    )
+    if role == "camera":
+        return module.rig
+    speed_factor = _setting(settings, "speed_factor", float, 1.0)
+    if not speed_factor > 0:
+        raise InvalidInputError(f"speed_factor must be positive, got {speed_factor}")
+    module.arm.speed_factor = speed_factor
+    if module.neck is not None:
+        module.neck.speed_factor = speed_factor
+    return module.arm

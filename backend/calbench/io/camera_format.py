@@ -1,0 +1,172 @@
+"""The camera file `calbench/camera@1` (shared/FORMATS.md) and its OpenCV and ROS exports.
+
+`camera_to_dict` / `camera_from_dict` convert a CameraModel (plus, optionally, the evidence of
+the IntrinsicsResult that produced it) to and from the JSON document; `write_camera` /
+`read_camera` do the same with files. `export_opencv_yaml` writes OpenCV FileStorage YAML
+(`camera_matrix`, `distortion_coefficients`, `image_width`, `image_height`, readable by
+`cv2.FileStorage`); `export_ros_camera_info` writes the YAML of ROS `camera_info_manager`
+(plumb_bob model; a rational-polynomial model when 8 coefficients are present).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from calbench.errors import InvalidInputError
+from calbench.vision.camera import CameraModel
+from calbench.vision.intrinsics import IntrinsicsResult
+
+CAMERA_FORMAT = "calbench/camera@1"
+EXPORTS = ("opencv-yaml", "ros-camera-info")
+
+
+def camera_to_dict(
+    camera: CameraModel,
+    *,
+    result: IntrinsicsResult | None = None,
+    view_names: Sequence[str] | None = None,
+    rejected_before: Sequence[tuple[str, str]] = (),
+) -> dict[str, Any]:
+    """The calbench/camera@1 document of a camera (JSON-ready: lists of floats).
+
+    A bare camera gives format, image_size, K and dist. With `result`, the evidence is added:
+    rms_px, views_used, views_rejected and std; the solver's rejections are named by
+    `view_names` (one name per view passed to the solver, else "view N") and follow the
+    (image, reason) pairs of `rejected_before` (e.g. images where the board was not found).
+    """
+    doc: dict[str, Any] = {
+        "format": CAMERA_FORMAT,
+        "image_size": [int(camera.image_size[0]), int(camera.image_size[1])],
+        "K": camera.K.tolist(),
+        "dist": [float(x) for x in camera.dist],
+    }
+    if result is not None:
+
+        def name(i: int) -> str:
+            return view_names[i] if view_names is not None else f"view {i}"
+
+        doc["rms_px"] = float(result.rms_px)
+        doc["views_used"] = len(result.used)
+        doc["views_rejected"] = [
+            {"image": image, "reason": reason} for image, reason in rejected_before
+        ] + [{"image": name(i), "reason": reason} for i, reason in result.rejected]
+        doc["std"] = {
+            k: (list(map(float, v)) if k == "dist" else float(v))  # type: ignore[arg-type]
+            for k, v in result.std.items()
+        }
+    return doc
+
+
+def _matrix(d: Mapping[str, Any], key: str, shape: tuple[int, ...]) -> np.ndarray:
+    try:
+        arr = np.asarray(d[key], dtype=np.float64)
+    except KeyError as exc:
+        raise InvalidInputError(f"camera document has no {key!r}") from exc
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"camera document: {key!r} is not numeric") from exc
+    if shape and arr.shape != shape:
+        raise InvalidInputError(
+            f"camera document: {key!r} must have shape {shape}, got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"camera document: {key!r} contains NaN or infinite values")
+    return arr
+
+
+def camera_from_dict(d: Mapping[str, Any]) -> CameraModel:
+    """A CameraModel from a calbench/camera@1 document; InvalidInputError for anything else."""
+    if not isinstance(d, Mapping):
+        raise InvalidInputError("a camera document must be a JSON object")
+    fmt = d.get("format")
+    if fmt != CAMERA_FORMAT:
+        raise InvalidInputError(
+            f"unsupported camera format {fmt!r}; this version of calbench reads {CAMERA_FORMAT!r}"
+        )
+    K = _matrix(d, "K", (3, 3))
+    dist = _matrix(d, "dist", ()).ravel()
+    size = _matrix(d, "image_size", (2,))
+    return CameraModel(K, dist, (int(size[0]), int(size[1])))
+
+
+def write_camera(path: str | Path, doc: Mapping[str, Any]) -> None:
+    """Write a camera@1 document as indented JSON."""
+    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+
+
+def read_camera(path: str | Path) -> CameraModel:
+    """Read a calbench/camera@1 file; InvalidInputError naming the file when it is not one."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read camera file {p}: {exc.strerror}") from exc
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"camera file {p} is not valid JSON: {exc}") from exc
+    try:
+        return camera_from_dict(doc)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{p}: {exc}") from exc
+
+
+def export_opencv_yaml(
+    camera: CameraModel, path: str | Path, *, rms_px: float | None = None
+) -> None:
+    """Write OpenCV FileStorage YAML: image_width, image_height, camera_matrix,
+    distortion_coefficients (and avg_reprojection_error when given), as OpenCV's calibration
+    sample does."""
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    if not fs.isOpened():
+        raise InvalidInputError(f"cannot write {path}")
+    fs.write("image_width", int(camera.image_size[0]))
+    fs.write("image_height", int(camera.image_size[1]))
+    fs.write("camera_matrix", camera.K)
+    fs.write("distortion_coefficients", camera.dist.reshape(-1, 1))
+    if rms_px is not None:
+        fs.write("avg_reprojection_error", float(rms_px))
+    fs.release()
+
+
+def _yaml_matrix(name: str, rows: int, cols: int, values: Sequence[float]) -> str:
+    data = ", ".join(repr(float(v)) for v in values)
+    return f"{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{data}]\n"
+
+
+def ros_camera_info_yaml(camera: CameraModel, camera_name: str = "camera") -> str:
+    """The ROS camera_info YAML text (camera_calibration_parsers' layout) of a camera."""
+    K = camera.K
+    P = np.hstack([K, np.zeros((3, 1))])
+    n = len(camera.dist)
+    model = "plumb_bob" if n == 5 else "rational_polynomial"
+    return (
+        f"image_width: {int(camera.image_size[0])}\n"
+        f"image_height: {int(camera.image_size[1])}\n"
+        f"camera_name: {camera_name}\n"
+        + _yaml_matrix("camera_matrix", 3, 3, K.ravel())
+        + f"distortion_model: {model}\n"
+        + _yaml_matrix("distortion_coefficients", 1, n, camera.dist)
+        + _yaml_matrix("rectification_matrix", 3, 3, np.eye(3).ravel())
+        + _yaml_matrix("projection_matrix", 3, 4, P.ravel())
+    )
+
+
+def export_ros_camera_info(
+    camera: CameraModel, path: str | Path, camera_name: str = "camera"
+) -> None:
+    """Write the ROS camera_info YAML file of a camera (see `ros_camera_info_yaml`)."""
+    Path(path).write_text(ros_camera_info_yaml(camera, camera_name))
+
+
+def export_camera(camera: CameraModel, path: str | Path, kind: str, **kwargs: Any) -> None:
+    """Write an export of kind "opencv-yaml" or "ros-camera-info"; InvalidInputError otherwise."""
+    if kind == "opencv-yaml":
+        export_opencv_yaml(camera, path, rms_px=kwargs.get("rms_px"))
+    elif kind == "ros-camera-info":
+        export_ros_camera_info(camera, path, kwargs.get("camera_name", "camera"))
+    else:
+        raise InvalidInputError(f"unknown export format {kind!r}; use one of {', '.join(EXPORTS)}")

@@ -1,0 +1,538 @@
+"""Hand-eye calibration from poses: AX = XB and AX = ZB, refined to the Cramer-Rao floor.
+
+Data: N pairs of the hand pose in the robot base, T_base_hand_i (robot readings), and the
+target pose in the camera, T_cam_target_i (a detector). Both setups reduce to one equation
+per pair, A_i X B_i = Z with B_i = T_cam_target_i:
+
+- eye-in-hand (camera on the hand, target fixed): A_i = T_base_hand_i, X = T_hand_cam,
+  Z = T_base_target;
+- eye-to-hand (camera fixed, target on the hand): A_i = inv(T_base_hand_i), X = T_base_cam,
+  Z = T_hand_target.
+
+A closed form seeds the solve: OpenCV's AX = XB solvers on relative motions
+(`cv2.calibrateHandEye`, TSAI, PARK, HORAUD, ANDREFF, DANIILIDIS; default PARK) followed by
+the mean of A_i X B_i for Z, or OpenCV's AX = ZB solvers (`cv2.calibrateRobotWorldHandEye`,
+SHAH, LI). The refinement is a maximum-likelihood solve on the absolute pairs: the state is a
+body perturbation (rotation vector, translation) of X and of Z, 12 parameters; the residual of
+pair i is r_i = (log R_E, t_E) of E_i = Z^-1 A_i X B_i; each r_i is whitened by the covariance
+its pose noise induces to first order (rotation noise right-multiplied, translation noise
+additive, std sigma_rot rad and sigma_trans m for robot and camera), so that
+sum |L_i^-1 r_i|^2 is the negative log-likelihood and sigma^2 (J^T J)^-1 at the truth is the
+floor. Solved by `scipy.optimize.least_squares` with the analytic Jacobian; the whitening is
+recomputed once at the first solution. Robust mode down-weights pairs by their Mahalanobis
+distance (Huber), then drops and lists those beyond the chi-square(6) quantile that an
+inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1 % false alarm rate).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares, minimize_scalar, nnls
+from scipy.spatial.transform import Rotation, Slerp
+from scipy.stats import chi2
+
+from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
+from calbench.geometry.se3 import check_transform, from_R_t, invert
+
+Setup = Literal["eye_in_hand", "eye_to_hand"]
+HAND_EYE_METHODS = {
+    "TSAI": cv2.CALIB_HAND_EYE_TSAI,
+    "PARK": cv2.CALIB_HAND_EYE_PARK,
+    "HORAUD": cv2.CALIB_HAND_EYE_HORAUD,
+    "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
+    "DANIILIDIS": cv2.CALIB_HAND_EYE_DANIILIDIS,
+}
+ROBOT_WORLD_METHODS = {
+    "SHAH": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH,
+    "LI": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI,
+}
+_FRAMES = {"eye_in_hand": ("T_hand_cam", "T_base_target"),
+           "eye_to_hand": ("T_base_cam", "T_hand_target")}
+_MEDIAN_CHI2_3 = float(chi2.median(3))
+_SKEW_BASIS = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],
+    dtype=np.float64,
+)
+_HUBER_D = float(np.sqrt(chi2.ppf(0.95, 6)))
+
+
+@dataclass(frozen=True, eq=False)
+class HandEyeResult:
+    """A hand-eye solution with its evidence.
+
+    X, Z: (4, 4), named by `frames` (eye-in-hand: T_hand_cam, T_base_target; eye-to-hand:
+    T_base_cam, T_hand_target); X_closed_form, Z_closed_form: the seed of the refinement;
+    method: the closed form used; cov: (12, 12) covariance of the body perturbations
+    (rotvec X rad, t X m, rotvec Z, t Z) (zeros when not refined); residual_rot (N,) rad and
+    residual_trans (N,) m of E_i = Z^-1 A_i X B_i; mahalanobis: (N,) whitened residual norms
+    (about sqrt(6) for an inlier); weights: (N,) final pair weights; outliers: indices of the
+    dropped pairs; sigma: (robot rot rad, robot trans m, camera rot rad, camera trans m) used,
+    estimated from the residuals when not given.
+    """
+
+    setup: str
+    X: NDArray[np.float64]
+    Z: NDArray[np.float64]
+    X_closed_form: NDArray[np.float64]
+    Z_closed_form: NDArray[np.float64]
+    method: str
+    refined: bool
+    cov: NDArray[np.float64]
+    residual_rot: NDArray[np.float64]
+    residual_trans: NDArray[np.float64]
+    mahalanobis: NDArray[np.float64]
+    weights: NDArray[np.float64]
+    outliers: tuple[int, ...]
+    sigma: tuple[float, float, float, float]
+
+    @property
+    def frames(self) -> tuple[str, str]:
+        return _FRAMES[self.setup]
+
+    @property
+    def std_X(self) -> tuple[float, float]:
+        """(rotation, translation) std of X: RMS over axes, rad and metres."""
+        d = np.diag(self.cov)
+        return float(np.sqrt(d[:3].mean())), float(np.sqrt(d[3:6].mean()))
+
+
+def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
+    if setup not in _FRAMES:
+        raise InvalidInputError(f"setup must be 'eye_in_hand' or 'eye_to_hand', got {setup!r}")
+    H = check_transform(T_base_hand, "T_base_hand")
+    B = check_transform(T_cam_target, "T_cam_target")
+    if H.ndim != 3 or H.shape != B.shape:
+        raise InvalidInputError(
+            f"T_base_hand and T_cam_target must be (N, 4, 4) of the same N, got {H.shape} "
+            f"and {B.shape}"
+        )
+    if len(H) < 3:
+        raise DegenerateDataError(f"hand-eye calibration needs at least 3 pose pairs, got {len(H)}")
+    if setup == "eye_in_hand":
+        return H, B, None
+    # A = inv(H): hand noise (right rotation dtheta, additive dt) maps to A's noise through G
+    Rh_t = np.swapaxes(H[:, :3, :3], -1, -2)
+    G = np.zeros((len(H), 6, 6))
+    G[:, :3, :3] = -H[:, :3, :3]
+    G[:, 3:, :3] = -_skew(np.einsum("nij,nj->ni", Rh_t, H[:, :3, 3]))
+    G[:, 3:, 3:] = -Rh_t
+    return invert(H), B, G
+
+
+def _rotation_spread(A: NDArray[np.float64]) -> float:
+    """Largest relative rotation angle (rad) between the first pose and the others."""
+    rel = np.swapaxes(A[0, :3, :3], -1, -2) @ A[:, :3, :3]
+    return float(np.max(np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)))
+
+
+def _mean_pose(T: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Weighted chordal mean of poses (N, 4, 4): projected mean rotation, mean translation."""
+    U, _, Vt = np.linalg.svd(np.einsum("n,nij->ij", w, T[:, :3, :3]))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return from_R_t(R, (w @ T[:, :3, 3]) / w.sum())
+
+
+def pose_scatter(T: ArrayLike) -> tuple[float, float]:
+    """RMS scatter of poses (N, 4, 4) about their mean: (position m, rotation rad).
+
+    The quality measure of a hand-eye solution when applied to A_i X B_i (should be constant).
+    """
+    T = check_transform(T, "T")
+    M = _mean_pose(T, np.ones(len(T)))
+    rv = Rotation.from_matrix(M[:3, :3].T @ T[:, :3, :3]).as_rotvec()
+    pos = np.sqrt(np.mean(np.sum((T[:, :3, 3] - M[:3, 3]) ** 2, axis=1)))
+    return float(pos), float(np.sqrt(np.mean(np.sum(rv**2, axis=1))))
+
+
+def _closed_form_axxb(A, B, method: str) -> NDArray[np.float64]:
+    if method not in HAND_EYE_METHODS:
+        raise InvalidInputError(f"method must be one of {sorted(HAND_EYE_METHODS)}, got {method!r}")
+    R, t = cv2.calibrateHandEye(
+        A[:, :3, :3], A[:, :3, 3], B[:, :3, :3], B[:, :3, 3], method=HAND_EYE_METHODS[method]
+    )
+    return from_R_t(R, t.ravel())
+
+
+def _closed_form_axzb(A, B, method: str):
+    if method not in ROBOT_WORLD_METHODS:
+        raise InvalidInputError(
+            f"method must be one of {sorted(ROBOT_WORLD_METHODS)}, got {method!r}"
+        )
+    Ainv = invert(A)
+    R_zi, t_zi, R_xi, t_xi = cv2.calibrateRobotWorldHandEye(
+        list(B[:, :3, :3]), list(B[:, :3, 3:]), list(Ainv[:, :3, :3]), list(Ainv[:, :3, 3:]),
+        method=ROBOT_WORLD_METHODS[method],
+    )
+    return invert(from_R_t(R_xi, t_xi.ravel())), invert(from_R_t(R_zi, t_zi.ravel()))
+
+
+def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """skew(v) (..., 3, 3) as one matrix product (the inner loop is hot)."""
+    return (v @ _SKEW_BASIS).reshape(v.shape[:-1] + (3, 3))
+
+
+def _jr_inv(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse right Jacobian of SO(3) at rotation vectors phi (N, 3): (N, 3, 3)."""
+    th = np.sqrt(np.einsum("ni,ni->n", phi, phi))
+    ths = np.maximum(th, 1e-6)
+    c2 = np.where(th < 1e-6, 1 / 12, 1 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
+    S = _skew(phi)
+    return np.eye(3) + 0.5 * S + c2[:, None, None] * (S @ S)
+
+
+def _jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Right Jacobian of SO(3) at one rotation vector phi (3,): (3, 3)."""
+    th = math.sqrt(float(phi @ phi))
+    S = _skew(phi)
+    if th < 1e-6:
+        return np.eye(3) - 0.5 * S
+    return np.eye(3) - (1 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S)
+
+
+def _exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrix of one rotation vector (3,) by Rodrigues' formula."""
+    th = math.sqrt(float(phi @ phi))
+    S = _skew(phi)
+    if th < 1e-8:
+        return np.eye(3) + S
+    return np.eye(3) + math.sin(th) / th * S + (1 - math.cos(th)) / th**2 * (S @ S)
+
+
+def _log(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors (N, 3) of rotation matrices (N, 3, 3); scipy near pi."""
+    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    th = np.arccos(c)
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    s = np.sin(th)
+    small = th < 1e-6
+    f = np.where(small, 0.5 + th**2 / 12, th / (2 * np.where(small, 1.0, s)))
+    phi = f[:, None] * v
+    near_pi = th > np.pi - 1e-3
+    if np.any(near_pi):
+        phi[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+    return phi
+
+
+def _apply(T0: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """T0 perturbed by p = (rotvec, dt): R0 Exp(rotvec), t0 + dt."""
+    return from_R_t(T0[:3, :3] @ _exp(p[:3]), T0[:3, 3] + p[3:])
+
+
+def _residuals(A, B, X, Z):
+    """Per-pair residuals (N, 6) (log R_E, t_E) of E_i = Z^-1 A_i X B_i, and E (N, 4, 4)."""
+    E = invert(Z) @ A @ X @ B
+    return np.concatenate([_log(E[:, :3, :3]), E[:, :3, 3]], axis=1), E
+
+
+def _noise_jacobians(A, B, X, Z, G):
+    """d r_i / d (hand noise), d r_i / d (camera noise): (N, 6, 6) each, noise (dtheta, dt)."""
+    Rz_t_Ra = Z[:3, :3].T @ A[:, :3, :3]
+    v = B[:, :3, 3] @ X[:3, :3].T + X[:3, 3]
+    Ka = np.zeros((len(A), 6, 6))
+    Ka[:, :3, :3] = np.swapaxes(B[:, :3, :3], -1, -2) @ X[:3, :3].T
+    Ka[:, 3:, :3] = -Rz_t_Ra @ _skew(v)
+    Ka[:, 3:, 3:] = Z[:3, :3].T
+    if G is not None:
+        Ka = Ka @ G
+    Kb = np.zeros((len(A), 6, 6))
+    Kb[:, :3, :3] = np.eye(3)
+    Kb[:, 3:, 3:] = Rz_t_Ra @ X[:3, :3]
+    return Ka, Kb
+
+
+def _pair_whitening(Ka, Kb, sigma) -> NDArray[np.float64]:
+    """L_i^-1 (N, 6, 6) with L_i L_i^T the first-order covariance of r_i from the pose noise."""
+    sra, sta, srb, stb = sigma
+    da = np.array([sra, sra, sra, sta, sta, sta]) ** 2
+    db = np.array([srb, srb, srb, stb, stb, stb]) ** 2
+    cov = (Ka * da) @ np.swapaxes(Ka, -1, -2) + (Kb * db) @ np.swapaxes(Kb, -1, -2)
+    return np.linalg.inv(np.linalg.cholesky(cov))
+
+
+def _jacobian(A, B, X, Z, E, phi, p, skew_tb):
+    """d r_i / d p, (N, 6, 12), for the perturbation parameters p of X and Z."""
+    Jx, Jz = _jr(p[:3]), _jr(p[6:9])
+    Jinv = _jr_inv(phi)
+    Rz_t_Ra = Z[:3, :3].T @ A[:, :3, :3]
+    J = np.zeros((len(A), 6, 12))
+    J[:, :3, 0:3] = Jinv @ (np.swapaxes(B[:, :3, :3], -1, -2) @ Jx)
+    J[:, :3, 6:9] = -Jinv @ (np.swapaxes(E[:, :3, :3], -1, -2) @ Jz)
+    J[:, 3:, 0:3] = -Rz_t_Ra @ (X[:3, :3] @ skew_tb @ Jx)
+    J[:, 3:, 3:6] = Rz_t_Ra
+    J[:, 3:, 6:9] = _skew(E[:, :3, 3]) @ Jz
+    J[:, 3:, 9:12] = -Z[:3, :3].T
+    return J
+
+
+def _solve(A, B, X0, Z0, W, w):
+    """Whitened, weighted least squares over (X, Z) from (X0, Z0); returns X, Z, J (whitened)."""
+    sw = np.sqrt(w)[:, None]
+    skew_tb = _skew(B[:, :3, 3])
+    cache: dict[bytes, tuple] = {}
+
+    def evaluate(p):
+        key = p.tobytes()
+        if key not in cache:
+            cache.clear()
+            X, Z = _apply(X0, p[:6]), _apply(Z0, p[6:])
+            cache[key] = (X, Z, *_residuals(A, B, X, Z))
+        return cache[key]
+
+    def fun(p):
+        r = evaluate(p)[2]
+        return (np.einsum("nij,nj->ni", W, r) * sw).ravel()
+
+    def jac(p):
+        X, Z, r, E = evaluate(p)
+        return (W @ _jacobian(A, B, X, Z, E, r[:, :3], p, skew_tb) * sw[:, :, None]).reshape(-1, 12)
+
+    sol = least_squares(fun, np.zeros(12), jac=jac, method="lm", xtol=1e-8, ftol=1e-8)
+    if not sol.success:
+        raise SolverError(f"hand-eye refinement did not converge: {sol.message}")
+    X, Z = evaluate(sol.x)[:2]
+    return X, Z, sol.jac
+
+
+def _estimate_sigma(r, Ka, Kb, w) -> tuple[float, float, float, float]:
+    """Pose noise std (robot rot, trans, camera rot, trans) from residuals r (N, 6).
+
+    The expected squared residual norms are linear in the variances: rotation
+    3 (s_ra^2 + s_rb^2), translation s_ra^2 |Ka_t,rot|^2 + s_t^2 (|Ka_t,t|^2 + |Kb_t,t|^2)
+    (translation noise shared by robot and camera; camera rotation does not move the target
+    origin). Non-negative least squares on the pairs whose residuals are within 5x the median.
+    """
+    rr = np.sum(r[:, :3] ** 2, axis=1)
+    rt = np.sum(r[:, 3:] ** 2, axis=1)
+    keep = (w > 0) & (rr <= 5 * np.median(rr[w > 0])) & (rt <= 5 * np.median(rt[w > 0]))
+    c_ar = np.sum(Ka[keep, 3:, :3] ** 2, axis=(1, 2))
+    c_t = np.sum(Ka[keep, 3:, 3:] ** 2, axis=(1, 2)) + np.sum(Kb[keep, 3:, 3:] ** 2, axis=(1, 2))
+    n = int(np.count_nonzero(keep))
+    M = np.zeros((2 * n, 3))
+    M[:n, :2] = 3.0 / np.median(rr[keep])
+    M[n:, 0] = c_ar / np.median(rt[keep])
+    M[n:, 2] = c_t / np.median(rt[keep])
+    b = np.concatenate([rr[keep] / np.median(rr[keep]), rt[keep] / np.median(rt[keep])])
+    var, _ = nnls(M, b)
+    s_ra, s_rb, s_t = np.sqrt(np.maximum(var, 1e-10))
+    return float(s_ra), float(s_t), float(s_rb), float(s_t)
+
+
+def _sigma_tuple(sigma_rot, sigma_trans):
+    if sigma_rot is None or sigma_trans is None:
+        return None
+    sr = np.broadcast_to(np.asarray(sigma_rot, dtype=float), (2,))
+    st = np.broadcast_to(np.asarray(sigma_trans, dtype=float), (2,))
+    if np.any(np.concatenate([sr, st]) <= 0):
+        raise InvalidInputError("sigma_rot and sigma_trans must be positive")
+    return float(sr[0]), float(st[0]), float(sr[1]), float(st[1])
+
+
+def _whitened_norms(A, B, X, Z, G, sigma, w):
+    """(sigma used, whitening (N, 6, 6), Mahalanobis norms (N,)) at X, Z."""
+    r, _ = _residuals(A, B, X, Z)
+    Ka, Kb = _noise_jacobians(A, B, X, Z, G)
+    sigma = sigma if sigma is not None else _estimate_sigma(r, Ka, Kb, w)
+    W = _pair_whitening(Ka, Kb, sigma)
+    return sigma, W, np.linalg.norm(np.einsum("nij,nj->ni", W, r), axis=1)
+
+
+def _outlier_threshold(n: int) -> float:
+    """Mahalanobis distance an inlier pair exceeds with probability 0.1 % / n (chi-square 6)."""
+    return float(np.sqrt(chi2.isf(1e-3 / n, 6)))
+
+
+def _refine(A, B, G, X0, Z0, sigma_given, robust: bool):
+    w = np.ones(len(A))
+    X, Z = X0, Z0
+    passes = 6 if robust else (1 if sigma_given is not None else 2)
+    sigma = sigma_given
+    for k in range(passes):
+        sigma, W, d = _whitened_norms(A, B, X, Z, G, sigma if robust else sigma_given, w)
+        if robust:
+            w = np.minimum(1.0, _HUBER_D / np.maximum(d, 1e-12))
+            if k >= passes - 2:
+                w = np.where(d > _outlier_threshold(len(A)), 0.0, 1.0)
+        if np.count_nonzero(w) < 3:
+            raise DegenerateDataError("fewer than 3 hand-eye pairs left after outlier rejection")
+        X, Z, J = _solve(A, B, X, Z, W, w)
+    sigma, _, d = _whitened_norms(A, B, X, Z, G, sigma, w)
+    return X, Z, np.linalg.inv(J.T @ J), w, d, sigma
+
+
+def _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans):
+    A, B, G = pairs
+    sigma_given = _sigma_tuple(sigma_rot, sigma_trans)
+    if refine:
+        X, Z, cov, w, d, sigma = _refine(A, B, G, X0, Z0, sigma_given, robust)
+    else:
+        X, Z, w, cov = X0, Z0, np.ones(len(A)), np.zeros((12, 12))
+        sigma, _, d = _whitened_norms(A, B, X, Z, G, sigma_given, w)
+    r, _ = _residuals(A, B, X, Z)
+    return HandEyeResult(
+        setup=setup, X=X, Z=Z, X_closed_form=X0, Z_closed_form=Z0, method=method,
+        refined=refine, cov=cov, residual_rot=np.linalg.norm(r[:, :3], axis=1),
+        residual_trans=np.linalg.norm(r[:, 3:], axis=1), mahalanobis=d, weights=w,
+        outliers=tuple(int(i) for i in np.flatnonzero(w == 0)), sigma=sigma,
+    )
+
+
+def calibrate_hand_eye(
+    T_base_hand: ArrayLike,
+    T_cam_target: ArrayLike,
+    *,
+    setup: Setup = "eye_in_hand",
+    method: str = "PARK",
+    refine: bool = True,
+    robust: bool = False,
+    sigma_rot: float | Sequence[float] | None = None,
+    sigma_trans: float | Sequence[float] | None = None,
+) -> HandEyeResult:
+    """AX = XB hand-eye calibration (cv2.calibrateHandEye) plus the whitened refinement.
+
+    T_base_hand: (N, 4, 4) hand poses in the base (metres); T_cam_target: (N, 4, 4) target
+    poses in the camera; setup: 'eye_in_hand' (X = T_hand_cam, Z = T_base_target) or
+    'eye_to_hand' (X = T_base_cam, Z = T_hand_target); method: an OpenCV closed form
+    (HAND_EYE_METHODS); sigma_rot (rad) / sigma_trans (m): pose noise std, one value or
+    (robot, camera); estimated from the residuals when None (only their ratio matters for the
+    estimate). Raises DegenerateDataError for fewer than 3 pairs or rotations about one axis.
+    """
+    pairs = _check_pairs(T_base_hand, T_cam_target, setup)
+    A, B, _ = pairs
+    if _rotation_spread(A) < np.radians(1.0):
+        raise DegenerateDataError(
+            "the hand poses rotate by less than 1 deg: AX = XB needs rotations about at least "
+            "two different axes"
+        )
+    X0 = _closed_form_axxb(A, B, method)
+    Z0 = _mean_pose(A @ X0 @ B, np.ones(len(A)))
+    return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
+
+
+def calibrate_robot_world_hand_eye(
+    T_base_hand: ArrayLike,
+    T_cam_target: ArrayLike,
+    *,
+    setup: Setup = "eye_in_hand",
+    method: str = "SHAH",
+    refine: bool = True,
+    robust: bool = False,
+    sigma_rot: float | Sequence[float] | None = None,
+    sigma_trans: float | Sequence[float] | None = None,
+) -> HandEyeResult:
+    """AX = ZB hand-eye and robot-world calibration (cv2.calibrateRobotWorldHandEye, SHAH or
+    LI) plus the same whitened refinement; arguments and frames as `calibrate_hand_eye`."""
+    pairs = _check_pairs(T_base_hand, T_cam_target, setup)
+    X0, Z0 = _closed_form_axzb(pairs[0], pairs[1], method)
+    return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
+
+
+def interpolate_poses(
+    t_query: ArrayLike, t: ArrayLike, T: ArrayLike
+) -> NDArray[np.float64]:
+    """Poses (M, 4, 4) at times t_query (M,) s from a stream T (N, 4, 4) at increasing t (N,).
+
+    Linear in position, SLERP in rotation. Raises InvalidInputError for a query outside the
+    stream's time span.
+    """
+    tq, ts = np.asarray(t_query, dtype=float), np.asarray(t, dtype=float)
+    T = check_transform(T, "T")
+    if np.any(np.diff(ts) <= 0):
+        raise InvalidInputError("pose stream times must be strictly increasing")
+    if tq.min() < ts[0] or tq.max() > ts[-1]:
+        raise InvalidInputError(
+            f"query times [{tq.min():.3f}, {tq.max():.3f}] s leave the stream's span "
+            f"[{ts[0]:.3f}, {ts[-1]:.3f}] s"
+        )
+    R = Slerp(ts, Rotation.from_matrix(T[:, :3, :3]))(tq).as_matrix()
+    pos = np.column_stack([np.interp(tq, ts, T[:, i, 3]) for i in range(3)])
+    return from_R_t(R, pos)
+
+
+@dataclass(frozen=True, eq=False)
+class TimeOffset:
+    """offset: s to add to camera times to get hand times; scatter: metres at the offset;
+    offsets, scatters: the coarse scan; used: indices of the camera samples used."""
+
+    offset: float
+    scatter: float
+    offsets: NDArray[np.float64]
+    scatters: NDArray[np.float64]
+    used: NDArray[np.int64]
+
+
+def estimate_time_offset(
+    t_hand: ArrayLike,
+    T_base_hand: ArrayLike,
+    t_cam: ArrayLike,
+    T_cam_target: ArrayLike,
+    *,
+    setup: Setup = "eye_in_hand",
+    search: tuple[float, float] = (-0.2, 0.2),
+    step: float = 0.01,
+    method: str = "PARK",
+) -> TimeOffset:
+    """Time offset between a hand pose stream and a camera pose stream.
+
+    For each candidate offset the hand poses are interpolated at t_cam + offset, the closed
+    form gives X, and the position scatter of A_i X B_i (should be constant) is the cost: a
+    scan at `step` s over `search`, then a bounded 1-D minimisation around the best. Camera
+    samples whose shifted times leave the hand stream for some offset are not used.
+    """
+    th, tc = np.asarray(t_hand, dtype=float), np.asarray(t_cam, dtype=float)
+    keep = np.flatnonzero((tc + search[0] >= th[0]) & (tc + search[1] <= th[-1]))
+    Bc = check_transform(T_cam_target, "T_cam_target")[keep]
+
+    def pairs(offset: float):
+        return _check_pairs(interpolate_poses(tc[keep] + offset, th, T_base_hand), Bc, setup)[:2]
+
+    def solve_X(offset: float):
+        A, B = pairs(offset)
+        return _closed_form_axxb(A, B, method)
+
+    def cost(offset: float, X) -> float:
+        A, B = pairs(offset)
+        return pose_scatter(A @ X @ B)[0]
+
+    # X barely depends on the offset: scan with X fixed, re-solve X at the best, then refine
+    offsets = np.arange(search[0], search[1] + step / 2, step)
+    X_mid = solve_X(0.5 * (search[0] + search[1]))
+    scatters = np.array([cost(o, X_mid) for o in offsets])
+    best = float(offsets[np.argmin(scatters)])
+    X_best = solve_X(best)
+    fine = minimize_scalar(
+        cost, bounds=(max(best - step, search[0]), min(best + step, search[1])),
+        args=(X_best,), method="bounded", options={"xatol": 1e-4},
+    )
+    offset = float(fine.x)
+    return TimeOffset(offset, cost(offset, solve_X(offset)), offsets, scatters, keep)
+
+
+def hand_eye_floor(
+    T_base_hand: ArrayLike,
+    T_cam_target: ArrayLike,
+    X: ArrayLike,
+    Z: ArrayLike,
+    sigma: tuple[float, float, float, float],
+    *,
+    setup: Setup = "eye_in_hand",
+) -> NDArray[np.float64]:
+    """Cramer-Rao floor (12, 12) of (rotvec X, t X, rotvec Z, t Z) for noise-free poses.
+
+    T_base_hand, T_cam_target: (N, 4, 4) true poses; X, Z: (4, 4) true solution; sigma:
+    (robot rot rad, robot trans m, camera rot rad, camera trans m). (J^T J)^-1 of the whitened
+    residuals of the refinement at the truth: no unbiased estimator does better.
+    """
+    A, B, G = _check_pairs(T_base_hand, T_cam_target, setup)
+    X, Z = check_transform(X, "X"), check_transform(Z, "Z")
+    r, E = _residuals(A, B, X, Z)
+    W = _pair_whitening(*_noise_jacobians(A, B, X, Z, G), sigma)
+    J = W @ _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _skew(B[:, :3, 3]))
+    J = J.reshape(-1, 12)
+    return np.linalg.inv(J.T @ J)

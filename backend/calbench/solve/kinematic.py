@@ -1,0 +1,322 @@
+"""Kinematic calibration: arm parameters and base pose from joint readings and tool points.
+
+Estimated from N samples (joints q_i, measured tool point y_i in the measurement frame, seed
+000 §4.3, seed 001's closed loop): the deltas of the free parameters (kinematic_model.py)
+minimising sum_i w_i |p_i(x) - y_i|^2 (seed 000 Eq. 13-15, iterated as Eq. 24, or by
+Levenberg-Marquardt with the analytic Jacobian). Variants: "full" frees every identifiable
+geometric parameter, the tool point and the base pose (or both chains in a closed loop);
+"offsets" frees the joint offsets only, base held (seed 001's 'daily'); a ParameterMask names
+the free parameters. Before solving, the base pose is initialised by a rigid (Kabsch) fit of
+the nominal predictions to the measurements (geometry.rigid.fit_rigid), and the parameters the data cannot determine
+are found at the nominal (identifiability.py), held there and listed. Parameter std are from
+sigma^2 (J^T J)^-1 with sigma^2 from the residuals.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calbench.errors import DegenerateDataError, InvalidInputError
+from calbench.geometry.rigid import fit_rigid
+from calbench.geometry.se3 import to_rotvec_t
+from calbench.robot.model import ArmModel
+from calbench.solve.identifiability import RANK_TOL, identifiable_columns
+from calbench.solve.kinematic_methods import LOSSES, METHODS, Problem, covariance, solve
+from calbench.solve.kinematic_model import BASE_NAMES, KinematicDataset, Layout
+
+__all__ = [
+    "Evaluation",
+    "FitSummary",
+    "KinematicDataset",
+    "KinematicResult",
+    "ParameterEstimate",
+    "ParameterMask",
+    "calibrate",
+    "evaluate",
+]
+
+
+@dataclass(frozen=True)
+class ParameterMask:
+    """A custom variant: the names of the parameters to free (kinematic_model naming)."""
+
+    free: tuple[str, ...]
+    name: str = "custom"
+
+
+@dataclass(frozen=True)
+class FitSummary:
+    """Distances |p_i - y_i| over the samples, metres."""
+
+    rms: float
+    mean: float
+    max: float
+    n: int
+
+
+@dataclass(frozen=True)
+class ParameterEstimate:
+    name: str
+    nominal: float
+    estimate: float
+    std: float
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Per-sample residuals p_i - y_i (N, 3) m and distances (N,) m, with their summary."""
+
+    ids: tuple[str, ...]
+    residuals: NDArray[np.float64]
+    errors: NDArray[np.float64]
+    fit: FitSummary
+
+
+@dataclass(frozen=True)
+class KinematicResult:
+    """The calbench/kinematic-result@1 content, plus the solver's evidence.
+
+    robot (and camera_chain in a closed loop): calibrated models; T_measurement_base (4, 4);
+    parameters: the freed ones (base rotvec/t reported absolutely, nominal = the data set's
+    prior, std of the local delta);
+    unidentifiable: candidates held at nominal; evaluation: per-sample residuals after the
+    fit; down_weighted: ids a robust loss counted at less than half weight.
+    """
+
+    variant: str
+    robot: ArmModel
+    T_measurement_base: NDArray[np.float64]
+    fit: FitSummary
+    parameters: tuple[ParameterEstimate, ...]
+    unidentifiable: tuple[str, ...]
+    solve_seconds: float
+    evaluation: Evaluation
+    camera_chain: ArmModel | None = None
+    down_weighted: tuple[str, ...] = ()
+    method: str = "lm"
+    loss: str = "linear"
+    evaluations: int = 0
+    iterations: int = 0
+
+
+def evaluate(
+    model: KinematicResult | ArmModel,
+    dataset: KinematicDataset,
+    *,
+    T_measurement_base: NDArray[np.float64] | None = None,
+    camera_chain: ArmModel | None = None,
+) -> Evaluation:
+    """Errors of a calibrated model on a data set: residuals (N, 3) m, distances, summary.
+
+    model: a KinematicResult (its robot, base pose and camera chain are used) or an arm model
+    with T_measurement_base (default: the data set's prior) and camera_chain (default: the
+    data set's). Predictions follow FORMATS.md: T_measurement_base @ T_b_n(q) @ tool, or
+    inv(T_root_camera(c)) @ T_b_n(q) @ tool in a closed loop.
+    """
+    if isinstance(model, KinematicResult):
+        robot, T, chain = model.robot, model.T_measurement_base, model.camera_chain
+    else:
+        robot, T, chain = model, T_measurement_base, camera_chain
+    if T is None:
+        T = dataset.T_measurement_base
+    if chain is None:
+        chain = dataset.camera_chain
+    if len(robot.joint_names) != dataset.joints.shape[1]:
+        raise InvalidInputError(
+            f"the model has {len(robot.joint_names)} joints, the data set {dataset.joints.shape[1]}"
+        )
+    ds = KinematicDataset(
+        robot=robot, joints=dataset.joints, points=dataset.points,
+        T_measurement_base=T if chain is None else np.eye(4), weights=dataset.weights,
+        ids=dataset.ids, camera_chain=chain, camera_joints=dataset.camera_joints,
+    )
+    layout = Layout(ds, ds.T_measurement_base)
+    residuals = layout.predict(layout.state(np.zeros(len(layout.candidates)))) - ds.points
+    return _evaluation(ds.ids, residuals)
+
+
+def _evaluation(ids: tuple[str, ...], residuals: NDArray[np.float64]) -> Evaluation:
+    d = np.linalg.norm(residuals, axis=1)
+    fit = FitSummary(float(np.sqrt(np.mean(d**2))), float(d.mean()), float(d.max()), d.size)
+    return Evaluation(ids, residuals, d, fit)
+
+
+def _free_names(variant: str | ParameterMask, layout: Layout) -> tuple[str, list[str]]:
+    if isinstance(variant, ParameterMask):
+        unknown = [n for n in variant.free if n not in layout.candidates]
+        if unknown:
+            raise InvalidInputError(
+                f"unknown parameter {unknown[0]!r}; parameters are: {', '.join(layout.candidates)}"
+            )
+        return variant.name, list(dict.fromkeys(variant.free))
+    if variant == "full":
+        return "full", list(layout.candidates)
+    if variant in ("offsets", "daily"):
+        return "offsets", layout.offset_names()
+    raise InvalidInputError(f"unknown variant {variant!r}: use 'full', 'offsets' or a mask")
+
+
+def _groups(free: list[str], ties: Sequence[Sequence[str]], layout: Layout
+            ) -> list[list[tuple[int, float]]]:
+    """Free groups [(candidate index, coefficient)], in candidate (priority) order."""
+    index = {n: i for i, n in enumerate(layout.candidates)}
+    tied: dict[str, list[tuple[int, float]]] = {}
+    for tie in ties:
+        members = []
+        for entry in tie:
+            name, coef = (entry[1:], -1.0) if entry.startswith("-") else (entry, 1.0)
+            if name not in index:
+                raise InvalidInputError(f"tie names unknown parameter {name!r}")
+            members.append((index[name], coef))
+        if len(members) < 2:
+            raise InvalidInputError(f"a tie needs two or more parameters, got {list(tie)}")
+        for entry in tie:
+            tied[entry.lstrip("-")] = members
+    groups: list[list[tuple[int, float]]] = []
+    seen: set[int] = set()
+    for name in sorted(free, key=index.__getitem__):
+        members = tied.get(name, [(index[name], 1.0)])
+        if members[0][0] in seen:
+            continue
+        seen.add(members[0][0])
+        groups.append(members)
+    return groups
+
+
+def _group_matrix(groups: list[list[tuple[int, float]]], n_candidates: int
+                  ) -> NDArray[np.float64]:
+    G = np.zeros((n_candidates, len(groups)))
+    for col, members in enumerate(groups):
+        for idx, coef in members:
+            G[idx, col] = coef
+    return G
+
+
+def _check_spread(dataset: KinematicDataset) -> None:
+    q = dataset.joints if dataset.camera_joints is None else np.hstack(
+        [dataset.joints, dataset.camera_joints])
+    if np.all(np.ptp(q, axis=0) < 1e-9):
+        raise DegenerateDataError(
+            f"all {dataset.n_samples} samples are in the same joint configuration: "
+            "move the arm between samples"
+        )
+
+
+def _initial_base(dataset: KinematicDataset, free: list[str]) -> NDArray[np.float64]:
+    if dataset.camera_chain is not None or not set(BASE_NAMES) <= set(free):
+        return dataset.T_measurement_base
+    try:
+        fit = fit_rigid(dataset.robot.tool_points(dataset.joints), dataset.points,
+                        dataset.weights)
+    except DegenerateDataError:  # collinear tool points: keep the prior, LM still refines it
+        return dataset.T_measurement_base
+    return fit.T_dst_src
+
+
+def calibrate(
+    dataset: KinematicDataset,
+    variant: str | ParameterMask = "full",
+    *,
+    ties: Sequence[Sequence[str]] = (),
+    loss: str = "linear",
+    f_scale: float | None = None,
+    method: str = "lm",
+    max_evaluations: int | None = None,
+    rank_tol: float = RANK_TOL,
+) -> KinematicResult:
+    """Calibrate the arm (and camera chain) of `dataset`; see the module docstring.
+
+    variant: "full", "offsets" (alias "daily") or a ParameterMask; ties: groups of names
+    sharing one delta, a leading "-" for an opposite sign ("joints[0].a", "-joints[1].a");
+    loss: "linear" or a robust scipy loss on the xyz residuals with f_scale in metres (default
+    2.5 robust sigma of a linear fit); method: "lm", "lm-fd", "gauss-newton" (seed 000 Eq. 24)
+    or "nelder-mead" (seed 001). Raises DegenerateDataError for one configuration or fewer
+    equations (3 per sample) than identifiable parameters.
+    """
+    if method not in METHODS:
+        raise InvalidInputError(f"unknown method {method!r}: use one of {', '.join(METHODS)}")
+    if loss not in LOSSES:
+        raise InvalidInputError(f"unknown loss {loss!r}: use one of {', '.join(LOSSES)}")
+    if loss != "linear" and method not in ("lm", "lm-fd"):
+        raise InvalidInputError(f"a robust loss needs method 'lm' or 'lm-fd', not {method!r}")
+    _check_spread(dataset)
+    t_start = time.perf_counter()
+    layout = Layout(dataset, dataset.T_measurement_base)
+    label, free = _free_names(variant, layout)
+    layout = Layout(dataset, _initial_base(dataset, free))
+    groups = _groups(free, ties, layout)
+    G = _group_matrix(groups, len(layout.candidates))
+    problem = Problem(layout, G)
+    ident = identifiable_columns(problem.jacobian(np.zeros(G.shape[1])), tol=rank_tol)
+    unidentifiable = tuple(n for k in ident.dropped for n in _member_names(groups[k], layout))
+    if ident.rank >= 3 * dataset.n_samples:  # the rank is capped by the equations
+        raise DegenerateDataError(
+            f"{dataset.n_samples} samples give {3 * dataset.n_samples} equations, too few for "
+            f"the {len(groups)} free parameters: measure more configurations (3 equations each)"
+        )
+    groups = [groups[k] for k in ident.kept]
+    problem = Problem(layout, _group_matrix(groups, len(layout.candidates)))
+    sol = solve(problem, method=method, loss=loss, f_scale=f_scale,
+                max_evaluations=max_evaluations)
+    cov = covariance(problem, sol.x) if sol.x.size else np.zeros((0, 0))
+    solve_seconds = time.perf_counter() - t_start
+    state = problem.state(sol.x)
+    evaluation = _evaluation(dataset.ids, layout.predict(state) - dataset.points)
+    return KinematicResult(
+        variant=label,
+        robot=state.robot,
+        T_measurement_base=state.T_measurement_base,
+        fit=evaluation.fit,
+        parameters=_estimates(layout, groups, sol.x, cov, state.T_measurement_base),
+        unidentifiable=unidentifiable,
+        solve_seconds=solve_seconds,
+        evaluation=evaluation,
+        camera_chain=state.camera_chain,
+        down_weighted=_down_weighted(evaluation, loss, sol.f_scale),
+        method=method,
+        loss=loss,
+        evaluations=sol.evaluations,
+        iterations=sol.iterations,
+    )
+
+
+def _member_names(group: list[tuple[int, float]], layout: Layout) -> list[str]:
+    return [layout.candidates[i] for i, _ in group]
+
+
+def _estimates(layout: Layout, groups: list[list[tuple[int, float]]], x: NDArray[np.float64],
+               cov: NDArray[np.float64], T: NDArray[np.float64]) -> tuple[ParameterEstimate, ...]:
+    base_nominal = np.concatenate(to_rotvec_t(layout.dataset.T_measurement_base))
+    base_estimate = np.concatenate(to_rotvec_t(T))
+    out = []
+    for col, group in enumerate(groups):
+        for idx, coef in group:
+            name = layout.candidates[idx]
+            std = abs(coef) * float(np.sqrt(max(cov[col, col], 0.0)))
+            if name in BASE_NAMES:
+                k = BASE_NAMES.index(name)
+                out.append(ParameterEstimate(name, float(base_nominal[k]),
+                                             float(base_estimate[k]), std))
+            else:
+                nominal = float(layout.nominal[idx])
+                out.append(ParameterEstimate(name, nominal, nominal + coef * float(x[col]), std))
+    return tuple(sorted(out, key=lambda p: layout.candidates.index(p.name)))
+
+
+def _down_weighted(evaluation: Evaluation, loss: str, f_scale: float | None) -> tuple[str, ...]:
+    """Samples whose largest residual component has a robust weight rho'(z) below 1/2."""
+    if loss == "linear" or f_scale is None:
+        return ()
+    z = (np.max(np.abs(evaluation.residuals), axis=1) / f_scale) ** 2
+    weight = {
+        "soft_l1": (1 + z) ** -0.5,
+        "huber": np.where(z <= 1, 1.0, z ** -0.5),
+        "cauchy": 1 / (1 + z),
+        "arctan": 1 / (1 + z**2),
+    }[loss]
+    return tuple(i for i, w in zip(evaluation.ids, weight, strict=True) if w < 0.5)

@@ -1,0 +1,146 @@
+"""Checkerboard inner-corner detection, coarse to fine, in a canonical corner order.
+
+The board is found on a copy of the image scaled down to at most `COARSE_SIDE_PX` pixels
+(OpenCV's `findChessboardCorners`, then `findChessboardCornersSB` if that fails), which keeps
+detection fast on 2-megapixel images; the corners are then refined at full resolution.
+
+Corner order: OpenCV returns the grid row by row but may start at any of the grid's corners
+(and, for a square board, run along either axis). The result is re-ordered to the one
+arrangement that (a) is right-handed in the image, as `Checkerboard.object_points()` is when
+the board's printed face looks at the camera (x to the right, y down), and (b) of those, puts
+the first corner (object point 0) nearest the image's top-left pixel. Detections of the same
+board in the two cameras of a stereo rig therefore agree unless the board is turned by about
+45 degrees or more, where two grid corners are equally near the top-left.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from calbench.errors import InvalidInputError
+from calbench.vision.targets import Checkerboard
+
+COARSE_SIDE_PX = 1000
+"""Longest side of the scaled-down copy the board is searched in."""
+
+_FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+_SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
+
+
+@dataclass(frozen=True)
+class ChessboardDetection:
+    """found: whether every inner corner was located; corners: (cols*rows, 2) float64 pixels
+    in the order of `board.object_points()` (None when not found); reason: why not (None
+    when found)."""
+
+    found: bool
+    corners: NDArray[np.float64] | None = None
+    reason: str | None = None
+
+
+def to_gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """A uint8 image (H, W), (H, W, 1), (H, W, 3) BGR or (H, W, 4) BGRA as (H, W) grey."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise InvalidInputError(f"image must be uint8, got {img.dtype}")
+    if img.ndim == 2:
+        return img
+    if img.ndim == 3 and img.shape[2] in (1, 3, 4):
+        if img.shape[2] == 1:
+            return img[:, :, 0]
+        code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
+        return cv2.cvtColor(img, code)
+    raise InvalidInputError(f"image must be (H, W) or (H, W, 3), got shape {img.shape}")
+
+
+def canonical_order(grid: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Re-order a (rows, cols, 2) corner grid to the canonical order of this module's docstring.
+
+    Returns the grid flattened to (rows*cols, 2), row-major (x fastest).
+    """
+    rows, cols = grid.shape[:2]
+    candidates = [grid, grid[::-1, ::-1], grid[:, ::-1], grid[::-1, :]]
+    if rows == cols:
+        candidates += [g.transpose(1, 0, 2) for g in candidates]
+    best, best_d = None, np.inf
+    for g in candidates:
+        quad = np.array([g[0, 0], g[0, -1], g[-1, -1], g[-1, 0]])
+        x, y = quad[:, 0], quad[:, 1]
+        signed_area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+        d = float(np.hypot(*g[0, 0]))
+        if signed_area > 0 and d < best_d:
+            best, best_d = g, d
+    assert best is not None, "one of a grid's orderings is right-handed"
+    return best.reshape(-1, 2).astype(np.float64)
+
+
+def _find_coarse(gray: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.float32] | None:
+    ok, corners = cv2.findChessboardCorners(gray, size, flags=_FIND_FLAGS)
+    if ok:
+        return corners.reshape(-1, 2)
+    ok, corners = cv2.findChessboardCornersSB(gray, size, flags=_SB_FLAGS)
+    return corners.reshape(-1, 2) if ok else None
+
+
+def _why_not_found(gray: NDArray[np.uint8], board: Checkerboard) -> str:
+    ok, _, meta = cv2.findChessboardCornersSBWithMeta(
+        gray, (3, 3), flags=cv2.CALIB_CB_LARGER | _SB_FLAGS
+    )
+    if ok and meta is not None:
+        rows, cols = meta.shape[:2]
+        if {rows, cols} != {board.rows, board.cols}:
+            return (
+                f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
+                f"corners, the image shows a checkerboard of {cols}x{rows} (or part of one)"
+            )
+        return "board not found: the board is only partly visible or too blurred"
+    return "board not found"
+
+
+def _corner_spacing(grid: NDArray[np.float64]) -> float:
+    along_x = np.linalg.norm(np.diff(grid, axis=1), axis=2)
+    along_y = np.linalg.norm(np.diff(grid, axis=0), axis=2)
+    return float(min(along_x.min(), along_y.min()))
+
+
+def refine_corners(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Refine a (rows, cols, 2) corner grid to sub-pixel precision at full resolution.
+
+    `cv2.cornerSubPix` with a window of about a third of the smallest corner spacing (so the
+    window never reaches a neighbouring corner), iterated to 0.001 px.
+    """
+    half = int(np.clip(_corner_spacing(grid) / 3.0, 2, 11))
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+    pts = grid.reshape(-1, 1, 2).astype(np.float32)
+    pts = cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), criteria)
+    return pts.reshape(grid.shape).astype(np.float64)
+
+
+def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> ChessboardDetection:
+    """Find the inner corners of `board` in an image (uint8 (H, W) grey or (H, W, 3) BGR).
+
+    Returns a ChessboardDetection with corners (cols*rows, 2) in pixels (pixel (0, 0) is the
+    centre of the top-left pixel) in the order of `board.object_points()` and the canonical
+    orientation of the module docstring, or found=False with a reason ("board not found",
+    "board not found: wrong board size? ..."). Never raises for an image without a board.
+    """
+    gray = to_gray(image)
+    size = (board.cols, board.rows)
+    scale = min(1.0, COARSE_SIDE_PX / max(gray.shape))
+    small = gray if scale == 1.0 else cv2.resize(
+        gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA
+    )
+    coarse = _find_coarse(small, size)
+    if coarse is None and small is not gray:
+        coarse = _find_coarse(gray, size)
+        scale = 1.0
+    if coarse is None:
+        return ChessboardDetection(False, None, _why_not_found(small, board))
+    # Pixel centres map as u_full = (u_small + 0.5) / scale - 0.5.
+    grid = ((coarse.astype(np.float64) + 0.5) / scale - 0.5).reshape(board.rows, board.cols, 2)
+    grid = refine_corners(gray, grid)
+    return ChessboardDetection(True, canonical_order(grid), None)

@@ -1,0 +1,577 @@
+"""Camera intrinsics from views of a planar target: Zhang's closed form, then bundle adjustment.
+
+What is estimated from what: from M views of a planar target (object points (N_j, 3) with z = 0
+in the target frame w, their detected pixels (N_j, 2)), the camera matrix K (fx, fy, cx, cy;
+zero skew), the lens distortion (OpenCV's k1, k2, p1, p2, k3[, k4, k5, k6], a chosen subset
+free) and every view's pose T_c_w.
+
+1. Initial estimate (seed 000 §3.1): per view a normalised-DLT homography (Eq. 3-4); the
+   closed form for D = K^-T K^-1 from 2M linear equations (Eq. 6-7), K by Cholesky (Eq. 8);
+   each view's R, t from K^-1 H (Eq. 9). Pixels are first scaled to about [-1, 1] so that
+   the 2M x 6 system is well conditioned. When the closed form is not positive definite (nearly
+   degenerate view sets) OpenCV's `initCameraMatrix2D` (principal point at the centre) is used.
+2. Refinement: Levenberg-Marquardt on the reprojection residuals r = project(K, dist, T_c_w_j,
+   X_i) - u_ij over the state (fx, fy, cx, cy, free distortion; rvec_j, tvec_j for every view).
+   The Jacobian is block-sparse (each view's rows touch its own 6 pose columns and the shared
+   intrinsics), so each step solves the normal equations through the Schur complement on the
+   intrinsics: S = U - sum_j W_j V_j^-1 W_j^T. Derivatives are `cv2.projectPoints`' analytic
+   ones.
+3. Evidence: per-view RMS, outlier views rejected with a reason, the distortion model chosen by
+   a likelihood-ratio test (distortion="auto"), and the parameter covariance
+   sigma^2 S^-1 with sigma^2 = sum r^2 / (2N - n_parameters) (the Cramér-Rao form).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
+
+from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
+from calbench.geometry.se3 import from_R_t, rotation_angle
+from calbench.vision.camera import CameraModel
+
+DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
+    "none": (),
+    "k1": (0,),
+    "k1k2": (0, 1),
+    "k1k2p1p2": (0, 1, 2, 3),
+    "k1k2p1p2k3": (0, 1, 2, 3, 4),
+    "rational": (0, 1, 2, 3, 4, 5, 6, 7),
+}
+"""Free distortion coefficients (indices in OpenCV's order k1 k2 p1 p2 k3 k4 k5 k6) by name."""
+
+AUTO_LADDER = ("k1k2", "k1k2p1p2", "k1k2p1p2k3")
+"""Nested models distortion="auto" climbs; a step is taken only when the data support it."""
+
+AUTO_P_VALUE = 1e-3
+"""Likelihood-ratio test level for freeing more distortion coefficients."""
+
+DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+MIN_VIEWS = 3
+
+
+@dataclass(frozen=True)
+class IntrinsicsResult:
+    """The calibrated camera and its evidence.
+
+    camera: K, dist (5 or 8 coefficients), image_size. T_c_w: one (4, 4) pose per used view
+    (target frame w to camera, metres). used: indices of the input views that were used, in
+    the order of T_c_w; rejected: (index, reason) for the others. per_view_rms: (M,) pixels;
+    rms_px: over all used points. std: "fx", "fy", "cx", "cy" in pixels and "dist" (one per
+    coefficient of camera.dist, 0.0 for held-fixed ones). residuals: per used view (N_j, 2)
+    pixels, projected minus observed. covariance: of the free intrinsic parameters, named in
+    parameter_names. model_selection: (model, rms_px, likelihood-ratio statistic) per model
+    tried by distortion="auto".
+    """
+
+    camera: CameraModel
+    T_c_w: tuple[NDArray[np.float64], ...]
+    used: tuple[int, ...]
+    rejected: tuple[tuple[int, str], ...]
+    per_view_rms: NDArray[np.float64]
+    rms_px: float
+    std: dict[str, object]
+    distortion_model: str
+    residuals: tuple[NDArray[np.float64], ...] = ()
+    covariance: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    parameter_names: tuple[str, ...] = ()
+    iterations: int = 0
+    model_selection: tuple[tuple[str, float, float], ...] = ()
+
+
+def _check_views(
+    object_points: Sequence[ArrayLike], image_points: Sequence[ArrayLike]
+) -> tuple[list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    if len(object_points) != len(image_points):
+        raise InvalidInputError(
+            f"got {len(object_points)} object-point views but {len(image_points)} image-point views"
+        )
+    objs, imgs = [], []
+    for j, (o, u) in enumerate(zip(object_points, image_points, strict=True)):
+        o = np.asarray(o, dtype=np.float64).reshape(-1, 3)
+        u = np.asarray(u, dtype=np.float64).reshape(-1, 2)
+        if len(o) != len(u):
+            raise InvalidInputError(f"view {j}: {len(o)} object points but {len(u)} image points")
+        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(u))):
+            raise InvalidInputError(f"view {j}: points contain NaN or infinite values")
+        if len(o) and np.abs(o[:, 2]).max() > 1e-9 * max(1.0, np.abs(o).max()):
+            raise InvalidInputError(f"view {j}: object points must be planar (z = 0)")
+        objs.append(o)
+        imgs.append(u)
+    return objs, imgs
+
+
+def homography_dlt(xy: NDArray[np.float64], uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The homography H (3, 3), uv ~ H [x, y, 1], by the normalised DLT (seed 000 Eq. 3-4).
+
+    xy: (N, 2) target-plane points; uv: (N, 2) pixels; N >= 4. Both point sets are translated
+    and scaled (Hartley) before solving A_h h = 0 as the eigenvector of A_h^T A_h with the
+    smallest eigenvalue (Eq. 20-22).
+    """
+
+    def normaliser(p: NDArray[np.float64]) -> NDArray[np.float64]:
+        c = p.mean(axis=0)
+        s = np.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-300)
+        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
+
+    Tx, Tu = normaliser(xy), normaliser(uv)
+    x = (Tx[:2, :2] @ xy.T).T + Tx[:2, 2]
+    u = (Tu[:2, :2] @ uv.T).T + Tu[:2, 2]
+    n = len(x)
+    A = np.zeros((2 * n, 9))
+    X = np.column_stack([x, np.ones(n)])
+    A[0::2, 0:3] = X
+    A[0::2, 6:9] = -u[:, :1] * X
+    A[1::2, 3:6] = X
+    A[1::2, 6:9] = -u[:, 1:] * X
+    H = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)
+    H = np.linalg.solve(Tu, H @ Tx)
+    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 else H
+
+
+def zhang_closed_form(homographies: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """K (3, 3) from M >= 3 homographies by the closed form of seed 000 Eq. 6-8.
+
+    Each H_j = K [r1 r2 t] gives h1^T D h1 - h2^T D h2 = 0 and h1^T D h2 = 0 in the six entries
+    of D = K^-T K^-1; the 2M x 6 system A_z d = 0 is solved as in Eq. 20-22 and K recovered by
+    Cholesky. Raises DegenerateDataError when D is not positive definite.
+    """
+
+    def v(H: NDArray[np.float64], i: int, j: int) -> NDArray[np.float64]:
+        a, b = H[:, i], H[:, j]
+        return np.array(
+            [a[0] * b[0], a[0] * b[1] + a[1] * b[0], a[1] * b[1],
+             a[2] * b[0] + a[0] * b[2], a[2] * b[1] + a[1] * b[2], a[2] * b[2]]
+        )
+
+    rows = []
+    for H in homographies:
+        H = H / np.linalg.norm(H)
+        rows += [v(H, 0, 0) - v(H, 1, 1), v(H, 0, 1)]
+    A = np.array(rows)
+    d = np.linalg.eigh(A.T @ A)[1][:, 0]
+    D = np.array([[d[0], d[1], d[3]], [d[1], d[2], d[4]], [d[3], d[4], d[5]]])
+    if D[0, 0] < 0:
+        D = -D
+    try:
+        L = np.linalg.cholesky(D)
+    except np.linalg.LinAlgError as exc:
+        raise DegenerateDataError("Zhang's closed form is not positive definite") from exc
+    K = np.linalg.inv(L.T)
+    return K / K[2, 2]
+
+
+def pose_from_homography(
+    K: NDArray[np.float64], H: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """R (3, 3) and t (3,) of T_c_w from K and a view's homography (seed 000 Eq. 9).
+
+    The scale makes r1 a unit vector and puts the target in front of the camera; R is then
+    projected onto the nearest rotation by SVD.
+    """
+    A = np.linalg.solve(K, H)
+    lam = 1.0 / np.linalg.norm(A[:, 0])
+    if A[2, 2] * lam < 0:
+        lam = -lam
+    r1, r2, t = lam * A[:, 0], lam * A[:, 1], lam * A[:, 2]
+    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
+    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    return R, t
+
+
+def initial_estimate(
+    objs: Sequence[NDArray[np.float64]],
+    imgs: Sequence[NDArray[np.float64]],
+    image_size: tuple[int, int],
+) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], list[NDArray[np.float64]]]:
+    """K (3, 3) and per-view (rvec, tvec) from Zhang's method, distortion ignored (step 1)."""
+    w, h = image_size
+    s = 2.0 / max(w, h)
+    N = np.array([[s, 0, -s * (w - 1) / 2], [0, s, -s * (h - 1) / 2], [0, 0, 1.0]])
+    Hs = [homography_dlt(o[:, :2], u) for o, u in zip(objs, imgs, strict=True)]
+    try:
+        K = np.linalg.solve(N, zhang_closed_form([N @ H for H in Hs]))
+        K[0, 1] = 0.0
+        if not (K[0, 0] > 0 and K[1, 1] > 0 and 0.2 < K[0, 0] / K[1, 1] < 5):
+            raise DegenerateDataError("implausible closed-form focal lengths")
+    except DegenerateDataError:
+        obj32 = [o.astype(np.float32) for o in objs]
+        img32 = [u.astype(np.float32) for u in imgs]
+        K = cv2.initCameraMatrix2D(obj32, img32, (w, h))
+    rvecs, tvecs = [], []
+    for H in Hs:
+        R, t = pose_from_homography(K, H)
+        rvecs.append(cv2.Rodrigues(R)[0].ravel())
+        tvecs.append(t)
+    return K, rvecs, tvecs
+
+
+@dataclass
+class _State:
+    K: NDArray[np.float64]
+    dist: NDArray[np.float64]
+    rvecs: list[NDArray[np.float64]]
+    tvecs: list[NDArray[np.float64]]
+
+    def copy(self) -> _State:
+        return _State(self.K.copy(), self.dist.copy(), [r.copy() for r in self.rvecs],
+                      [t.copy() for t in self.tvecs])
+
+
+def _intrinsic_vector(st: _State, free: tuple[int, ...]) -> NDArray[np.float64]:
+    K = st.K
+    return np.concatenate([[K[0, 0], K[1, 1], K[0, 2], K[1, 2]], st.dist[list(free)]])
+
+
+@dataclass
+class _Blocks:
+    """The normal equations J^T J, J^T r in Schur form, batched over the M views.
+
+    U (m, m) and g_a (m,) on the intrinsics; V (M, 6, 6), W (M, m, 6) and g_b (M, 6) on the
+    poses. Views with fewer points are zero-padded, which adds nothing to the sums.
+    """
+
+    U: NDArray[np.float64]
+    g_a: NDArray[np.float64]
+    V: NDArray[np.float64]
+    W: NDArray[np.float64]
+    g_b: NDArray[np.float64]
+
+
+def _residuals(objs, imgs, st: _State, free: tuple[int, ...]):
+    """Per-view residuals (2 N_j,) at st and the _Blocks of the normal equations."""
+    cols = [6, 7, 8, 9] + [10 + i for i in free]
+    rows = 2 * max(len(o) for o in objs)
+    M = len(objs)
+    Ja = np.zeros((M, rows, len(cols)))
+    Jb = np.zeros((M, rows, 6))
+    R = np.zeros((M, rows, 1))
+    res = []
+    for j, (o, u, rv, tv) in enumerate(zip(objs, imgs, st.rvecs, st.tvecs, strict=True)):
+        uv, J = cv2.projectPoints(o, rv, tv, st.K, st.dist)
+        r = (uv.reshape(-1, 2) - u).ravel()
+        res.append(r)
+        n = len(r)
+        R[j, :n, 0] = r
+        Ja[j, :n] = J[:, cols]
+        Jb[j, :n] = J[:, :6]
+    JaT, JbT = Ja.transpose(0, 2, 1), Jb.transpose(0, 2, 1)
+    Ja_all = Ja.reshape(-1, len(cols))
+    blocks = _Blocks(
+        U=Ja_all.T @ Ja_all,
+        g_a=Ja_all.T @ R.ravel(),
+        V=JbT @ Jb,
+        W=JaT @ Jb,
+        g_b=(JbT @ R)[:, :, 0],
+    )
+    return res, blocks
+
+
+def _damped(A: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
+    """A + lam diag(A) (Marquardt's scale-invariant damping), batched over leading axes."""
+    idx = np.arange(A.shape[-1])
+    out = A.copy()
+    out[..., idx, idx] *= 1.0 + lam
+    return out
+
+
+def _schur(b: _Blocks, lam: float):
+    """S = U* - sum_j W_j V_j*^-1 W_j^T and the V_j*^-1, with damping lam."""
+    Vinv = np.linalg.inv(_damped(b.V, lam))
+    WV = b.W @ Vinv
+    S = _damped(b.U, lam) - (WV @ b.W.transpose(0, 2, 1)).sum(axis=0)
+    return S, Vinv, WV
+
+
+def _step(b: _Blocks, lam: float):
+    """The damped Gauss-Newton step (d intrinsics (m,), d poses (M, 6)) for J d = -r."""
+    S, Vinv, WV = _schur(b, lam)
+    rhs = b.g_a - (WV @ b.g_b[:, :, None]).sum(axis=0)[:, 0]
+    da = -np.linalg.solve(S, rhs)
+    rhs_b = b.g_b + (b.W.transpose(0, 2, 1) @ da)
+    db = -(Vinv @ rhs_b[:, :, None])[:, :, 0]
+    return da, db
+
+
+def _apply(st: _State, free, da, db) -> _State:
+    new = st.copy()
+    new.K[0, 0] += da[0]
+    new.K[1, 1] += da[1]
+    new.K[0, 2] += da[2]
+    new.K[1, 2] += da[3]
+    new.dist[list(free)] += da[4:]
+    for j, d in enumerate(db):
+        new.rvecs[j] = new.rvecs[j] + d[:3]
+        new.tvecs[j] = new.tvecs[j] + d[3:]
+    return new
+
+
+def _cost(res: Sequence[NDArray[np.float64]]) -> float:
+    return sum(float(r @ r) for r in res)
+
+
+def _levenberg_marquardt(objs, imgs, st: _State, free, max_iterations: int = 100):
+    """Minimise the squared reprojection error over intrinsics and poses (step 2)."""
+    res, blocks = _residuals(objs, imgs, st, free)
+    cost = _cost(res)
+    lam = 1e-3
+    iterations = 0
+    while iterations < max_iterations:
+        iterations += 1
+        accepted = False
+        while lam < 1e12:
+            try:
+                da, db = _step(blocks, lam)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            trial = _apply(st, free, da, db)
+            res_t, blocks_t = _residuals(objs, imgs, trial, free)
+            cost_t = _cost(res_t)
+            if np.isfinite(cost_t) and cost_t < cost:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            break
+        decrease = (cost - cost_t) / max(cost, 1e-300)
+        st, res, blocks, cost = trial, res_t, blocks_t, cost_t
+        lam = max(lam / 10.0, 1e-9)
+        if decrease < 1e-10:
+            break
+    return st, res, blocks, iterations
+
+
+@dataclass
+class _Fit:
+    model: str
+    free: tuple[int, ...]
+    state: _State
+    residuals: list[NDArray[np.float64]]
+    blocks: _Blocks
+    iterations: int
+
+    @property
+    def cost(self) -> float:
+        return _cost(self.residuals)
+
+    @property
+    def n_obs(self) -> int:
+        return sum(len(r) for r in self.residuals)
+
+    @property
+    def n_params(self) -> int:
+        return 4 + len(self.free) + 6 * len(self.residuals)
+
+    @property
+    def sigma2(self) -> float:
+        return self.cost / max(self.n_obs - self.n_params, 1)
+
+    def per_view_rms(self) -> NDArray[np.float64]:
+        return np.array([np.sqrt(2.0 * float(r @ r) / len(r)) for r in self.residuals])
+
+    def unit_covariance(self) -> NDArray[np.float64]:
+        """(J^T J)^-1 on the intrinsics (the covariance per unit pixel variance)."""
+        S = _schur(self.blocks, 0.0)[0]
+        d = 1.0 / np.sqrt(np.maximum(np.diag(S), 1e-300))
+        try:
+            inv = np.linalg.inv(S * np.outer(d, d))
+        except np.linalg.LinAlgError:
+            return np.full_like(S, np.inf)
+        return inv * np.outer(d, d)
+
+
+def _fit(objs, imgs, st: _State, model: str, max_iterations: int) -> _Fit:
+    free = DISTORTION_MODELS[model]
+    st = st.copy()
+    fixed = [i for i in range(len(st.dist)) if i not in free]
+    st.dist[fixed] = 0.0
+    st, res, blocks, it = _levenberg_marquardt(objs, imgs, st, free, max_iterations)
+    if not (np.all(np.isfinite(st.K)) and np.all(np.isfinite(st.dist))):
+        raise SolverError("intrinsics refinement diverged (non-finite parameters)")
+    return _Fit(model, free, st, res, blocks, it)
+
+
+def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations: int):
+    """Fit each model of a nested ladder and keep a richer one only when its likelihood-ratio
+    statistic (cost drop / sigma^2 of the richer fit) passes chi2 at AUTO_P_VALUE.
+
+    The richest model is fitted first, from st; the simpler ones start from its solution
+    (their extra coefficients zeroed), which takes only a few iterations.
+    """
+    richest = _fit(objs, imgs, st, models[-1], max_iterations)
+    fits = [_fit(objs, imgs, richest.state, m, max_iterations) for m in models[:-1]]
+    fits.append(richest)
+    chosen = fits[0]
+    table = [(chosen.model, _rms(chosen), float("inf"))]
+    for fit in fits[1:]:
+        stat = (chosen.cost - fit.cost) / max(fit.sigma2, 1e-300)
+        if stat > chi2.ppf(1.0 - AUTO_P_VALUE, len(fit.free) - len(chosen.free)):
+            chosen = fit
+        table.append((fit.model, _rms(fit), float(stat)))
+    return chosen, richest, tuple(table)
+
+
+def _rms(fit: _Fit) -> float:
+    return float(np.sqrt(2.0 * fit.cost / fit.n_obs))
+
+
+def _check_observable(fit: _Fit, image_size: tuple[int, int]) -> NDArray[np.float64]:
+    """Unit covariance of the intrinsics; DegenerateDataError when the focal lengths or the
+    principal point are not determined (views that all face the camera squarely: f trades
+    against the distance and the principal point against the translation).
+
+    The std is judged at the larger of the fit's noise and 0.1 px, so that noise-free data
+    cannot hide a singular problem: limits 5 % of f, and 5 % of the image size.
+    """
+    cov = fit.unit_covariance()
+    sigma = max(np.sqrt(fit.sigma2), 0.1)
+    std = np.sqrt(np.abs(np.diag(cov)[:4])) * sigma
+    K = fit.state.K
+    rel_f = std[:2] / np.array([K[0, 0], K[1, 1]])
+    pp = std[2:4]
+    if np.all(np.isfinite(std)) and rel_f.max() < 0.05 and pp.max() < 0.05 * max(image_size):
+        return cov
+    tilt = max(np.degrees(rotation_angle(_tilt_rotation(rv))) for rv in fit.state.rvecs)
+    what = "focal length" if rel_f.max() >= 0.05 else "principal point"
+    raise DegenerateDataError(
+        f"the {what} is not determined by these views (std of f {100 * rel_f.max():.0f} %, of "
+        f"the principal point {pp.max():.0f} px); the largest board tilt is {tilt:.1f} deg: "
+        "add views with the board tilted 20-45 deg about different axes"
+    )
+
+
+def _tilt_rotation(rvec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The rotation taking the optical axis to the board normal (its tilt, without the spin)."""
+    n = cv2.Rodrigues(rvec)[0][:, 2]
+    z = np.array([0.0, 0.0, 1.0 if n[2] >= 0 else -1.0])
+    axis = np.cross(z, n)
+    angle = np.arctan2(np.linalg.norm(axis), abs(n[2]))
+    return cv2.Rodrigues(axis / max(np.linalg.norm(axis), 1e-300) * angle)[0]
+
+
+def _outlier(fit: _Fit, factor: float) -> tuple[int, str] | None:
+    rms = fit.per_view_rms()
+    med = float(np.median(rms))
+    worst = int(np.argmax(rms))
+    if rms[worst] > factor * med and rms[worst] - med > 0.1:
+        return worst, (
+            f"per-view RMS {rms[worst]:.2f} px is {rms[worst] / med:.1f}x the median "
+            f"{med:.2f} px of the views"
+        )
+    return None
+
+
+def calibrate_intrinsics(
+    object_points: Sequence[ArrayLike],
+    image_points: Sequence[ArrayLike],
+    image_size: tuple[int, int],
+    *,
+    distortion: str = "auto",
+    initial: CameraModel | None = None,
+    reject_outliers: bool = True,
+    outlier_factor: float = 3.0,
+    max_iterations: int = 100,
+) -> IntrinsicsResult:
+    """Calibrate one camera from M views of a planar target (module docstring, seed 000 §3.1).
+
+    object_points: per view (N_j, 3) metres in the target frame (z = 0); image_points: per view
+    (N_j, 2) pixels; image_size: (width, height). distortion: "auto" (the richest of
+    AUTO_LADDER the data support) or a key of DISTORTION_MODELS ("rational" for k1-k6).
+    initial: a starting camera instead of Zhang's closed form. Views with fewer than 4 points
+    are skipped; with reject_outliers, views whose RMS exceeds outlier_factor x the median are
+    rejected one at a time. Raises DegenerateDataError for fewer than 3 usable views or an
+    unobservable principal point.
+    """
+    objs, imgs = _check_views(object_points, image_points)
+    w, h = int(image_size[0]), int(image_size[1])
+    if w <= 0 or h <= 0:
+        raise InvalidInputError(f"image_size must be (width, height) > 0, got {image_size}")
+    if distortion != "auto" and distortion not in DISTORTION_MODELS:
+        raise InvalidInputError(
+            f"unknown distortion model {distortion!r}; use 'auto' or one of "
+            f"{', '.join(DISTORTION_MODELS)}"
+        )
+    models = AUTO_LADDER if distortion == "auto" else (distortion,)
+    rejected: list[tuple[int, str]] = []
+    keep = []
+    for j, o in enumerate(objs):
+        if len(o) < 4:
+            rejected.append((j, f"only {len(o)} points; a view needs at least 4"))
+        else:
+            keep.append(j)
+
+    def require_views() -> None:
+        if len(keep) < MIN_VIEWS:
+            raise DegenerateDataError(
+                f"intrinsic calibration needs at least {MIN_VIEWS} usable views of the target, "
+                f"got {len(keep)}"
+            )
+
+    require_views()
+    n_dist = 8 if "rational" in models else 5
+    sel_o, sel_u = [objs[j] for j in keep], [imgs[j] for j in keep]
+    K0, rvecs, tvecs = initial_estimate(sel_o, sel_u, (w, h))
+    dist0 = np.zeros(n_dist)
+    if initial is not None:
+        K0 = initial.K.copy()
+        dist0[: min(n_dist, len(initial.dist))] = initial.dist[:n_dist]
+        rvecs, tvecs = _poses_for(sel_o, sel_u, K0, dist0)
+    st = _State(K0, dist0, rvecs, tvecs)
+    while True:
+        sel_o, sel_u = [objs[j] for j in keep], [imgs[j] for j in keep]
+        chosen, richest, table = _select_model(sel_o, sel_u, st, models, max_iterations)
+        bad = _outlier(richest, outlier_factor) if reject_outliers else None
+        if bad is None or len(keep) <= MIN_VIEWS:
+            break
+        rejected.append((keep[bad[0]], bad[1]))
+        del keep[bad[0]]
+        st = chosen.state.copy()
+        del st.rvecs[bad[0]], st.tvecs[bad[0]]
+    return _result(chosen, table, keep, rejected, (w, h))
+
+
+def _poses_for(objs, imgs, K, dist):
+    rvecs, tvecs = [], []
+    for o, u in zip(objs, imgs, strict=True):
+        ok, rv, tv = cv2.solvePnP(o, u, K, dist)
+        if not ok:
+            raise DegenerateDataError("could not find a view's pose from the initial camera")
+        rvecs.append(rv.ravel())
+        tvecs.append(tv.ravel())
+    return rvecs, tvecs
+
+
+def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
+    cov_unit = _check_observable(fit, image_size)
+    cov = cov_unit * fit.sigma2
+    std_all = np.sqrt(np.abs(np.diag(cov)))
+    st = fit.state
+    dist_std = np.zeros(len(st.dist))
+    dist_std[list(fit.free)] = std_all[4:]
+    std: dict[str, object] = {k: float(std_all[i]) for i, k in enumerate(("fx", "fy", "cx", "cy"))}
+    std["dist"] = [float(s) for s in dist_std]
+    T_c_w = tuple(
+        from_R_t(cv2.Rodrigues(rv)[0], tv) for rv, tv in zip(st.rvecs, st.tvecs, strict=True)
+    )
+    n_points = fit.n_obs // 2
+    return IntrinsicsResult(
+        camera=CameraModel(st.K.copy(), st.dist.copy(), image_size),
+        T_c_w=T_c_w,
+        used=tuple(keep),
+        rejected=tuple(sorted(rejected)),
+        per_view_rms=fit.per_view_rms(),
+        rms_px=float(np.sqrt(fit.cost / n_points)),
+        std=std,
+        distortion_model=fit.model,
+        residuals=tuple(r.reshape(-1, 2) for r in fit.residuals),
+        covariance=cov,
+        parameter_names=("fx", "fy", "cx", "cy") + tuple(DIST_NAMES[i] for i in fit.free),
+        iterations=fit.iterations,
+        model_selection=table,
+    )

@@ -1,0 +1,456 @@
+"""Render planar calibration targets through a distorted camera, by casting one ray per sample.
+
+Every pixel centre (u, v) is undistorted once per camera to a normalised ray (x, y, 1) by a
+Newton inverse of OpenCV's distortion model (accurate to far below 1e-4 px), together with the
+ray's Jacobian d(x, y)/d(u, v); the grid is cached, since it does not depend on the pose. For a
+pose T_c_w the ray meets the target plane z = 0 at (X, Y) = dehomog(H^-1 (x, y, 1)) with
+H = [r1 r2 t] of T_c_w. The pattern is point-sampled at every pixel centre; pixels whose 3x3
+neighbourhood holds more than one label (background, paper, ink) lie on an edge and are
+re-evaluated with `supersample` x `supersample` sub-samples, each carrying the exact coverage of
+its sub-pixel box by the locally linearised edge (the box distribution of the edge function over
+the box has a trapezoid CDF), and averaged: a box filter over the pixel. A straight edge is thus
+rendered with its exact pixel coverage, so corners and dot centres agree with `project_points`
+(see tests/vision/test_render.py). Then the lighting gain, a Gaussian blur and seeded noise.
+
+Decisions: the checkerboard's top-left square is dark, the board carries a white margin of one
+square; dot targets are dark dots on white paper of the target's `extent`; outside the paper,
+and for rays that miss the plane or fall outside the invertible part of the distortion, the
+background is grey. A target seen from behind is blank paper. Pixel (0, 0) is the centre of the
+top-left pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from calbench.errors import InvalidInputError
+from calbench.vision.camera import CameraModel
+from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
+
+_BACKGROUND, _PAPER, _INK = 0, 1, 2
+_COARSE = 8  # stride of the coarse grid that finds the target's bounding box
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Radiometry of a rendered scene: grey levels (0-255) and a smooth gain field.
+
+    The gain at pixel (u, v) is `(1 + gradient[0] * (u - cx) / W + gradient[1] * (v - cy) / H)
+    * (1 - vignetting * (r / r_max)^2)`, with (cx, cy) the image centre, r the distance to it
+    and r_max the half diagonal: vignetting = 0.3 darkens the corners by 30 %.
+    """
+
+    paper: float = 225.0
+    ink: float = 25.0
+    background: float = 128.0
+    vignetting: float = 0.0
+    gradient: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class _RayGrid:
+    xy: NDArray[np.float64]  # (H, W, 2) normalised ray of every pixel centre
+    jac: NDArray[np.float32]  # (H, W, 4) dx/du, dx/dv, dy/du, dy/dv
+    valid: NDArray[np.bool_]  # (H, W) the distortion is invertible there
+    all_valid: bool
+
+
+def _distort(dist: NDArray[np.float64], x: NDArray, y: NDArray):
+    """OpenCV's distortion of normalised (x, y) and its Jacobian (4 arrays)."""
+    k1, k2, p1, p2, k3 = dist[:5]
+    k4, k5, k6 = dist[5:8] if dist.size == 8 else (0.0, 0.0, 0.0)
+    r2 = x * x + y * y
+    num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
+    radial = num / den
+    d_radial = (k1 + r2 * (2 * k2 + 3 * k3 * r2)) * den - num * (k4 + r2 * (2 * k5 + 3 * k6 * r2))
+    d_radial /= den * den
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    j00 = radial + 2 * x * x * d_radial + 2 * p1 * y + 6 * p2 * x
+    j01 = 2 * x * y * d_radial + 2 * p1 * x + 2 * p2 * y
+    j10 = 2 * x * y * d_radial + 2 * p1 * x + 2 * p2 * y
+    j11 = radial + 2 * y * y * d_radial + 6 * p1 * y + 2 * p2 * x
+    return xd, yd, (j00, j01, j10, j11)
+
+
+@lru_cache(maxsize=8)
+def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> _RayGrid:
+    K = np.frombuffer(K_bytes).reshape(3, 3)
+    dist = np.frombuffer(dist_bytes)
+    A_inv = np.linalg.inv(K[:2, :2])
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    du, dv = u - K[0, 2], v - K[1, 2]
+    xt = A_inv[0, 0] * du + A_inv[0, 1] * dv
+    yt = A_inv[1, 1] * dv
+    # OpenCV's fixed-point undistortion is a fast start; Newton steps then converge fully.
+    start = cv2.undistortPoints(
+        np.stack([u, v], axis=-1).reshape(-1, 1, 2),
+        K,
+        dist,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 1e-12),
+    ).reshape(height, width, 2)
+    x, y = start[..., 0].ravel(), start[..., 1].ravel()
+    xt, yt = xt.ravel(), yt.ravel()
+    active = np.arange(x.size)
+    for _ in range(20):
+        xa, ya = x[active], y[active]
+        xd, yd, (j00, j01, j10, j11) = _distort(dist, xa, ya)
+        ex, ey = xd - xt[active], yd - yt[active]
+        det = j00 * j11 - j01 * j10
+        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
+        # Damping keeps Newton inside the invertible zone where barrel distortion folds over.
+        step_x = np.clip((j11 * ex - j01 * ey) / det, -0.5, 0.5)
+        step_y = np.clip((j00 * ey - j10 * ex) / det, -0.5, 0.5)
+        x[active], y[active] = xa - step_x, ya - step_y
+        active = active[~(np.maximum(np.abs(step_x), np.abs(step_y)) < 1e-10)]
+        if active.size == 0:
+            break
+    x, y = x.reshape(height, width), y.reshape(height, width)
+    xt, yt = xt.reshape(height, width), yt.reshape(height, width)
+    xd, yd, (j00, j01, j10, j11) = _distort(dist, x, y)
+    residual_px = np.hypot(K[0, 0] * (xd - xt) + K[0, 1] * (yd - yt), K[1, 1] * (yd - yt))
+    det = j00 * j11 - j01 * j10
+    valid = (residual_px < 1e-5) & (det > 0) & np.isfinite(x) & np.isfinite(y)
+    # d(x, y)/d(u, v) = inverse(d(xd, yd)/d(x, y)) @ A_inv
+    safe = np.where(valid, det, 1.0)
+    i00, i01, i10, i11 = j11 / safe, -j01 / safe, -j10 / safe, j00 / safe
+    jac = np.stack(
+        [
+            i00 * A_inv[0, 0],
+            i00 * A_inv[0, 1] + i01 * A_inv[1, 1],
+            i10 * A_inv[0, 0],
+            i10 * A_inv[0, 1] + i11 * A_inv[1, 1],
+        ],
+        axis=-1,
+    ).astype(np.float32)
+    xy = np.stack([x, y], axis=-1)
+    xy[~valid] = 0.0
+    return _RayGrid(xy=xy, jac=jac, valid=valid, all_valid=bool(valid.all()))
+
+
+def ray_grid(camera: CameraModel) -> _RayGrid:
+    """The cached ray grid of a camera (normalised rays and their pixel Jacobian)."""
+    w, h = camera.image_size
+    if w <= 0 or h <= 0:
+        raise InvalidInputError(f"camera image_size must be positive, got {camera.image_size}")
+    return _ray_grid_cached(camera.K.tobytes(), camera.dist.tobytes(), w, h)
+
+
+def _paper_extent(target: PlanarTarget) -> tuple[float, float]:
+    w, h = target.extent
+    if isinstance(target, Checkerboard):
+        return (w + 2 * target.square, h + 2 * target.square)
+    return (w, h)
+
+
+def _to_target(Hinv: NDArray[np.float64], x: NDArray, y: NDArray):
+    """Target-plane coordinates (X, Y) of normalised rays, and w > 0 where the ray hits."""
+    w = Hinv[2, 0] * x + Hinv[2, 1] * y + Hinv[2, 2]
+    hit = w > 1e-9
+    w_safe = np.where(hit, w, 1.0)
+    X = (Hinv[0, 0] * x + Hinv[0, 1] * y + Hinv[0, 2]) / w_safe
+    Y = (Hinv[1, 0] * x + Hinv[1, 1] * y + Hinv[1, 2]) / w_safe
+    return X, Y, w_safe, hit
+
+
+def _label_frame(target: PlanarTarget) -> NDArray[np.float64]:
+    """Affine (3, 3) from target-plane (X, Y, 1) to the frame `_point_labels` works in: square
+    units with the squares on [0, cols + 1) x [0, rows + 1) for a checkerboard, else metres."""
+    if not isinstance(target, Checkerboard):
+        return np.eye(3)
+    ew, eh = target.extent
+    s = target.square
+    return np.array([[1 / s, 0, ew / (2 * s)], [0, 1 / s, eh / (2 * s)], [0, 0, 1]])
+
+
+def _point_labels(target: PlanarTarget, P: NDArray[np.float32], front: bool) -> NDArray[np.uint8]:
+    """Label (background, paper, ink) of the pattern at the exact points P (h, w, 2) given in
+    the frame of `_label_frame`."""
+    X, Y = P[..., 0], P[..., 1]
+    if isinstance(target, Checkerboard):
+        paper = (X > -1) & (X < target.cols + 2) & (Y > -1) & (Y < target.rows + 2)
+        labels = paper.astype(np.uint8)
+        if front:
+            ij = np.floor(P).astype(np.int32)
+            i, j = ij[..., 0], ij[..., 1]
+            ink = (i >= 0) & (i <= target.cols) & (j >= 0) & (j <= target.rows)
+            labels[ink & ((i + j) & 1 == 0)] = _INK
+        return labels
+    pw, ph = _paper_extent(target)
+    paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
+    labels = paper.astype(np.uint8)
+    if front:
+        cx, cy = _nearest_dot(target, X, Y)
+        labels[paper & ((X - cx) ** 2 + (Y - cy) ** 2 < target.dot_radius**2)] = _INK
+    return labels
+
+
+def _nearest_dot(target: DotGrid | CircularDotArray, X, Y):
+    """Centre of the dot nearest to (X, Y) (for a ring array: nearest ring, then angle)."""
+    if isinstance(target, DotGrid):
+        x0 = -(target.cols - 1) / 2 * target.pitch
+        y0 = -(target.rows - 1) / 2 * target.pitch
+        i = np.clip(np.rint((X - x0) / target.pitch), 0, target.cols - 1)
+        j = np.clip(np.rint((Y - y0) / target.pitch), 0, target.rows - 1)
+        return x0 + i * target.pitch, y0 + j * target.pitch
+    radii = ([0.0] if target.centre_dot else []) + list(target.radii)
+    counts = ([1] if target.centre_dot else []) + list(target.counts)
+    order = np.argsort(radii)
+    radii_s = np.asarray(radii)[order]
+    counts_s = np.asarray(counts)[order]
+    rho = np.hypot(X, Y)
+    ring = np.searchsorted((radii_s[1:] + radii_s[:-1]) / 2, rho)
+    r, n = radii_s[ring], counts_s[ring]
+    k = np.rint(np.arctan2(Y, X) * n / (2 * np.pi))
+    theta = 2 * np.pi * k / n
+    return r * np.cos(theta), r * np.sin(theta)
+
+
+def _box_cdf(d, a, b):
+    """P(d + a U + b V > 0) for U, V uniform on [-1, 1]: the covered fraction of a box."""
+    p = np.maximum(np.maximum(np.abs(a), np.abs(b)), 1e-12)
+    q = np.maximum(np.minimum(np.abs(a), np.abs(b)), 1e-9 * p)
+    t = np.clip(d, -(p + q), p + q)
+    low = (t + p + q) ** 2 / (8 * p * q)
+    high = 1 - (p + q - t) ** 2 / (8 * p * q)
+    return np.where(t < q - p, low, np.where(t > p - q, high, 0.5 + t / (2 * p)))
+
+
+def _nearest_step(x, a, b, first: float, pitch: float, n: int):
+    """Index m of the nearest of the n + 1 edges first + k pitch, and the box fraction beyond
+    it (the box is smaller than a step, so only the nearest edge is seen)."""
+    m = np.clip(np.rint((x - first) / pitch), 0, n).astype(np.intp)
+    return m, _box_cdf(x - (first + m * pitch), a, b)
+
+
+def _fractional(c):
+    return (c > 1e-6) & (c < 1 - 1e-6)
+
+
+def _coverage(target: PlanarTarget, X, Y, jX, jY, front: bool):
+    """Paper and ink coverage of the boxes around (X, Y) (jX, jY: the (a, b) half-box extents
+    of X and Y), and where the box holds a corner or a curved edge (to be supersampled)."""
+    pw, ph = _paper_extent(target)
+    step = np.array([0.0, 1.0, 0.0])
+    mx, cx = _nearest_step(X, *jX, -pw / 2, pw, 1)
+    my, cy = _nearest_step(Y, *jY, -ph / 2, ph, 1)
+    paper = (step[mx] + (step[mx + 1] - step[mx]) * cx) * (
+        step[my] + (step[my + 1] - step[my]) * cy
+    )
+    corner = _fractional(cx) & _fractional(cy)
+    if not front:
+        return paper, np.zeros_like(paper), corner
+    if isinstance(target, Checkerboard):
+        ink, ink_corner = _checker_ink(target, X, Y, jX, jY)
+        return paper, np.minimum(ink, paper), corner | ink_corner
+    dx, dy = _nearest_dot(target, X, Y)
+    ex, ey = X - dx, Y - dy
+    r = np.maximum(np.hypot(ex, ey), 1e-12)
+    nx, ny = ex / r, ey / r
+    ink = _box_cdf(target.dot_radius - r, nx * jX[0] + ny * jY[0], nx * jX[1] + ny * jY[1])
+    return paper, np.minimum(ink, paper), corner | _fractional(ink)
+
+
+def _checker_ink(target: Checkerboard, X, Y, jX, jY):
+    """Dark fraction: the mean of inside_x inside_y (1 + s_x s_y) / 2, s = +-1 per square,
+    taken as a product of the two axes' box means; and where a box holds a corner."""
+    inside, signed, fractional = [], [], []
+    for coord, jac, n, e in (
+        (X, jX, target.cols + 1, target.extent[0]),
+        (Y, jY, target.rows + 1, target.extent[1]),
+    ):
+        m, c = _nearest_step(coord, *jac, -e / 2, target.square, n)
+        box = np.concatenate([[0.0], np.ones(n), [0.0]])
+        sign = np.concatenate([[0.0], (-1.0) ** np.arange(n), [0.0]])
+        inside.append(box[m] + (box[m + 1] - box[m]) * c)
+        signed.append(sign[m] + (sign[m + 1] - sign[m]) * c)
+        fractional.append(_fractional(c))
+    ink = (inside[0] * inside[1] + signed[0] * signed[1]) / 2
+    return ink, fractional[0] & fractional[1]
+
+
+def _pose_homography(T_c_w: ArrayLike):
+    T = np.asarray(T_c_w, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInputError(f"T_c_w must be a finite 4x4 transform, got shape {T.shape}")
+    H = np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
+    front = float(T[:3, 2] @ T[:3, 3]) > 0  # the camera centre lies at z < 0 in the target
+    if abs(np.linalg.det(H)) < 1e-15:
+        return None, front
+    return np.linalg.inv(H), front
+
+
+def _target_bbox(rays: _RayGrid, Hinv, target: PlanarTarget):
+    """Pixel bounding box (x0, y0, x1, y1) of the paper from a coarse grid of rays, and whether
+    every ray there surely meets the plane in front of the camera."""
+    h, w = rays.valid.shape
+    c = rays.xy[::_COARSE, ::_COARSE]
+    X, Y, wh, hit = _to_target(Hinv, c[..., 0], c[..., 1])
+    all_hit = bool(hit.all()) and float(wh.min()) > 0.05 * float(np.abs(wh).max())
+    pw, ph = _paper_extent(target)
+    inside = hit & (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
+    if not inside.any():
+        return (0, 0, w, h), all_hit  # too small for the coarse grid to see: look everywhere
+    rows, cols = np.nonzero(inside)
+    box = (
+        max(0, (cols.min() - 1) * _COARSE),
+        max(0, (rows.min() - 1) * _COARSE),
+        min(w, (cols.max() + 2) * _COARSE),
+        min(h, (rows.max() + 2) * _COARSE),
+    )
+    return box, all_hit
+
+
+def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
+    """Grey levels (H, W) float32 of the sharp, evenly lit image."""
+    rays = ray_grid(camera)
+    h, w = rays.valid.shape
+    levels = np.array([lighting.background, lighting.paper, lighting.ink], dtype=np.float32)
+    out = np.full((h, w), lighting.background, dtype=np.float32)
+    Hinv, front = _pose_homography(T_c_w)
+    if Hinv is None:
+        return out
+    (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
+    xy = rays.xy[y0:y1, x0:x1]
+    P = cv2.perspectiveTransform(xy, _label_frame(target) @ Hinv)
+    labels = _point_labels(target, P, front)
+    if not all_hit:
+        labels[_to_target(Hinv, xy[..., 0], xy[..., 1])[3] == 0] = _BACKGROUND
+    if not rays.all_valid:
+        labels[~rays.valid[y0:y1, x0:x1]] = _BACKGROUND
+    kernel = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(labels, kernel) != cv2.erode(labels, kernel)
+    # An edge may cross the outer half of a border pixel without reaching a pixel centre.
+    edge[[0, -1], :] = True
+    edge[:, [0, -1]] = True
+    region = levels[labels]
+    rows, cols = np.nonzero(edge)
+    if rows.size:
+        region[rows, cols] = _edge_levels(
+            rays, Hinv, target, rows + y0, cols + x0, supersample, lighting, front
+        )
+    out[y0:y1, x0:x1] = region
+    return out
+
+
+def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, front: bool):
+    """Box-filtered grey level of the listed pixels: exact coverage of the whole pixel by a
+    straight edge, and s x s analytically covered sub-pixels where the pixel holds a corner or
+    a curved edge."""
+    levels, complex_ = _box_levels(rays, Hinv, target, rows, cols, 1, lighting, front)
+    if s > 1 and complex_.any():
+        levels[complex_], _ = _box_levels(
+            rays, Hinv, target, rows[complex_], cols[complex_], s, lighting, front
+        )
+    return levels
+
+
+def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, front: bool):
+    xy = rays.xy[rows, cols].astype(np.float64)
+    jac = rays.jac[rows, cols].astype(np.float64)
+    valid = rays.valid[rows, cols]
+    offsets = (np.arange(s) + 0.5) / s - 0.5
+    half = 0.5 / s
+    total = np.zeros(rows.size)
+    complex_ = np.zeros(rows.size, dtype=bool)
+    for ov in offsets:
+        for ou in offsets:
+            x = xy[:, 0] + jac[:, 0] * ou + jac[:, 1] * ov
+            y = xy[:, 1] + jac[:, 2] * ou + jac[:, 3] * ov
+            X, Y, wh, hit = _to_target(Hinv, x, y)
+            # d(X, Y)/d(x, y) of the homography, chained with the ray Jacobian.
+            dXx, dXy = (Hinv[0, 0] - X * Hinv[2, 0]) / wh, (Hinv[0, 1] - X * Hinv[2, 1]) / wh
+            dYx, dYy = (Hinv[1, 0] - Y * Hinv[2, 0]) / wh, (Hinv[1, 1] - Y * Hinv[2, 1]) / wh
+            jX = (
+                half * (dXx * jac[:, 0] + dXy * jac[:, 2]),
+                half * (dXx * jac[:, 1] + dXy * jac[:, 3]),
+            )
+            jY = (
+                half * (dYx * jac[:, 0] + dYy * jac[:, 2]),
+                half * (dYx * jac[:, 1] + dYy * jac[:, 3]),
+            )
+            paper, ink, corner = _coverage(target, X, Y, jX, jY, front)
+            seen = hit & valid
+            total += lighting.background + np.where(
+                seen,
+                (lighting.paper - lighting.background) * paper
+                - (lighting.paper - lighting.ink) * ink,
+                0.0,
+            )
+            complex_ |= corner
+    return (total / (s * s)).astype(np.float32), complex_
+
+
+@lru_cache(maxsize=8)
+def _gain_field(width: int, height: int, vignetting: float, gx: float, gy: float):
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    du, dv = u - (width - 1) / 2, v - (height - 1) / 2
+    r2 = (du * du + dv * dv) / (((width - 1) / 2) ** 2 + ((height - 1) / 2) ** 2)
+    return ((1 + gx * du / width + gy * dv / height) * (1 - vignetting * r2)).astype(np.float32)
+
+
+def render_target(
+    camera: CameraModel,
+    target: PlanarTarget,
+    T_c_w: ArrayLike,
+    *,
+    supersample: int = 3,
+    blur_sigma_px: float = 0.0,
+    noise_std: float = 0.0,
+    lighting: Lighting | None = None,
+    rng: np.random.Generator | None = None,
+) -> NDArray[np.uint8]:
+    """Render `target` posed at T_c_w (4, 4; target frame to camera, metres) as seen by `camera`.
+
+    Returns a uint8 BGR image (H, W, 3) of `camera.image_size`. Edge pixels are box filtered
+    from supersample x supersample analytically covered sub-pixels (see the module docstring);
+    `blur_sigma_px` is the std in pixels of a Gaussian blur (defocus), `noise_std` the std in
+    grey levels of additive Gaussian pixel noise drawn from `rng` (default: seeded with 0), and
+    `lighting` the grey levels and gain field (default `Lighting()`, even lighting).
+    """
+    if supersample < 1:
+        raise InvalidInputError(f"supersample must be >= 1, got {supersample}")
+    if blur_sigma_px < 0 or noise_std < 0:
+        raise InvalidInputError("blur_sigma_px and noise_std must be >= 0")
+    lighting = lighting or Lighting()
+    img = _render_levels(camera, target, T_c_w, int(supersample), lighting)
+    if lighting.vignetting or any(lighting.gradient):
+        h, w = img.shape
+        img *= _gain_field(w, h, float(lighting.vignetting), *map(float, lighting.gradient))
+    if blur_sigma_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
+    if noise_std > 0:
+        rng = rng if rng is not None else np.random.default_rng(0)
+        # OpenCV's generator, seeded from rng, is four times faster than numpy's normals.
+        noise = np.empty_like(img)
+        cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
+        cv2.randn(noise, 0.0, float(noise_std))
+        img += noise
+    grey = np.clip(img + 0.5, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+
+
+def render_stereo_pair(
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    T_l_w: ArrayLike,
+    T_r_w: ArrayLike,
+    target: PlanarTarget,
+    **options,
+) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """Render the left and right images of one target pose; `options` as `render_target`.
+
+    T_l_w, T_r_w: (4, 4) target frame to each camera. With one `rng` the left image's noise is
+    drawn first, so a seeded pair is reproducible.
+    """
+    if options.get("noise_std", 0) > 0 and options.get("rng") is None:
+        options["rng"] = np.random.default_rng(0)
+    left = render_target(camera_l, target, T_l_w, **options)
+    right = render_target(camera_r, target, T_r_w, **options)
+    return left, right

@@ -1,0 +1,425 @@
+"""Stereo rig calibration: fundamental and essential matrices, relative pose, stereo bundle.
+
+Frames and convention (seed 000 §3.2): the right camera `r` is the stereo frame; T_r_l maps
+left-camera points into it, and T_l_r = inv(T_r_l) = [R | t]. With x_l, x_r the normalised
+homogeneous image points of one scene point and q_l, q_r the ideal (undistorted) pixels, the
+epipolar constraint used throughout is the seed's Eq. 10
+
+    [q_l; 1]^T F [q_r; 1] = 0,    x_l^T E x_r = 0,    E = [t]_x R,    F = K_l^-T E K_r^-1,
+
+so E = K_l^T F K_r (Eq. 12a). OpenCV's `stereoCalibrate` (camera 1 = left) returns the
+transpose of each: F_cv = F^T, E_cv = E^T.
+
+What is estimated from what. Input: for each view of a planar target, its points in the target
+frame and their pixels in both images, plus each camera's intrinsics. The linear start pools
+the undistorted matches of all views into the normalised 8-point F (Eq. 11, optionally inside
+RANSAC), takes E, splits it by SVD into the four (R, t) candidates and keeps the one that puts
+the points in front of both cameras (Eq. 12), then fixes the metric scale so that the
+triangulated targets have their known size. The refinement (a stereo bundle) minimises the
+reprojection error in both images over T_r_l and every view's board pose T_r_w (and, when
+asked, both cameras' K and distortion): state x = [rotvec_r_l, t_r_l, (rotvec, t)_r_w per view,
+intrinsics], residual = projected minus observed pixels, cost = 1/2 sum of squares, sparse
+finite-difference Jacobian. Parameter std follow from sigma^2 (J^T J)^-1 at the solution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from calbench.errors import DegenerateDataError, InvalidInputError
+from calbench.geometry.se3 import (
+    check_transform,
+    from_rotvec_t,
+    invert,
+    rotation_angle,
+    skew,
+    transform_points,
+)
+from calbench.vision.camera import CameraModel
+from calbench.vision.stereo_bundle import refine_stereo
+from calbench.vision.triangulation import (
+    check_points_2d,
+    normalised_points,
+    triangulate_linear,
+    triangulate_points,
+)
+
+
+@dataclass(frozen=True)
+class FundamentalFit:
+    """F (3, 3), unit Frobenius norm, with [q_l 1] F [q_r 1]^T = 0; inliers (N,) bool."""
+
+    F: NDArray[np.float64]
+    inliers: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """A calibrated rig as stored and used: both cameras and T_r_l (4, 4), metres; rms_px and
+    epipolar_rms_px of the calibration that produced it, when known."""
+
+    camera_l: CameraModel
+    camera_r: CameraModel
+    T_r_l: NDArray[np.float64]
+    rms_px: float | None = None
+    epipolar_rms_px: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "T_r_l", check_transform(self.T_r_l, "T_r_l"))
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the camera centres in metres."""
+        return float(np.linalg.norm(self.T_r_l[:3, 3]))
+
+    def fundamental(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(F, E) of the rig, see `fundamental_from_rig`."""
+        return fundamental_from_rig(self.camera_l, self.camera_r, self.T_r_l)
+
+
+@dataclass(frozen=True)
+class StereoResult:
+    """A calibrated stereo rig and the evidence for it.
+
+    T_r_l: (4, 4) left-to-right transform (metres); F, E in the module's convention (E metric:
+    E = [t_l_r]_x R_l_r); rms_px: RMS reprojection distance over every point of both images;
+    epipolar_rms_px: RMS symmetric epipolar distance of the undistorted matches;
+    triangulation_rms_m: RMS distance of the triangulated target points to the fitted boards;
+    T_r_w: board pose of each view; per_view_rms_px: (V,); std: "t" (3,) m, "rotvec" (3,) rad,
+    "baseline" m, "rotation" rad (expected size of the rotation error) and, when intrinsics
+    were refined, "left"/"right" dicts; cov_rig: (6, 6) covariance of (rotvec, t) of T_r_l;
+    T_r_l_linear: the linear (8-point) estimate before refinement, or None; init: which start
+    was used ("essential" or "pnp").
+    """
+
+    camera_l: CameraModel
+    camera_r: CameraModel
+    T_r_l: NDArray[np.float64]
+    F: NDArray[np.float64]
+    E: NDArray[np.float64]
+    rms_px: float
+    epipolar_rms_px: float
+    triangulation_rms_m: float
+    T_r_w: tuple[NDArray[np.float64], ...]
+    per_view_rms_px: NDArray[np.float64]
+    std: dict = field(default_factory=dict)
+    cov_rig: NDArray[np.float64] = field(default_factory=lambda: np.zeros((6, 6)))
+    T_r_l_linear: NDArray[np.float64] | None = None
+    init: str = "essential"
+    refined_intrinsics: bool = False
+
+    @property
+    def baseline(self) -> float:
+        """Distance between the camera centres in metres."""
+        return float(np.linalg.norm(self.T_r_l[:3, 3]))
+
+    @property
+    def rotation(self) -> float:
+        """Angle of the relative rotation in rad."""
+        return float(rotation_angle(self.T_r_l[:3, :3]))
+
+    @property
+    def rig(self) -> StereoRig:
+        """The calibrated rig without the evidence."""
+        return StereoRig(
+            self.camera_l, self.camera_r, self.T_r_l, self.rms_px, self.epipolar_rms_px
+        )
+
+
+def fundamental_from_rig(
+    camera_l: CameraModel, camera_r: CameraModel, T_r_l: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """F and E (3, 3) of a rig (seed 000 Eq. 10, 12a): E = [t_l_r]_x R_l_r, F = K_l^-T E K_r^-1.
+
+    T_r_l: (4, 4) metres. E keeps the metric scale (its singular values are |t|, |t|, 0); both
+    satisfy the module's constraint [q_l 1] F [q_r 1]^T = 0 on ideal pixels.
+    """
+    T_l_r = invert(check_transform(T_r_l, "T_r_l"))
+    E = skew(T_l_r[:3, 3]) @ T_l_r[:3, :3]
+    F = np.linalg.inv(camera_l.K).T @ E @ np.linalg.inv(camera_r.K)
+    return F, E
+
+
+def _hartley(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The similarity moving q to zero mean and mean distance sqrt(2)."""
+    c = q.mean(axis=0)
+    d = np.mean(np.linalg.norm(q - c, axis=1))
+    s = np.sqrt(2.0) / max(d, 1e-12)
+    return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+
+
+def _eight_point(q_l: NDArray[np.float64], q_r: NDArray[np.float64]) -> NDArray[np.float64]:
+    N_l, N_r = _hartley(q_l), _hartley(q_r)
+    h_l = np.column_stack([q_l, np.ones(len(q_l))]) @ N_l.T
+    h_r = np.column_stack([q_r, np.ones(len(q_r))]) @ N_r.T
+    A = (h_l[:, :, None] * h_r[:, None, :]).reshape(-1, 9)
+    _, _, Vt = np.linalg.svd(A, full_matrices=False)
+    U, S, Vt2 = np.linalg.svd(Vt[-1].reshape(3, 3))
+    F = N_l.T @ (U @ np.diag([S[0], S[1], 0.0]) @ Vt2) @ N_r
+    return F / np.linalg.norm(F)
+
+
+def fundamental_8point(
+    points_l: ArrayLike, points_r: ArrayLike, *, ransac: bool = False, threshold_px: float = 1.0
+) -> FundamentalFit:
+    """Normalised 8-point F from matched ideal pixels (seed 000 Eq. 10-11).
+
+    points_l, points_r: (N, 2) undistorted pixels, N >= 8, row i matching row i. Hartley
+    normalisation, SVD of the (N, 9) system A_f f = 0, rank 2 enforced. With ransac=True the
+    inliers come from OpenCV's RANSAC (threshold in pixels to the epipolar line) and F is refit
+    on them by the 8-point algorithm.
+    """
+    q_l = check_points_2d(points_l, "points_l")
+    q_r = check_points_2d(points_r, "points_r")
+    if len(q_l) != len(q_r):
+        raise InvalidInputError(f"points_l ({len(q_l)}) and points_r ({len(q_r)}) must pair up")
+    if len(q_l) < 8:
+        raise DegenerateDataError(f"the 8-point algorithm needs >= 8 matches, got {len(q_l)}")
+    inliers = np.ones(len(q_l), dtype=bool)
+    if ransac:
+        _, mask = cv2.findFundamentalMat(q_r, q_l, cv2.FM_RANSAC, threshold_px, 0.999)
+        if mask is None or int(mask.sum()) < 8:
+            raise DegenerateDataError("RANSAC found fewer than 8 matches consistent with one F")
+        inliers = mask.ravel().astype(bool)
+    return FundamentalFit(F=_eight_point(q_l[inliers], q_r[inliers]), inliers=inliers)
+
+
+def essential_from_fundamental(F: ArrayLike, K_l: ArrayLike, K_r: ArrayLike) -> NDArray[np.float64]:
+    """E = K_l^T F K_r (seed 000 Eq. 12a), projected onto the essential manifold (1, 1, 0)."""
+    E = np.asarray(K_l, dtype=np.float64).T @ np.asarray(F) @ np.asarray(K_r, dtype=np.float64)
+    U, _, Vt = np.linalg.svd(E)
+    return U @ np.diag([1.0, 1.0, 0.0]) @ Vt
+
+
+def decompose_essential(
+    E: ArrayLike, x_l: ArrayLike, x_r: ArrayLike
+) -> tuple[NDArray[np.float64], int]:
+    """Split E into T_r_l (unit baseline) by SVD, choosing the candidate by cheirality (Eq. 12).
+
+    x_l, x_r: (N, 2) normalised image coordinates of matches. Of the four (R, t) candidates
+    of E = [t]_x R, the one that puts the most points in front of both cameras wins. Returns
+    (T_r_l (4, 4) with |t| = 1, number of points in front).
+    """
+    U, _, Vt = np.linalg.svd(np.asarray(E, dtype=np.float64))
+    U = U * np.sign(np.linalg.det(U))
+    Vt = Vt * np.sign(np.linalg.det(Vt))
+    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    best: tuple[int, NDArray[np.float64]] | None = None
+    for R in (U @ W @ Vt, U @ W.T @ Vt):
+        for t in (U[:, 2], -U[:, 2]):
+            P_l = np.column_stack([R, t])
+            X_r = triangulate_linear(P_l, np.eye(3, 4), x_l, x_r)
+            n_front = int(np.sum((X_r[:, 2] > 0) & ((X_r @ R.T + t)[:, 2] > 0)))
+            if best is None or n_front > best[0]:
+                T_l_r = np.eye(4)
+                T_l_r[:3, :3], T_l_r[:3, 3] = R, t
+                best = (n_front, invert(T_l_r))
+    assert best is not None
+    return best[1], best[0]
+
+
+def epipolar_errors(F: ArrayLike, q_l: ArrayLike, q_r: ArrayLike) -> NDArray[np.float64]:
+    """Symmetric epipolar distance (N,) in pixels of matched ideal pixels (N, 2).
+
+    sqrt((d_l^2 + d_r^2) / 2) with d_l the distance of q_l to the line F q_r and d_r that of
+    q_r to the line F^T q_l.
+    """
+    F = np.asarray(F, dtype=np.float64)
+    h_l = np.column_stack([check_points_2d(q_l, "q_l"), np.ones(len(q_l))])
+    h_r = np.column_stack([check_points_2d(q_r, "q_r"), np.ones(len(q_r))])
+    line_l = h_r @ F.T
+    line_r = h_l @ F
+    alg = np.sum(h_l * line_l, axis=1)
+    d_l = alg / np.linalg.norm(line_l[:, :2], axis=1)
+    d_r = alg / np.linalg.norm(line_r[:, :2], axis=1)
+    return np.sqrt((d_l**2 + d_r**2) / 2.0)
+
+
+def ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
+    """Undistorted pixels (N, 2) of distorted pixels (N, 2) under the same K."""
+    return normalised_points(camera, points_px) @ camera.K[:2, :2].T + camera.K[:2, 2]
+
+
+@dataclass(frozen=True)
+class _Views:
+    obj: tuple[NDArray[np.float64], ...]
+    uv_l: tuple[NDArray[np.float64], ...]
+    uv_r: tuple[NDArray[np.float64], ...]
+
+
+def _check_views(object_points, image_points_l, image_points_r) -> _Views:
+    if not (len(object_points) == len(image_points_l) == len(image_points_r)):
+        raise InvalidInputError(
+            f"object_points, image_points_l and image_points_r need one entry per view, got "
+            f"{len(object_points)}, {len(image_points_l)} and {len(image_points_r)}"
+        )
+    if len(object_points) == 0:
+        raise DegenerateDataError("stereo calibration needs at least one view seen by both cameras")
+    obj, uv_l, uv_r = [], [], []
+    for v, (o, a, b) in enumerate(zip(object_points, image_points_l, image_points_r, strict=True)):
+        o = np.asarray(o, dtype=np.float64).reshape(-1, 3)
+        a = check_points_2d(a, f"image_points_l[{v}]")
+        b = check_points_2d(b, f"image_points_r[{v}]")
+        if not (len(o) == len(a) == len(b)) or len(o) < 4:
+            raise InvalidInputError(
+                f"view {v}: need the same >= 4 points in the target and both images, got "
+                f"{len(o)}, {len(a)} and {len(b)}"
+            )
+        obj.append(o)
+        uv_l.append(a)
+        uv_r.append(b)
+    return _Views(tuple(obj), tuple(uv_l), tuple(uv_r))
+
+
+def _pnp(camera: CameraModel, obj: NDArray, uv: NDArray) -> NDArray[np.float64]:
+    ok, rvec, tvec = cv2.solvePnP(obj, uv, camera.K, camera.dist)
+    if not ok:
+        raise DegenerateDataError("could not place a board view by PnP")
+    return from_rotvec_t(rvec.ravel(), tvec.ravel())
+
+
+def _target_scale(views: _Views, camera_l: CameraModel, camera_r: CameraModel, T_r_l) -> float:
+    """Metric scale of a unit-baseline rig: known target size over the triangulated size."""
+    scales = []
+    for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True):
+        X = triangulate_points(camera_l, camera_r, T_r_l, a, b, method="linear").points_r
+        spread_tri = np.sqrt(np.sum((X - X.mean(axis=0)) ** 2))
+        scales.append(np.sqrt(np.sum((o - o.mean(axis=0)) ** 2)) / max(spread_tri, 1e-300))
+    return float(np.median(scales))
+
+
+def linear_stereo(
+    views: _Views, camera_l: CameraModel, camera_r: CameraModel, *, ransac: bool = False
+) -> NDArray[np.float64]:
+    """The seed's linear estimate of T_r_l: 8-point F, E, SVD with cheirality, metric scale."""
+    q_l = np.vstack([ideal_pixels(camera_l, a) for a in views.uv_l])
+    q_r = np.vstack([ideal_pixels(camera_r, b) for b in views.uv_r])
+    fit = fundamental_8point(q_l, q_r, ransac=ransac)
+    E = essential_from_fundamental(fit.F, camera_l.K, camera_r.K)
+    x_l = np.vstack([normalised_points(camera_l, a) for a in views.uv_l])[fit.inliers]
+    x_r = np.vstack([normalised_points(camera_r, b) for b in views.uv_r])[fit.inliers]
+    T_r_l, n_front = decompose_essential(E, x_l, x_r)
+    if n_front < 0.9 * len(x_l):
+        raise DegenerateDataError(
+            f"only {n_front} of {len(x_l)} matches lie in front of both cameras: the views do "
+            "not determine the rig (check that left and right images are not swapped)"
+        )
+    T_r_l[:3, 3] *= _target_scale(views, camera_l, camera_r, T_r_l)
+    return T_r_l
+
+
+def _pnp_stereo(views: _Views, camera_l: CameraModel, camera_r: CameraModel):
+    """T_r_l from per-view PnP in each camera: the chordal mean of T_r_w inv(T_l_w)."""
+    rel = [
+        _pnp(camera_r, o, b) @ invert(_pnp(camera_l, o, a))
+        for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True)
+    ]
+    U, _, Vt = np.linalg.svd(np.sum([T[:3, :3] for T in rel], axis=0))
+    T = np.eye(4)
+    T[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    T[:3, 3] = np.median([T_[:3, 3] for T_ in rel], axis=0)
+    return T
+
+
+def _std_of_camera(cov: NDArray[np.float64], n_dist: int) -> dict:
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return {"fx": sd[0], "fy": sd[1], "cx": sd[2], "cy": sd[3], "dist": sd[4 : 4 + n_dist]}
+
+
+def _rig_std(cov: NDArray[np.float64], T_r_l: NDArray[np.float64]) -> dict:
+    c = cov[:6, :6]
+    t = T_r_l[:3, 3]
+    g = t / max(np.linalg.norm(t), 1e-300)
+    return {
+        "rotvec": np.sqrt(np.clip(np.diag(c)[:3], 0.0, None)),
+        "t": np.sqrt(np.clip(np.diag(c)[3:], 0.0, None)),
+        "baseline": float(np.sqrt(max(g @ c[3:, 3:] @ g, 0.0))),
+        "rotation": float(np.sqrt(max(np.trace(c[:3, :3]), 0.0))),
+    }
+
+
+def calibrate_stereo(
+    object_points: Sequence[ArrayLike],
+    image_points_l: Sequence[ArrayLike],
+    image_points_r: Sequence[ArrayLike],
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    *,
+    init: str = "auto",
+    ransac: bool = False,
+    refine_intrinsics: bool = False,
+) -> StereoResult:
+    """Calibrate a stereo rig from views of a planar target seen by both cameras (seed 000 §3.2).
+
+    object_points: per view (N_v, 3) target points in metres (e.g. `board.object_points()`
+    or the detected subset); image_points_l, image_points_r: per view (N_v, 2) distorted
+    pixels, row i of each seeing object point i; camera_l, camera_r: the intrinsics from each
+    camera's own calibration. init: "essential" (the seed's 8-point / E / SVD / scale start;
+    needs >= 2 views in general position), "pnp" (mean of per-view PnP poses) or "auto" (the
+    essential start, falling back to PnP when it is degenerate). Then the stereo bundle
+    (`stereo_bundle.refine_stereo`) refines T_r_l and the board poses, and also both cameras'
+    K and distortion when refine_intrinsics is true. Returns a StereoResult (metres, rad, px).
+    """
+    if init not in ("auto", "essential", "pnp"):
+        raise InvalidInputError(f"init must be 'auto', 'essential' or 'pnp', got {init!r}")
+    views = _check_views(object_points, image_points_l, image_points_r)
+    T_linear = None
+    if init != "pnp" and len(views.obj) >= 2:
+        try:
+            T_linear = linear_stereo(views, camera_l, camera_r, ransac=ransac)
+        except DegenerateDataError:
+            if init == "essential":
+                raise
+    elif init == "essential":
+        raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
+    T_start = T_linear if T_linear is not None else _pnp_stereo(views, camera_l, camera_r)
+    poses = [_pnp(camera_r, o, b) for o, b in zip(views.obj, views.uv_r, strict=True)]
+    bundle = refine_stereo(
+        views.obj,
+        views.uv_l,
+        views.uv_r,
+        camera_l,
+        camera_r,
+        T_start,
+        poses,
+        refine_intrinsics=refine_intrinsics,
+    )
+    cam_l, cam_r, T_r_l = bundle.camera_l, bundle.camera_r, bundle.T_r_l
+    F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
+    sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
+    per_view = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
+    q_l = np.vstack([ideal_pixels(cam_l, a) for a in views.uv_l])
+    q_r = np.vstack([ideal_pixels(cam_r, b) for b in views.uv_r])
+    epi = epipolar_errors(F, q_l, q_r)
+    tri_sq = []
+    for o, a, b, T in zip(views.obj, views.uv_l, views.uv_r, bundle.T_r_w, strict=True):
+        X = triangulate_points(cam_l, cam_r, T_r_l, a, b).points_r
+        tri_sq.append(np.sum((X - transform_points(T, o)) ** 2, axis=1))
+    std = _rig_std(bundle.cov, T_r_l)
+    if bundle.n_intrinsics:
+        base = 6 + 6 * len(views.obj)
+        n_i, n_d = bundle.n_intrinsics, len(cam_l.dist)
+        std["left"] = _std_of_camera(bundle.cov[base : base + n_i, base : base + n_i], n_d)
+        std["right"] = _std_of_camera(bundle.cov[base + n_i :, base + n_i :], n_d)
+    return StereoResult(
+        camera_l=cam_l,
+        camera_r=cam_r,
+        T_r_l=T_r_l,
+        F=F,
+        E=E,
+        rms_px=float(np.sqrt(np.mean(sq))),
+        epipolar_rms_px=float(np.sqrt(np.mean(epi**2))),
+        triangulation_rms_m=float(np.sqrt(np.mean(np.concatenate(tri_sq)))),
+        T_r_w=bundle.T_r_w,
+        per_view_rms_px=per_view,
+        std=std,
+        cov_rig=bundle.cov[:6, :6].copy(),
+        T_r_l_linear=T_linear,
+        init="essential" if T_linear is not None else "pnp",
+        refined_intrinsics=refine_intrinsics,
+    )

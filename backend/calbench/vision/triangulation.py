@@ -1,0 +1,171 @@
+"""Triangulation of matched points seen by a calibrated stereo rig, with per-point uncertainty.
+
+The right camera is the stereo frame: a point X_r (metres, right camera frame) is seen by the
+right camera directly and by the left camera as X_l = T_l_r X_r with T_l_r = inv(T_r_l).
+Pixel observations are first undistorted to ideal (distortion-free) pixels of each camera's K,
+so the two cameras become pinholes P_r = K_r [I | 0] and P_l = K_l [R_l_r | t_l_r].
+
+`linear` is the homogeneous DLT (the stacked rows x P_3 - P_1, y P_3 - P_2, solved by SVD);
+`optimal` starts from it and runs a few Gauss-Newton steps on the reprojection error in both
+images, which is the maximum-likelihood point under isotropic pixel noise. The covariance of
+each point is sigma^2 (J^T J)^-1 with J the (4, 3) Jacobian of the two reprojections at the
+solution (the pixel noise propagated through the triangulation to first order).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from calbench.errors import DegenerateDataError, InvalidInputError
+from calbench.geometry.se3 import check_transform, invert
+from calbench.vision.camera import CameraModel, undistort_points
+
+
+@dataclass(frozen=True)
+class Triangulation:
+    """Triangulated points and their evidence.
+
+    points_r: (N, 3) metres in the right (stereo) frame; cov: (N, 3, 3) m^2 covariance of each
+    point for the given pixel noise; reprojection_px: (N,) RMS over the four image coordinates
+    of the reprojection error in ideal pixels; in_front: (N,) bool, positive depth in both
+    cameras.
+    """
+
+    points_r: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    reprojection_px: NDArray[np.float64]
+    in_front: NDArray[np.bool_]
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """(N, 3) standard deviation of x, y, z in metres."""
+        return np.sqrt(np.einsum("nii->ni", self.cov))
+
+
+def check_points_2d(points: ArrayLike, name: str) -> NDArray[np.float64]:
+    """Return `points` as a finite (N, 2) float64 array or raise InvalidInputError."""
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim == 3 and arr.shape[1:] == (1, 2):  # OpenCV's (N, 1, 2)
+        arr = arr[:, 0, :]
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InvalidInputError(f"{name} must be an (N, 2) array of pixels, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} contains NaN or infinite values")
+    return arr
+
+
+def normalised_points(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
+    """Undistort pixels (N, 2) to normalised image coordinates (N, 2) = (X/Z, Y/Z)."""
+    pts = check_points_2d(points_px, "points")
+    return undistort_points(camera, pts)
+
+
+def _ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
+    xy = normalised_points(camera, points_px)
+    return xy @ camera.K[:2, :2].T + camera.K[:2, 2]
+
+
+def triangulate_linear(
+    P_a: NDArray[np.float64], P_b: NDArray[np.float64], x_a: ArrayLike, x_b: ArrayLike
+) -> NDArray[np.float64]:
+    """Homogeneous DLT of matches x_a, x_b (N, 2) under projections P_a, P_b (3, 4) -> (N, 3).
+
+    Coordinates are those of the projections (pixels for K [R | t], normalised for [R | t]).
+    Points at infinity come back with very large coordinates rather than NaN.
+    """
+    x_a = np.asarray(x_a, dtype=np.float64)
+    x_b = np.asarray(x_b, dtype=np.float64)
+    A = np.stack(
+        [
+            x_a[:, :1] * P_a[2] - P_a[0],
+            x_a[:, 1:] * P_a[2] - P_a[1],
+            x_b[:, :1] * P_b[2] - P_b[0],
+            x_b[:, 1:] * P_b[2] - P_b[1],
+        ],
+        axis=1,
+    )
+    A /= np.linalg.norm(A, axis=2, keepdims=True)
+    _, _, Vt = np.linalg.svd(A)
+    Xh = Vt[:, -1, :]
+    w = Xh[:, 3]
+    w = np.where(np.abs(w) < 1e-12, np.copysign(1e-12, w + 1e-300), w)
+    return Xh[:, :3] / w[:, None]
+
+
+def _pinhole_residuals(
+    K: NDArray[np.float64], R: NDArray[np.float64], t: NDArray[np.float64], X: NDArray, u: NDArray
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Residuals (N, 2), Jacobians (N, 2, 3) w.r.t. X and depths (N,) of K [R | t] at X."""
+    Xc = X @ R.T + t
+    z = Xc[:, 2]
+    zs = np.where(np.abs(z) < 1e-12, 1e-12, z)
+    fx, fy = K[0, 0], K[1, 1]
+    r = np.column_stack([fx * Xc[:, 0] / zs + K[0, 2], fy * Xc[:, 1] / zs + K[1, 2]]) - u
+    J = np.zeros((len(X), 2, 3))
+    J[:, 0, 0] = fx / zs
+    J[:, 0, 2] = -fx * Xc[:, 0] / zs**2
+    J[:, 1, 1] = fy / zs
+    J[:, 1, 2] = -fy * Xc[:, 1] / zs**2
+    return r, J @ R, z
+
+
+def triangulate_points(
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    T_r_l: ArrayLike,
+    points_l: ArrayLike,
+    points_r: ArrayLike,
+    *,
+    method: str = "optimal",
+    pixel_std: float = 1.0,
+    iterations: int = 8,
+) -> Triangulation:
+    """Triangulate matched pixels into the right (stereo) frame, with covariances.
+
+    points_l, points_r: (N, 2) distorted pixels in the left and right images, row i of one
+    matching row i of the other; T_r_l: (4, 4) left-to-right transform, metres. method:
+    "linear" (DLT) or "optimal" (DLT then Gauss-Newton on the reprojection error in both
+    images). pixel_std: per-axis pixel noise std used for the covariance (pass the
+    calibration's RMS). Returns a Triangulation with points (N, 3) in metres.
+    """
+    if method not in ("linear", "optimal"):
+        raise InvalidInputError(f"method must be 'linear' or 'optimal', got {method!r}")
+    T_l_r = invert(check_transform(T_r_l, "T_r_l"))
+    u_l = _ideal_pixels(camera_l, points_l)
+    u_r = _ideal_pixels(camera_r, points_r)
+    if len(u_l) != len(u_r):
+        raise InvalidInputError(
+            f"points_l and points_r must pair up row by row, got {len(u_l)} and {len(u_r)}"
+        )
+    R_l, t_l = T_l_r[:3, :3], T_l_r[:3, 3]
+    I3, z3 = np.eye(3), np.zeros(3)
+    P_l = camera_l.K @ np.column_stack([R_l, t_l])
+    P_r = camera_r.K @ np.column_stack([I3, z3])
+    X = triangulate_linear(P_l, P_r, u_l, u_r)
+    for _ in range(iterations if method == "optimal" else 0):
+        r_l, J_l, _ = _pinhole_residuals(camera_l.K, R_l, t_l, X, u_l)
+        r_r, J_r, _ = _pinhole_residuals(camera_r.K, I3, z3, X, u_r)
+        J = np.concatenate([J_l, J_r], axis=1)
+        r = np.concatenate([r_l, r_r], axis=1)
+        JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-12 * np.eye(3)
+        step = np.linalg.solve(JtJ, -np.einsum("nki,nk->ni", J, r)[..., None])[..., 0]
+        X = X + step
+        if np.max(np.abs(step), initial=0.0) < 1e-12:
+            break
+    r_l, J_l, z_l = _pinhole_residuals(camera_l.K, R_l, t_l, X, u_l)
+    r_r, J_r, z_r = _pinhole_residuals(camera_r.K, I3, z3, X, u_r)
+    J = np.concatenate([J_l, J_r], axis=1)
+    JtJ = np.einsum("nki,nkj->nij", J, J)
+    try:
+        cov = pixel_std**2 * np.linalg.inv(JtJ)
+    except np.linalg.LinAlgError as exc:
+        raise DegenerateDataError(
+            "a point lies on the baseline and cannot be triangulated"
+        ) from exc
+    reproj = np.sqrt(np.mean(np.concatenate([r_l, r_r], axis=1) ** 2, axis=1))
+    return Triangulation(
+        points_r=X, cov=cov, reprojection_px=reproj, in_front=(z_l > 0) & (z_r > 0)
+    )

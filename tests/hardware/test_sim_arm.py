@@ -1,0 +1,99 @@
+"""The simulated arm: timing, stop, limits, relative encoders and the daily calibration."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from calbench.errors import HardwareError, LimitError
+from calbench.hardware.sim import build_modules
+from calbench.solve.kinematic import calibrate, evaluate
+from calbench.solve.kinematic_model import KinematicDataset
+
+
+def _module(speed_factor: float = 1.0):
+    return build_modules("robonaut", 0, speed_factor=speed_factor)["m1"]
+
+
+def _timed_move(arm, q, **kwargs) -> float:
+    t0 = time.perf_counter()
+    arm.move_to(q, **kwargs)
+    return time.perf_counter() - t0
+
+
+def test_move_takes_the_motion_over_joint_speed_and_speed_factor() -> None:
+    arm = _module(speed_factor=10.0).arm
+    q = arm.read_joints()
+    q[1] += 0.5  # 0.5 rad at 0.5 rad/s: 1 s, 0.1 s with the speed factor
+    elapsed = _timed_move(arm, q)
+    assert 0.095 <= elapsed < 0.3
+    q[1] -= 0.5
+    assert 0.19 <= _timed_move(arm, q, speed=0.5) < 0.5
+    np.testing.assert_allclose(arm.read_joints(), q, atol=1e-12)
+
+
+def test_stop_from_another_thread_ends_the_move_part_way() -> None:
+    arm = _module(speed_factor=1.0).arm
+    start = arm.read_joints()
+    goal = start.copy()
+    goal[0] += 1.0  # 2 s
+    threading.Timer(0.1, arm.stop).start()
+    t0 = time.perf_counter()
+    with pytest.raises(HardwareError, match="stopped"):
+        arm.move_to(goal)
+    assert time.perf_counter() - t0 < 0.5
+    reached = arm.read_joints()[0]
+    assert start[0] < reached < start[0] + 0.5
+
+
+def test_target_outside_limits_is_refused_before_motion() -> None:
+    arm = _module(speed_factor=1.0).arm
+    before = arm.q_physical
+    q = arm.read_joints()
+    q[5] = arm.upper[5] + 0.01
+    t0 = time.perf_counter()
+    with pytest.raises(LimitError, match="wrist_pitch"):
+        arm.move_to(q)
+    assert time.perf_counter() - t0 < 0.05
+    np.testing.assert_array_equal(arm.q_physical, before)
+
+
+def test_power_cycle_shifts_the_readings_not_the_arm() -> None:
+    module = _module(speed_factor=1e6)
+    arm = module.arm
+    tip, readings, offsets = arm.tool_point_base(), arm.read_joints(), arm.encoder_offsets
+    new = module.power_cycle()[:7]
+    assert np.all(np.abs(new - offsets) > 0)
+    np.testing.assert_allclose(arm.tool_point_base(), tip, atol=1e-15)
+    np.testing.assert_allclose(arm.read_joints(), readings + offsets - new, atol=1e-15)
+    # The truth maps the new readings to the unchanged tool point.
+    np.testing.assert_allclose(module.truth().robot.tool_points(arm.read_joints()[None])[0], tip,
+                               atol=1e-12)
+
+
+def test_daily_calibration_recovers_the_encoder_shift_of_a_power_cycle() -> None:
+    module = _module(speed_factor=1e6)
+    before = module.truth()
+    shift = np.concatenate([module.arm.encoder_offsets, module.neck.encoder_offsets])
+    shift = module.power_cycle() - shift
+    samples = module.kinematic_samples(40, np.random.default_rng(3))
+    d = samples.dataset
+    daily = KinematicDataset(robot=before.robot, joints=d.joints, points=d.points,
+                             camera_chain=before.camera_chain, camera_joints=d.camera_joints,
+                             measurement_frame="camera")
+    result = calibrate(daily, "offsets")
+    est = {p.name: p for p in result.parameters}
+    names = [f"joints[{i}].theta_offset" for i in range(7)]
+    names += [f"camera_chain.joints[{i}].theta_offset" for i in range(2)]
+    for name, delta in zip(names, np.delete(shift, 9), strict=True):
+        p = est[name]
+        assert abs(p.estimate - p.nominal - delta) < 4 * p.std + 1e-4, name
+    # The calibrated models predict the true points to about the measurement noise (mm).
+    err = evaluate(result, KinematicDataset(
+        robot=result.robot, joints=d.joints, points=samples.true_points,
+        camera_chain=result.camera_chain, camera_joints=d.camera_joints,
+        measurement_frame="camera")).fit.rms
+    assert err < 0.004

@@ -1,0 +1,65 @@
+"""The preset arm models reproduce the seed papers' tables (converted to m and rad)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calbench.errors import InvalidInputError
+from calbench.robot.presets import (
+    robonaut_arm_nominal,
+    robonaut_arm_truth,
+    robonaut_daily,
+    robonaut_neck_nominal,
+    robonaut_neck_truth,
+)
+
+
+def test_robonaut_arm_nominal_is_table_1_in_si_units() -> None:
+    arm = robonaut_arm_nominal()
+    assert arm.convention == "modified" and arm.n_joints == 7
+    assert arm.joint_names[0] == "shoulder_roll" and arm.joint_names[-1] == "wrist_yaw"
+    np.testing.assert_allclose(
+        [j.d for j in arm.joints], [0.3048, 0, 0.3683, 0, 0.3683, 0, -0.0127]
+    )
+    np.testing.assert_allclose(
+        [j.a for j in arm.joints], [-0.0635, 0.0635, -0.0508, 0.0508, 0, 0, 0.0381]
+    )
+    np.testing.assert_allclose(
+        np.degrees([j.alpha for j in arm.joints]), [-90, 90, -90, 90, -90, 90, 0]
+    )
+    assert np.degrees(arm.joints[5].theta_offset) == pytest.approx(-90.0)
+    assert np.all(arm.lower < 0) and np.all(arm.upper > 0)
+
+
+def test_robonaut_truth_is_table_2_and_daily_tables_change_offsets_only() -> None:
+    truth = robonaut_arm_truth()
+    assert truth.joints[0].d == pytest.approx(0.31856)
+    assert truth.joints[6].a == pytest.approx(0.11358)
+    assert np.degrees(truth.joints[0].theta_offset) == pytest.approx(-8.444)
+    for table, first in [(3, -1.70), (4, 0.186)]:
+        arm, neck = robonaut_daily(table)
+        changed = np.flatnonzero(arm.parameters != truth.parameters)
+        assert set(changed) <= set(arm.offset_parameter_indices)
+        assert np.degrees(arm.joints[0].theta_offset) == pytest.approx(first)
+        assert neck.n_joints == 3
+    with pytest.raises(InvalidInputError, match="Tables 3 and 4"):
+        robonaut_daily(2)
+
+
+def test_robonaut_nominal_and_truth_differ_by_centimetres_as_in_the_paper() -> None:
+    # The paper's mean error before calibration is 13.75 cm (arm and neck together).
+    nominal, truth = robonaut_arm_nominal(), robonaut_arm_truth()
+    q = np.random.default_rng(0).uniform(nominal.lower, nominal.upper, size=(500, 7))
+    gap = np.linalg.norm(nominal.tool_points(q) - truth.tool_points(q), axis=1).mean()
+    assert 0.05 < gap < 0.25
+
+
+def test_robonaut_neck_ends_in_a_fixed_eye_row() -> None:
+    for neck in (robonaut_neck_nominal(), robonaut_neck_truth()):
+        assert neck.joint_names == ("neck_yaw", "neck_pitch", "neck_roll")
+        assert neck.lower[2] == neck.upper[2] == 0.0
+        eye = neck.link_transforms(np.zeros(3))
+        assert eye.shape == (1, 4, 4)
+    assert robonaut_neck_nominal().joints[0].d == pytest.approx(0.28575)
+    assert np.degrees(robonaut_neck_truth().joints[2].theta_offset) == pytest.approx(-90.0)

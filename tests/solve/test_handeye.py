@@ -1,0 +1,213 @@
+"""Hand-eye calibration: synthetic truth at the Cramer-Rao floor, and the two real data sets."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from calbench.errors import DegenerateDataError, InvalidInputError
+from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.solve.handeye import (
+    calibrate_hand_eye,
+    calibrate_robot_world_hand_eye,
+    estimate_time_offset,
+    hand_eye_floor,
+    interpolate_poses,
+    pose_scatter,
+)
+
+DATA = Path("/work/shared/data")
+CAMODOCAL = DATA / "camodocal-artag-eye-to-hand"
+ETHZ = DATA / "ethz-robot-arm-sr300-eye-in-hand"
+
+
+def read_camodocal_pairs() -> tuple[np.ndarray, np.ndarray]:
+    """(T_base_ee (42, 4, 4), T_camera_tag (42, 4, 4)) of TransformPairsInput.yml."""
+    fs = cv2.FileStorage(str(CAMODOCAL / "TransformPairsInput.yml"), cv2.FILE_STORAGE_READ)
+    n = int(fs.getNode("frameCount").real())
+    T1 = np.array([fs.getNode(f"T1_{i}").mat() for i in range(n)])
+    T2 = np.array([fs.getNode(f"T2_{i}").mat() for i in range(n)])
+    fs.release()
+    return T1, T2
+
+
+def read_camodocal_reference() -> np.ndarray:
+    """The published T_ee_tag (4, 4)."""
+    path = CAMODOCAL / "camodocal_reference_CalibratedTransform.yml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    T = fs.getNode("ArmTipToMarkerTagTransform").mat()
+    fs.release()
+    return T
+
+
+def read_pose_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t (N,) s, T (N, 4, 4)) from rows t, x, y, z, qx, qy, qz, qw."""
+    rows = np.loadtxt(path, delimiter=",")
+    T = np.tile(np.eye(4), (len(rows), 1, 1))
+    T[:, :3, :3] = Rotation.from_quat(rows[:, 4:8]).as_matrix()
+    T[:, :3, 3] = rows[:, 1:4]
+    return rows[:, 0], T
+
+
+def perturb_poses(
+    T: np.ndarray, sigma_rot: float, sigma_trans: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Right-multiplied rotation noise (rad) and additive translation noise (m) on (N, 4, 4)."""
+    out = T.copy()
+    noise = Rotation.from_rotvec(rng.normal(0.0, sigma_rot, (len(T), 3))).as_matrix()
+    out[:, :3, :3] = T[:, :3, :3] @ noise
+    out[:, :3, 3] += rng.normal(0.0, sigma_trans, (len(T), 3))
+    return out
+
+
+@pytest.fixture(scope="session")
+def ethz_streams():
+    if not ETHZ.exists():
+        pytest.skip("ETHZ hand-eye data not present")
+    hand = read_pose_csv(ETHZ / "robot_arm_complete_bag_color_and_ir_base_link_sr300_hinge.csv")
+    eye = read_pose_csv(ETHZ / "robot_arm_complete_bag_color_and_ir_target_ir.csv")
+    return hand, eye
+
+
+SR, ST = np.radians(0.5), 1e-3
+X_TRUE = from_rotvec_t([0.3, -0.5, 1.2], [0.05, -0.03, 0.10])
+Z_TRUE = from_rotvec_t([0.1, 0.2, -0.3], [0.6, 0.1, 0.2])
+
+
+def _poses(n: int, rng: np.random.Generator, setup: str = "eye_in_hand"):
+    """True hand poses (n, 4, 4) and target-in-camera poses consistent with X_TRUE, Z_TRUE."""
+    H = from_rotvec_t(rng.normal(0, 0.6, (n, 3)), rng.uniform(-0.3, 0.3, (n, 3)) + [0.3, 0, 0.5])
+    A = H if setup == "eye_in_hand" else invert(H)
+    return H, invert(X_TRUE) @ invert(A) @ Z_TRUE
+
+
+def _errors(X):
+    return rotation_angle(X[:3, :3] @ X_TRUE[:3, :3].T), np.linalg.norm(X[:3, 3] - X_TRUE[:3, 3])
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+def test_refinement_reaches_the_floor_and_beats_the_closed_form(setup):
+    rng = np.random.default_rng(0)
+    H, B = _poses(20, rng, setup)
+    floor = hand_eye_floor(H, B, X_TRUE, Z_TRUE, (SR, ST, SR, ST), setup=setup)
+    f_rot, f_t = np.sqrt(np.trace(floor[:3, :3])), np.sqrt(np.trace(floor[3:6, 3:6]))
+    ref, park = [], []
+    for _ in range(40):
+        res = calibrate_hand_eye(
+            perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng), setup=setup,
+            sigma_rot=SR, sigma_trans=ST,
+        )
+        ref.append(_errors(res.X))
+        park.append(_errors(res.X_closed_form))
+    ref_rms = np.sqrt(np.mean(np.square(ref), axis=0))
+    park_rms = np.sqrt(np.mean(np.square(park), axis=0))
+    # 40 draws: the RMS of a chi(3)-like error is within ~20 % of its expectation
+    assert ref_rms[0] < 1.3 * f_rot and ref_rms[1] < 1.3 * f_t
+    assert ref_rms[0] < park_rms[0] and ref_rms[1] < park_rms[1]
+    # the reported std is the floor evaluated at the estimate
+    assert res.std_X[0] == pytest.approx(np.sqrt(np.trace(floor[:3, :3]) / 3), rel=0.2)
+
+
+def test_single_draw_within_a_few_predicted_std_also_with_estimated_noise():
+    rng = np.random.default_rng(1)
+    H, B = _poses(20, rng)
+    res = calibrate_hand_eye(perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng))
+    e_rot, e_t = _errors(res.X)
+    s_rot, s_t = res.std_X
+    assert e_rot < 4 * np.sqrt(3) * s_rot and e_t < 4 * np.sqrt(3) * s_t
+    assert res.sigma[1] == pytest.approx(ST, rel=0.5)
+    assert np.median(res.mahalanobis) == pytest.approx(np.sqrt(6), rel=0.3)
+
+
+def test_robot_world_closed_form_refines_to_the_same_solution():
+    rng = np.random.default_rng(2)
+    H, B = _poses(20, rng)
+    Hn, Bn = perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng)
+    a = calibrate_hand_eye(Hn, Bn, sigma_rot=SR, sigma_trans=ST)
+    b = calibrate_robot_world_hand_eye(Hn, Bn, sigma_rot=SR, sigma_trans=ST)
+    # different seeds, whitening linearised at each: equal to a small fraction of the std
+    s_rot, s_t = a.std_X
+    assert rotation_angle(a.X[:3, :3] @ b.X[:3, :3].T) < 0.05 * s_rot
+    assert np.linalg.norm(a.X[:3, 3] - b.X[:3, 3]) < 0.05 * s_t
+    assert b.method == "SHAH"
+
+
+def test_robust_mode_lists_and_drops_an_outlier_pair():
+    rng = np.random.default_rng(3)
+    H, B = _poses(20, rng)
+    Hn, Bn = perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng)
+    Bn[7] = from_rotvec_t([0.0, 0.3, 0.0], [0.0, 0.0, 0.2]) @ Bn[7]
+    plain = calibrate_hand_eye(Hn, Bn, sigma_rot=SR, sigma_trans=ST)
+    robust = calibrate_hand_eye(Hn, Bn, sigma_rot=SR, sigma_trans=ST, robust=True)
+    assert robust.outliers == (7,)
+    assert robust.weights[7] == 0.0
+    assert _errors(robust.X)[1] < 0.5 * _errors(plain.X)[1]
+
+
+def test_bad_input_is_refused_with_a_clear_message():
+    rng = np.random.default_rng(4)
+    H, B = _poses(5, rng)
+    with pytest.raises(InvalidInputError, match="same N"):
+        calibrate_hand_eye(H, B[:4])
+    with pytest.raises(InvalidInputError, match="setup"):
+        calibrate_hand_eye(H, B, setup="eye_on_head")
+    with pytest.raises(InvalidInputError, match="method"):
+        calibrate_hand_eye(H, B, method="NOPE")
+    H_flat = H.copy()
+    H_flat[:, :3, :3] = np.eye(3)
+    with pytest.raises(DegenerateDataError, match="rotate"):
+        calibrate_hand_eye(H_flat, B)
+    with pytest.raises(DegenerateDataError, match="at least 3"):
+        calibrate_hand_eye(H[:2], B[:2])
+
+
+def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
+    T_base_ee, T_cam_tag = read_camodocal_pairs()
+    published = read_camodocal_reference()
+    ref = json.loads((CAMODOCAL / "reference_opencv_results.json").read_text())
+    ref = ref["opencv-python-headless 5.1.0.95"]
+    park36 = ref["opencv_hand_eye_without_pair36"]["PARK"]
+    res = calibrate_hand_eye(T_base_ee, T_cam_tag, setup="eye_to_hand", robust=True)
+    assert res.frames == ("T_base_cam", "T_hand_target")
+    assert res.outliers == (36,)
+    T_ee_tag = res.Z
+    R_park = Rotation.from_quat(park36["quat_xyzw"]).as_matrix()
+    assert np.degrees(rotation_angle(T_ee_tag[:3, :3] @ R_park.T)) < 2.0
+    assert np.degrees(rotation_angle(T_ee_tag[:3, :3] @ published[:3, :3].T)) < 10.0
+    assert np.linalg.norm(T_ee_tag[:3, 3] - published[:3, 3]) < 0.030
+    cam_ref = np.array(park36["camera_in_base_m"])
+    assert np.linalg.norm(res.X[:3, 3] - cam_ref) < 0.02
+
+
+def test_ethz_pose_streams_time_offset_and_hand_eye(ethz_streams):
+    (t_hand, T_base_hand), (t_eye, T_target_cam) = ethz_streams
+    ref = json.loads((ETHZ / "reference_opencv_results.json").read_text())
+    assert "best_time_offset_s" in ref["opencv-python-headless 5.1.0.95"]
+    step = np.arange(0, len(t_eye), 15)
+    t_cam, T_cam_target = t_eye[step], invert(T_target_cam[step])
+    offset = estimate_time_offset(t_hand, T_base_hand, t_cam, T_cam_target)
+    assert offset.offset == pytest.approx(-0.018, abs=0.01)
+    used = offset.used
+    H = interpolate_poses(t_cam[used] + offset.offset, t_hand, T_base_hand)
+    res = calibrate_hand_eye(H, T_cam_target[used])
+    q = Rotation.from_matrix(res.X[:3, :3]).as_quat()
+    q_ref = np.array([0.607, -0.372, 0.367, -0.599])
+    angle = 2 * np.arccos(min(1.0, abs(q @ q_ref) / np.linalg.norm(q_ref)))
+    assert np.degrees(angle) < 1.0
+    assert np.linalg.norm(res.X[:3, 3] - [0.0005, -0.0176, 0.0049]) < 0.005
+    scatter_pos, _ = pose_scatter(H @ res.X @ T_cam_target[used])
+    assert scatter_pos < 0.006
+
+
+def test_interpolation_refuses_times_outside_the_stream():
+    T = from_rotvec_t([[0, 0, 0], [0, 0, 1.0]], [[0, 0, 0], [1.0, 0, 0]])
+    mid = interpolate_poses([0.5], [0.0, 1.0], T)[0]
+    assert rotation_angle(mid[:3, :3]) == pytest.approx(0.5)
+    assert mid[0, 3] == pytest.approx(0.5)
+    with pytest.raises(InvalidInputError, match="span"):
+        interpolate_poses([1.5], [0.0, 1.0], T)
