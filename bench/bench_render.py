@@ -1,10 +1,10 @@
 """Time the ray-cast renderer on a 1920x1200 stereo pair against a naive texture warp.
 
-Baseline (same process): cv2.warpPerspective of a high-resolution checkerboard texture (8 px per
-mm... here 1 texel per 0.25 mm, INTER_AREA-like cost with INTER_LINEAR) through the pinhole
-homography, with no lens distortion and no supersampling, for both cameras: about the cheapest
-way to get a board image at all. Also prints the corner accuracy of the rendered pair
-(findChessboardCornersSB against project_points) and the cold cost of the cached ray grid.
+Baseline (same process): cv2.warpPerspective (INTER_LINEAR) of a high-resolution checkerboard
+texture (one texel per 0.25 mm) through the pinhole homography, with no lens distortion and no
+supersampling, for both cameras: about the cheapest way to get a board image at all. Also
+prints the corner accuracy of the rendered pair (findChessboardCornersSB against
+project_points) and the cold cost of the cached ray grid.
 
 Run: .venv/bin/python bench/bench_render.py
 """
@@ -23,7 +23,9 @@ from calbench.vision.targets import Checkerboard, DotGrid
 
 K = np.array([[1400.0, 0, 960], [0, 1400, 600], [0, 0, 1]])
 LEFT = CameraModel(K, np.array([-0.25, 0.1, 0.001, -0.0005, 0.0]), (1920, 1200))
-RIGHT = CameraModel(K * [[1.01], [1.01], [1]], np.array([-0.22, 0.08, 0.0, 0.0005, 0.0]), (1920, 1200))
+RIGHT = CameraModel(
+    K * [[1.01], [1.01], [1]], np.array([-0.22, 0.08, 0.0, 0.0005, 0.0]), (1920, 1200)
+)
 T_R_L = from_rotvec_t(np.array([0.0, -0.04, 0.0]), np.array([-0.12, 0.0, 0.0]))
 BOARD = Checkerboard(9, 6, 0.08)
 POSES = [
@@ -43,7 +45,9 @@ def _texture(board: Checkerboard) -> np.ndarray:
 
 def _warp(camera: CameraModel, tex: np.ndarray, T: np.ndarray) -> np.ndarray:
     w, h = BOARD.extent[0] + 2 * BOARD.square, BOARD.extent[1] + 2 * BOARD.square
-    tex_to_target = np.array([[TEXEL, 0, -w / 2 + TEXEL / 2], [0, TEXEL, -h / 2 + TEXEL / 2], [0, 0, 1]])
+    tex_to_target = np.array(
+        [[TEXEL, 0, -w / 2 + TEXEL / 2], [0, TEXEL, -h / 2 + TEXEL / 2], [0, 0, 1]]
+    )
     H = camera.K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]]) @ tex_to_target
     img = cv2.warpPerspective(tex, H, camera.image_size, flags=cv2.INTER_LINEAR, borderValue=128)
     return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
@@ -66,20 +70,32 @@ def main() -> None:
     opts = {"blur_sigma_px": 0.8, "noise_std": 2.0, "rng": np.random.default_rng(0)}
     for target, name in ((BOARD, "checkerboard 9x6"), (DotGrid(), "dot grid 17x13")):
         for i, T in enumerate(POSES):
-            ours = _best_of(lambda T=T, target=target: render_stereo_pair(LEFT, RIGHT, T, T_R_L @ T, target, **opts))
+            ours = _best_of(
+                lambda T=T, target=target: render_stereo_pair(
+                    LEFT, RIGHT, T, T_R_L @ T, target, **opts
+                )
+            )
             base = _best_of(lambda T=T: (_warp(LEFT, tex, T), _warp(RIGHT, tex, T_R_L @ T)))
             print(
-                f"{name} pose {i}: stereo pair {ours * 1e3:6.1f} ms, naive warp {base * 1e3:5.1f} ms,"
-                f" ratio {ours / base:4.1f}"
+                f"{name} pose {i}: stereo pair {ours * 1e3:6.1f} ms,"
+                f" naive warp {base * 1e3:5.1f} ms, ratio {ours / base:4.1f}"
             )
     errs = []
     for T in POSES:
-        for cam, Tc, img in zip((LEFT, RIGHT), (T, T_R_L @ T), render_stereo_pair(LEFT, RIGHT, T, T_R_L @ T, BOARD), strict=True):
+        for cam, Tc, img in zip(
+            (LEFT, RIGHT),
+            (T, T_R_L @ T),
+            render_stereo_pair(LEFT, RIGHT, T, T_R_L @ T, BOARD),
+            strict=True,
+        ):
             found, c = cv2.findChessboardCornersSB(img[..., 0], (9, 6), flags=cv2.CALIB_CB_ACCURACY)
             p = project_points(cam, BOARD.object_points(), Tc)
             errs.append(np.linalg.norm(c.reshape(-1, 1, 2) - p[None], axis=2).min(axis=1))
     e = np.concatenate(errs)
-    print(f"sharp checkerboard corners vs project_points: rms {np.sqrt(np.mean(e**2)):.4f} px, max {e.max():.4f} px over {e.size}")
+    print(
+        f"sharp checkerboard corners vs project_points: rms {np.sqrt(np.mean(e**2)):.4f} px,"
+        f" max {e.max():.4f} px over {e.size} corners"
+    )
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import pytest
 
 from calbench.errors import HardwareError, LimitError
 from calbench.hardware.sim import build_modules
-from calbench.solve.kinematic import calibrate, evaluate
+from calbench.solve.kinematic import ParameterMask, calibrate, evaluate
 from calbench.solve.kinematic_model import KinematicDataset
 
 
@@ -81,19 +81,23 @@ def test_daily_calibration_recovers_the_encoder_shift_of_a_power_cycle() -> None
     shift = module.power_cycle() - shift
     samples = module.kinematic_samples(40, np.random.default_rng(3))
     d = samples.dataset
-    daily = KinematicDataset(robot=before.robot, joints=d.joints, points=d.points,
-                             camera_chain=before.camera_chain, camera_joints=d.camera_joints,
-                             measurement_frame="camera")
-    result = calibrate(daily, "offsets")
-    est = {p.name: p for p in result.parameters}
+
+    def on(points, robot, chain) -> KinematicDataset:
+        return KinematicDataset(robot=robot, joints=d.joints, points=points, camera_chain=chain,
+                                camera_joints=d.camera_joints, measurement_frame="camera")
+
+    # The neck's third row is fixed (no encoder): free the 7 arm and 2 neck joint offsets.
     names = [f"joints[{i}].theta_offset" for i in range(7)]
     names += [f"camera_chain.joints[{i}].theta_offset" for i in range(2)]
-    for name, delta in zip(names, np.delete(shift, 9), strict=True):
+    result = calibrate(on(d.points, before.robot, before.camera_chain), ParameterMask(tuple(names)))
+    est = {p.name: p for p in result.parameters}
+    for name, delta in zip(names, shift[:9], strict=True):
         p = est[name]
-        assert abs(p.estimate - p.nominal - delta) < 4 * p.std + 1e-4, name
-    # The calibrated models predict the true points to about the measurement noise (mm).
-    err = evaluate(result, KinematicDataset(
-        robot=result.robot, joints=d.joints, points=samples.true_points,
-        camera_chain=result.camera_chain, camera_joints=d.camera_joints,
-        measurement_frame="camera")).fit.rms
-    assert err < 0.004
+        assert abs(p.estimate - p.nominal - delta) < 4 * p.std, name
+    assert sum(est[n].std < np.deg2rad(0.6) for n in names) >= 4
+    # Against the true points, the daily fit removes the power cycle's error (cm -> mm).
+    truth_before = evaluate(before.robot,
+                            on(samples.true_points, before.robot, before.camera_chain))
+    truth_after = evaluate(result, on(samples.true_points, result.robot, result.camera_chain))
+    assert truth_before.fit.rms > 0.02
+    assert truth_after.fit.rms < 0.004

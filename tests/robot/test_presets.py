@@ -7,11 +7,13 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.robot.presets import (
+    kiwifruit_arm_nominal,
     robonaut_arm_nominal,
     robonaut_arm_truth,
     robonaut_daily,
     robonaut_neck_nominal,
     robonaut_neck_truth,
+    rvm1_nominal,
 )
 
 
@@ -63,3 +65,31 @@ def test_robonaut_neck_ends_in_a_fixed_eye_row() -> None:
         assert eye.shape == (1, 4, 4)
     assert robonaut_neck_nominal().joints[0].d == pytest.approx(0.28575)
     assert np.degrees(robonaut_neck_truth().joints[2].theta_offset) == pytest.approx(-90.0)
+
+
+def test_kiwifruit_arm_reaches_every_dot_of_the_measurement_rig() -> None:
+    # Seed 000: a 13 x 17 dot grid at 50 mm on plates 700, 800 and 900 mm high, about HOME.
+    arm = kiwifruit_arm_nominal()
+    home = arm.tool_points(np.zeros(3))[0]
+    xs, ys = np.meshgrid(np.arange(-8, 9) * 0.05, np.arange(-6, 7) * 0.05)
+    for height in (0.7, 0.8, 0.9):
+        dots = np.c_[xs.ravel(), home[1] + ys.ravel(), np.full(xs.size, height)]
+        result = arm.inverse_kinematics(dots)
+        assert result.success.all(), [r for r in result.reasons if r][:3]
+
+
+def test_rvm1_nominal_has_the_seed_ranges_and_reach() -> None:
+    arm = rvm1_nominal()
+    np.testing.assert_allclose(np.degrees(arm.upper - arm.lower), [300, 130, 110, 180, 360])
+    assert arm.reach == pytest.approx(0.557)
+    assert arm.joint_names == ("waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
+
+
+def test_robonaut_arm_inverse_kinematics_reaches_sampled_workspace_points() -> None:
+    arm = robonaut_arm_truth()
+    q = np.random.default_rng(5).uniform(arm.lower, arm.upper, size=(40, 7))
+    targets = arm.tool_points(q)
+    result = arm.inverse_kinematics(targets)
+    assert result.success.all(), [r for r in result.reasons if r][:3]
+    np.testing.assert_allclose(arm.tool_points(result.q), targets, atol=1e-6)
+    assert np.all(result.q >= arm.lower) and np.all(result.q <= arm.upper)

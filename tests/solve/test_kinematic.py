@@ -11,7 +11,12 @@ import pytest
 from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.robot.dh import DHChain, DHJoint
-from calbench.robot.presets import robonaut_arm_nominal, robonaut_arm_truth
+from calbench.robot.presets import (
+    kiwifruit_arm_nominal,
+    robonaut_arm_nominal,
+    robonaut_arm_truth,
+    rvm1_nominal,
+)
 from calbench.solve.kinematic import (
     KinematicDataset,
     ParameterMask,
@@ -59,6 +64,39 @@ def test_full_recovers_every_identifiable_parameter_within_four_sigma(robonaut) 
     assert max(z.values()) < 4.0, max(z.items(), key=lambda kv: kv[1])
     # sigma^2 from the residuals estimates the noise: 3N - P degrees of freedom
     assert result.fit.rms == pytest.approx(SIGMA * np.sqrt(3 * (201 - 30) / 201), rel=0.15)
+
+
+@pytest.mark.parametrize(
+    ("make", "held"),
+    [
+        # l1, g3 and theta1 go to the base pose; a3, b3, c3 only turn the gripper; at the
+        # nominal both four-bars are parallelograms, where c2 acts like a2 and b2
+        (kiwifruit_arm_nominal, {"l1", "g3", "theta1_offset", "a3", "b3", "c3", "c2"}),
+        # the waist offset goes to the base pose; the marker sits on the wrist roll axis
+        (rvm1_nominal, {"waist_offset", "wrist_roll_offset"}),
+    ],
+)
+def test_full_recovers_the_kiwifruit_and_rvm1_arms(make, held) -> None:
+    rng = np.random.default_rng(4)
+    nominal = make()
+    truth = nominal.with_parameters(nominal.parameters
+                                    + rng.normal(0.0, 0.005, nominal.parameters.size))
+    joints = _joints(nominal, 80, rng)
+    joints = joints[[_closes(truth, q) for q in joints]][:60]  # where the linkages assemble
+    assert len(joints) == 60
+    T = from_rotvec_t([0.02, -0.01, 0.03], [0.1, 0.2, -0.9])
+    sigma = 0.0005
+    data = synthetic_dataset(truth, nominal, joints, T_measurement_base=T, sigma=sigma, rng=rng,
+                             prior=np.eye(4))
+    result = calibrate(data, "full")
+    assert set(result.unidentifiable) == held
+    reference = calibrate(synthetic_dataset(truth, nominal, joints, T_measurement_base=T,
+                                            prior=np.eye(4)), "full")
+    assert reference.fit.rms < 0.01 * sigma  # held parameters absorbed (to first order: c2)
+    est, ref = _estimates(result), _estimates(reference)
+    z = {name: abs(est[name][0] - ref[name][0]) / est[name][1] for name in est}
+    assert max(z.values()) < 4.0, max(z.items(), key=lambda kv: kv[1])
+    assert evaluate(nominal, data).fit.rms > 100 * result.fit.rms
 
 
 def test_full_predicts_held_out_configurations_near_the_noise_floor(robonaut) -> None:
@@ -207,7 +245,7 @@ def test_wrong_number_of_joints_is_refused() -> None:
 
 def test_fewer_equations_than_identifiable_parameters_is_degenerate() -> None:
     data = _small(8)  # 24 equations for 30 parameters
-    with pytest.raises(DegenerateDataError, match="24 equations, too few for the 37 free"):
+    with pytest.raises(DegenerateDataError, match="24 equations, too few for the 30 identifiable"):
         calibrate(data, "full")
     assert len(calibrate(data, "offsets").parameters) == 7  # 7 offsets are fine
 
@@ -233,3 +271,28 @@ def test_samples_all_in_one_configuration_are_degenerate() -> None:
 def test_bad_options_are_refused(variant, options, match) -> None:
     with pytest.raises(InvalidInputError, match=match):
         calibrate(_small(), variant, **options)
+
+
+def _closes(arm, q: np.ndarray) -> bool:
+    try:
+        with np.errstate(invalid="ignore"):
+            return bool(np.all(np.isfinite(arm.tool_points(q[None]))))
+    except InvalidInputError:
+        return False
+
+
+def test_joints_where_the_nominal_linkage_does_not_close_are_named() -> None:
+    nominal = kiwifruit_arm_nominal()
+    p = nominal.parameters.copy()
+    p[list(nominal.parameter_names).index("c2")] = 0.05  # no longer a parallelogram
+    arm = nominal.with_parameters(p)
+    rng = np.random.default_rng(5)
+    joints = _joints(arm, 60, rng)
+    closes = np.array([_closes(arm, q) for q in joints])
+    assert closes.sum() >= 20 and not closes.all()
+    first_open = int(np.flatnonzero(~closes)[0])
+    keep = np.flatnonzero(closes)[:20]
+    spoiled = KinematicDataset(robot=arm, joints=joints[np.r_[keep[:5], first_open, keep[5:]]],
+                               points=np.zeros((21, 3)))
+    with pytest.raises(InvalidInputError, match="sample 's005'.*gives no tool point"):
+        calibrate(spoiled, "full")

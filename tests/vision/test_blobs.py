@@ -11,7 +11,7 @@ from calbench.vision.detect.blobs import SEED_CHILI_HSV, detect_blobs, hsv_mask
 
 GREEN_BG = (40, 120, 45)  # leaves: H ~ 60
 RIPE = (20, 25, 140)  # dark red: H ~ 2, S ~ 219, V 140 (the seed's V <= 151)
-RIPE_MAGENTA_SIDE = (40, 10, 130)  # H ~ 176, the second hue band
+RIPE_MAGENTA_SIDE = (25, 10, 130)  # H ~ 176, the second hue band
 UNRIPE = (30, 150, 60)
 BRIGHT_RED = (0, 0, 255)  # V 255: outside the seed's V range
 
@@ -49,7 +49,8 @@ def test_seed_thresholds_find_only_ripe_chilies_with_subpixel_centres() -> None:
         assert np.allclose(blob.centre, [x, y], atol=0.15)
         assert abs(blob.width_px - (2 * a + 1)) <= 2 and abs(blob.length_px - (2 * b + 1)) <= 2
         assert blob.area_px == pytest.approx(np.pi * a * b, rel=0.1)
-    assert [r.reason for r in det.rejected] == ["too small: 64 px < 100 px"]
+    assert len(det.rejected) == 1 and det.rejected[0].reason.startswith("too small")
+    assert np.allclose(det.rejected[0].centre, [23.5, 203.5], atol=0.5)
 
 
 def test_mask_excludes_unripe_fruit_and_overexposed_red() -> None:

@@ -128,7 +128,7 @@ def fit_rigid(
     mu_src, mu_dst = wn @ src, wn @ dst
     cs, cd = src - mu_src, dst - mu_dst
     spread = _spread(cs, w)
-    if spread[1] <= 1e-9 * max(spread[0], 1e-12):
+    if spread[1] <= 1e-6 * max(spread[0], 1e-12):
         raise DegenerateDataError(
             "the source points are collinear (or coincident): a rotation about their line is "
             "undetermined; use at least 3 points not on one line"
@@ -190,8 +190,8 @@ def fit_affine_linear(
     if rank < 12:
         raise DegenerateDataError(
             f"the linear 12-parameter fit (seed 000 Eq. 17) is rank-deficient ({rank} of 12): "
-            f"the source points lie in one plane (thickness {spread[2] * 1e3:.3g} mm over an "
-            f"extent of {spread[0] * 1e3:.3g} mm), so the rotation column along the plane "
+            f"the source points lie in one plane (RMS thickness {spread[2] * 1e3:.3g} mm, RMS "
+            f"extent {spread[0] * 1e3:.3g} mm), so the rotation column along the plane "
             "normal is unobserved; use fit_rigid, or add points off the plane"
         )
     A = np.column_stack([src, np.ones(len(src))])

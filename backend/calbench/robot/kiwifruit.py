@@ -168,12 +168,22 @@ class KiwifruitArm:
         return replace(self, values=np.asarray(parameters, dtype=np.float64))
 
     # --- forward model ------------------------------------------------------------------------
-    def _angles(self, q: NDArray[np.float64]):
+    def _angles(self, q: NDArray[np.float64], check: bool = True):
+        """theta1, theta2, theta3' (N,) and the first four-bar; InvalidInputError naming the
+        first configuration where the linkage cannot close (when check)."""
         p = self._p
         t1 = q[:, 0] + p["theta1_offset"]
         t2 = q[:, 1] + p["theta2_offset"]
         t3 = q[:, 2] + p["theta3_offset"]
-        link = four_bar_angle(t2 - t3, p["a2"], p["b2"], p["c2"], p["l2"])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            link = four_bar_angle(t2 - t3, p["a2"], p["b2"], p["c2"], p["l2"])
+        bad = np.flatnonzero(~np.isfinite(link.phi))
+        if check and bad.size:
+            i = int(bad[0])
+            raise InvalidInputError(
+                f"configuration {i}: the four-bar linkage of '{self.name}' cannot close at "
+                f"theta2 - theta3 = {np.degrees(t2[i] - t3[i]):.1f} deg"
+            )
         t3p = 0.5 * np.pi - t2 - link.phi
         return t1, t2, t3p, link
 
@@ -281,8 +291,8 @@ class KiwifruitArm:
         q1, q2 = t1 - p["theta1_offset"], t2 - p["theta2_offset"]
         q3 = self._solve_motor3(t2, 0.5 * np.pi - t2 - t3p)
         q = np.stack([q1, q2, q3], axis=1)
-        reached = self.tool_points(np.clip(q, self.lower, self.upper))
-        residual = np.linalg.norm(reached - targets, axis=1)
+        reached = self._point(*self._angles(np.clip(q, self.lower, self.upper), check=False)[:3])
+        residual = np.nan_to_num(np.linalg.norm(reached - targets, axis=1), nan=np.inf)
         reasons = []
         for i in range(len(targets)):
             if not in_reach[i]:
@@ -297,7 +307,9 @@ class KiwifruitArm:
         q = np.where(success[:, None], q, np.clip(q, self.lower, self.upper))
         return IKResult(q, success, residual, tuple(reasons))
 
-    def _solve_motor3(self, t2: NDArray[np.float64], phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    def _solve_motor3(
+        self, t2: NDArray[np.float64], phi: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Reading q3 (N,) with four_bar_angle(theta2 - theta3) = phi, by bisection over the
         assembled range 0 < theta2 - theta3 < pi, where phi rises with theta3."""
         p = self._p

@@ -22,6 +22,19 @@ was decided for each lost entry:
   neck pitch +-45.
 The eye frame is the DH frame of the last neck row; its z axis is the neck pitch axis, so a
 camera's optical frame needs its own fixed T_eye_camera on top of it.
+
+Kiwifruit arm (seed 000 Eq. 18): the paper gives no dimensions. Chosen so that the pick point
+covers the measurement rig (plates at 700-900 mm above the base, a dot grid +-400 x +-300 mm
+about the HOME point, every dot reachable): l1 = 0.30 m, l2 = l3 = 0.60 m; both four-bars are
+parallelograms as designed (a2 = c2 = 0.08, b2 = l2; a3 = c3 = 0.06, b3 = l3), so link 3's
+elevation follows motor 3 alone; g = 0; theta3_offset = -90 deg so that q = 0 is HOME (link 2
+vertical, link 3 horizontal, gripper upright; pick point (0, 0.6, 0.9) m). Limits (deg):
+theta1 +-90, theta2 [-35, 45], theta3 [-35, 35] (the linkage angle theta2 - theta3 stays in
+[20, 170] deg, away from the folded positions).
+
+RV-M1 (seed 002): L1 = 0.250 m, L2 = 0.160 m, L3 = 0.147 m (reach 557 mm, see rvm1.py); the
+seed's ranges as (deg) waist [-150, 150] (300), shoulder [-30, 100] (130), elbow [-110, 0]
+(110), wrist pitch [-90, 90] (180), wrist roll [-180, 180] (360).
 """
 
 from __future__ import annotations
@@ -30,6 +43,8 @@ import numpy as np
 
 from calbench.errors import InvalidInputError
 from calbench.robot.dh import DHChain, DHJoint
+from calbench.robot.kiwifruit import KiwifruitArm
+from calbench.robot.rvm1 import RVM1Arm
 
 _CM = 0.01
 ROBONAUT_TOOL = (0.15, 0.0, 0.05)
@@ -131,3 +146,28 @@ def robonaut_daily(table: int = 3) -> tuple[DHChain, DHChain]:
     return _with_thetas(robonaut_arm_truth(), thetas[:7]), _with_thetas(
         robonaut_neck_truth(), thetas[7:]
     )
+
+
+def kiwifruit_arm_nominal() -> KiwifruitArm:
+    """The kiwifruit harvesting arm of seed 000 Eq. 18, as designed (module docstring)."""
+    parameters = {
+        "l1": 0.30, "l2": 0.60, "l3": 0.60,
+        "a2": 0.08, "b2": 0.60, "c2": 0.08,
+        "a3": 0.06, "b3": 0.60, "c3": 0.06,
+        "g1": 0.0, "g2": 0.0, "g3": 0.0,
+        "theta1_offset": 0.0, "theta2_offset": 0.0, "theta3_offset": -0.5 * np.pi,
+    }  # fmt: skip
+    lower, upper = np.radians([-90.0, -35.0, -35.0]), np.radians([90.0, 45.0, 35.0])
+    return KiwifruitArm.from_parameters("kiwifruit-arm", parameters, lower, upper)
+
+
+def rvm1_nominal() -> RVM1Arm:
+    """The Mitsubishi RV-M1 of seed 002 with its joint ranges (module docstring)."""
+    parameters = {
+        "L1": 0.250, "L2": 0.160, "L3": 0.147,
+        "waist_offset": 0.0, "shoulder_offset": 0.0, "elbow_offset": 0.0,
+        "wrist_pitch_offset": 0.0, "wrist_roll_offset": 0.0,
+    }  # fmt: skip
+    lower = np.radians([-150.0, -30.0, -110.0, -90.0, -180.0])
+    upper = np.radians([150.0, 100.0, 0.0, 90.0, 180.0])
+    return RVM1Arm.from_parameters("rvm1", parameters, lower, upper)

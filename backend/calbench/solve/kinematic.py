@@ -1,15 +1,18 @@
 """Kinematic calibration: arm parameters and base pose from joint readings and tool points.
 
 Estimated from N samples (joints q_i, measured tool point y_i in the measurement frame, seed
-000 §4.3, seed 001's closed loop): the deltas of the free parameters (kinematic_model.py)
+000 §4.3, seed 001's closed loop): the deltas x of the free parameters (kinematic_model.py)
 minimising sum_i w_i |p_i(x) - y_i|^2 (seed 000 Eq. 13-15, iterated as Eq. 24, or by
-Levenberg-Marquardt with the analytic Jacobian). Variants: "full" frees every identifiable
-geometric parameter, the tool point and the base pose (or both chains in a closed loop);
-"offsets" frees the joint offsets only, base held (seed 001's 'daily'); a ParameterMask names
-the free parameters. Before solving, the base pose is initialised by a rigid (Kabsch) fit of
-the nominal predictions to the measurements (geometry.rigid.fit_rigid), and the parameters the data cannot determine
-are found at the nominal (identifiability.py), held there and listed. Parameter std are from
-sigma^2 (J^T J)^-1 with sigma^2 from the residuals.
+Levenberg-Marquardt with the analytic Jacobian; kinematic_methods.py). Variants: "full" frees
+every identifiable geometric parameter, the tool point and the base pose (or both chains in a
+closed loop); "offsets" frees the joint offsets only, base held (seed 001's 'daily'); a
+ParameterMask names the free parameters. Before solving:
+1. the base pose is initialised by a rigid fit (geometry.rigid.fit_rigid, SVD) of the nominal
+   predictions to the measurements, when the variant frees it;
+2. the parameters the model cannot determine from tool points (the rank test at generic
+   configurations, identifiability.py) are held at nominal and listed as unidentifiable; those
+   the model could determine but this data set does not are a DegenerateDataError.
+Parameter std are the square roots of sigma^2 (J^T J)^-1, sigma^2 from the residuals.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.rigid import fit_rigid
 from calbench.geometry.se3 import to_rotvec_t
 from calbench.robot.model import ArmModel
-from calbench.solve.identifiability import RANK_TOL, identifiable_columns
+from calbench.solve.identifiability import RANK_TOL, Identifiability, identifiable_columns
 from calbench.solve.kinematic_methods import LOSSES, METHODS, Problem, covariance, solve
 from calbench.solve.kinematic_model import BASE_NAMES, KinematicDataset, Layout
 
@@ -197,7 +200,7 @@ def _group_matrix(groups: list[list[tuple[int, float]]], n_candidates: int
     return G
 
 
-def _check_spread(dataset: KinematicDataset) -> None:
+def _check_data(dataset: KinematicDataset) -> None:
     q = dataset.joints if dataset.camera_joints is None else np.hstack(
         [dataset.joints, dataset.camera_joints])
     if np.all(np.ptp(q, axis=0) < 1e-9):
@@ -205,6 +208,87 @@ def _check_spread(dataset: KinematicDataset) -> None:
             f"all {dataset.n_samples} samples are in the same joint configuration: "
             "move the arm between samples"
         )
+    if not _places_tool(dataset.robot, dataset.joints):
+        bad = next(i for i, q in enumerate(dataset.joints)
+                   if not _places_tool(dataset.robot, q[None]))
+        raise InvalidInputError(
+            f"sample {dataset.ids[bad]!r}: the nominal {dataset.robot.name!r} gives no tool "
+            "point at these joints (a linkage that does not close?)"
+        )
+
+
+def _places_tool(robot: ArmModel, joints: NDArray[np.float64]) -> bool:
+    try:
+        with np.errstate(invalid="ignore"):
+            return bool(np.all(np.isfinite(robot.tool_points(joints))))
+    except InvalidInputError:
+        return False
+
+
+def _generic_joints(model: ArmModel, n: int, rng: np.random.Generator) -> NDArray[np.float64]:
+    lo = np.clip(np.asarray(model.lower, np.float64), -np.pi, np.pi)
+    hi = np.clip(np.asarray(model.upper, np.float64), -np.pi, np.pi)
+    return rng.uniform(lo, hi, (n, lo.size))
+
+
+_STRUCTURAL: dict[tuple[object, ...], Identifiability] = {}
+
+
+def _structural(problem: Problem, tol: float) -> Identifiability:
+    """The rank test at 2F (>= 30) seeded random configurations within the joint limits.
+
+    It depends only on the nominal models and the free set, so it is kept for the next
+    calibration of the same arm (the daily variant repeats it every power cycle)."""
+    ds, G = problem.layout.dataset, problem.G
+    chains = [ds.robot] if ds.camera_chain is None else [ds.robot, ds.camera_chain]
+    key = (tol, G.tobytes(), G.shape, *(
+        (type(m).__qualname__, getattr(m, "convention", None), tuple(m.parameter_names),
+         np.asarray(m.parameters).tobytes(),
+         np.asarray(m.lower).tobytes(), np.asarray(m.upper).tobytes()) for m in chains))
+    if key not in _STRUCTURAL:
+        rng = np.random.default_rng(0)
+        n = max(2 * G.shape[1], 30)
+        generic = KinematicDataset(
+            robot=ds.robot, joints=_generic_joints(ds.robot, n, rng), points=np.zeros((n, 3)),
+            camera_chain=ds.camera_chain,
+            camera_joints=None if ds.camera_chain is None else _generic_joints(
+                ds.camera_chain, n, rng))
+        # the measurement frame's rotation does not change the rank: identity will do
+        jac = Problem(Layout(generic, np.eye(4)), G).jacobian(np.zeros(G.shape[1]))
+        if len(_STRUCTURAL) >= 64:
+            _STRUCTURAL.pop(next(iter(_STRUCTURAL)))
+        _STRUCTURAL[key] = identifiable_columns(jac, tol=tol)
+    return _STRUCTURAL[key]
+
+
+def _identifiable(problem: Problem, groups: list[list[tuple[int, float]]], tol: float
+                  ) -> tuple[NDArray[np.int64], tuple[str, ...]]:
+    """Kept groups and the names held as unidentifiable, or DegenerateDataError.
+
+    A group the model cannot determine from tool points at any configurations (the rank test
+    at generic configurations in the joint limits) is held and listed; one the model could
+    determine but this data set does not (too few or too alike configurations) is an error.
+    """
+    layout, ds = problem.layout, problem.layout.dataset
+    x0 = np.zeros(problem.G.shape[1])
+    on_data = identifiable_columns(problem.jacobian(x0), tol=tol)
+    structural = _structural(problem, tol)
+    names = [[layout.candidates[i] for i, _ in g] for g in groups]
+    if 3 * ds.n_samples <= structural.rank:
+        raise DegenerateDataError(
+            f"{ds.n_samples} samples give {3 * ds.n_samples} equations, too few for the "
+            f"{structural.rank} identifiable parameters: measure at least "
+            f"{structural.rank // 3 + 1} configurations (3 equations each)"
+        )
+    missing = np.setdiff1d(on_data.dropped, structural.dropped)
+    if missing.size:
+        raise DegenerateDataError(
+            f"the {ds.n_samples} samples do not determine {', '.join(names[missing[0]])}"
+            f"{f' and {missing.size - 1} more' if missing.size > 1 else ''}: measure more "
+            "configurations, spread over every joint's range"
+        )
+    unidentifiable = tuple(n for k in structural.dropped for n in names[k])
+    return np.setdiff1d(np.arange(len(groups)), structural.dropped), unidentifiable
 
 
 def _initial_base(dataset: KinematicDataset, free: list[str]) -> NDArray[np.float64]:
@@ -244,7 +328,7 @@ def calibrate(
         raise InvalidInputError(f"unknown loss {loss!r}: use one of {', '.join(LOSSES)}")
     if loss != "linear" and method not in ("lm", "lm-fd"):
         raise InvalidInputError(f"a robust loss needs method 'lm' or 'lm-fd', not {method!r}")
-    _check_spread(dataset)
+    _check_data(dataset)
     t_start = time.perf_counter()
     layout = Layout(dataset, dataset.T_measurement_base)
     label, free = _free_names(variant, layout)
@@ -252,15 +336,9 @@ def calibrate(
     groups = _groups(free, ties, layout)
     G = _group_matrix(groups, len(layout.candidates))
     problem = Problem(layout, G)
-    ident = identifiable_columns(problem.jacobian(np.zeros(G.shape[1])), tol=rank_tol)
-    unidentifiable = tuple(n for k in ident.dropped for n in _member_names(groups[k], layout))
-    if ident.rank >= 3 * dataset.n_samples:  # the rank is capped by the equations
-        raise DegenerateDataError(
-            f"{dataset.n_samples} samples give {3 * dataset.n_samples} equations, too few for "
-            f"the {len(groups)} free parameters: measure more configurations (3 equations each)"
-        )
-    groups = [groups[k] for k in ident.kept]
-    problem = Problem(layout, _group_matrix(groups, len(layout.candidates)))
+    kept, unidentifiable = _identifiable(problem, groups, rank_tol)
+    groups = [groups[k] for k in kept]
+    problem = problem.restricted(kept)
     sol = solve(problem, method=method, loss=loss, f_scale=f_scale,
                 max_evaluations=max_evaluations)
     cov = covariance(problem, sol.x) if sol.x.size else np.zeros((0, 0))

@@ -24,6 +24,7 @@ from calbench.solve.kinematic_model import Layout, State
 
 METHODS = ("lm", "lm-fd", "gauss-newton", "nelder-mead")
 LOSSES = ("linear", "soft_l1", "huber", "cauchy", "arctan")
+INFEASIBLE = 1e3  # m: the residual of a sample the model cannot place (a trial step too far)
 
 
 class Problem:
@@ -43,8 +44,12 @@ class Problem:
         self._x: NDArray[np.float64] | None = None
         self._state: State | None = None
         self.S = self._joint_shift_map()
+        self._robot = layout.dataset.robot
+        self._joints = layout.dataset.joints
         self._jac_x: NDArray[np.float64] | None = None
         self._jac = np.zeros((0, 0))
+        self._res_x: NDArray[np.float64] | None = None
+        self._res = np.zeros(0)
 
     def _joint_shift_map(self) -> NDArray[np.float64] | None:
         """(n_joints, F) joint shifts per free value, or None when the fast path is unsafe."""
@@ -66,25 +71,40 @@ class Problem:
         assert self._state is not None
         return self._state
 
+    def restricted(self, kept: NDArray[np.int64]) -> Problem:
+        """The problem on the free groups `kept`, reusing the Jacobian at x = 0 if known."""
+        out = Problem(self.layout, self.G[:, kept])
+        if self._jac_x is not None and not np.any(self._jac_x):
+            out._jac, out._jac_x = self._jac[:, kept], np.zeros(kept.size)
+        return out
+
     def residual(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self._res_x is not None and np.array_equal(x, self._res_x):
+            return self._res
         if self.S is not None:
-            p_b = self.layout.dataset.robot.tool_points(self.layout.dataset.joints + self.S @ x)
+            # one sweep gives the points and the Jacobian, which LM asks for at the same x
+            robot = self._robot
+            assert isinstance(robot, DHChain)
+            p_b, Jq = robot.tool_points_and_jacobian_joints(self._joints + self.S @ x)
             T = self.layout.T0
             p = p_b @ T[:3, :3].T + T[:3, 3]
+            J = (T[:3, :3] @ Jq) @ self.S
+            self._jac = (J * self.sqrt_w[:, None, None]).reshape(-1, self.G.shape[1])
+            self._jac_x = x.copy()
         else:
             p = self.layout.predict(self.state(x))
-        return ((p - self.y) * self.sqrt_w[:, None]).ravel()
+        r = ((p - self.y) * self.sqrt_w[:, None]).ravel()
+        self._res = np.where(np.isfinite(r), r, INFEASIBLE)
+        self._res_x = x.copy()
+        return self._res
 
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         if self._jac_x is not None and np.array_equal(x, self._jac_x):
             return self._jac
         if self.S is not None:
-            robot = self.layout.dataset.robot
-            assert isinstance(robot, DHChain)
-            _, Jq = robot.tool_points_and_jacobian_joints(self.layout.dataset.joints + self.S @ x)
-            J = (self.layout.T0[:3, :3] @ Jq) @ self.S
-        else:
-            J = self.layout.jacobian(self.state(x)) @ self.G
+            self.residual(x)
+            return self._jac
+        J = self.layout.jacobian(self.state(x)) @ self.G
         self._jac = (J * self.sqrt_w[:, None, None]).reshape(-1, self.G.shape[1])
         self._jac_x = x.copy()
         return self._jac

@@ -209,7 +209,11 @@ class Layout:
         arm_params = self.dataset.robot.parameters.copy()
         arm_params[self.arm_index] = values[self.arm_slot : self.arm_slot + self.arm_index.size]
         robot = self.dataset.robot.with_parameters(arm_params)
-        p_b = robot.tool_points(self.dataset.joints)
+        try:  # a trial step may open a linkage: NaN points, which the solvers reject
+            with np.errstate(invalid="ignore"):
+                p_b = robot.tool_points(self.dataset.joints)
+        except InvalidInputError:
+            p_b = np.full((self.dataset.n_samples, 3), np.nan)
         if self.dataset.camera_chain is not None:
             cam_params = self.dataset.camera_chain.parameters.copy()
             cam_params[self.camera_index] = values[self.camera_slot :]

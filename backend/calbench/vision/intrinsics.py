@@ -439,10 +439,11 @@ def _check_observable(fit: _Fit, image_size: tuple[int, int]) -> NDArray[np.floa
         return cov
     tilt = max(np.degrees(rotation_angle(_tilt_rotation(rv))) for rv in fit.state.rvecs)
     what = "focal length" if rel_f.max() >= 0.05 else "principal point"
+    how = "the board faces the camera squarely in all of them" if tilt < 10 else "too few"
     raise DegenerateDataError(
         f"the {what} is not determined by these views (std of f {100 * rel_f.max():.0f} %, of "
-        f"the principal point {pp.max():.0f} px); the largest board tilt is {tilt:.1f} deg: "
-        "add views with the board tilted 20-45 deg about different axes"
+        f"the principal point {pp.max():.0f} px): {how} (largest tilt {tilt:.1f} deg); add "
+        "views with the board tilted 20-45 deg about different axes"
     )
 
 

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.hardware.registry import setting
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.module import KinematicSamples, ModuleSpec, SimModule, SimTruth
@@ -51,7 +52,9 @@ def build_modules(
     """Fresh simulated modules of `preset` by module id ("m1", or "m1".."m4"), from `seed`."""
     specs = module_specs(preset, seed, camera_scale)
     return {
-        spec.module_id: SimModule(spec, np.random.default_rng([seed, k, 7]), speed_factor=speed_factor)
+        spec.module_id: SimModule(
+            spec, np.random.default_rng([seed, k, 7]), speed_factor=speed_factor
+        )
         for k, spec in enumerate(specs)
     }
 
@@ -82,32 +85,20 @@ def reset_modules() -> None:
         _MODULES.clear()
 
 
-def _setting(settings: Mapping[str, Any], key: str, kind: type, default: Any) -> Any:
-    value = settings.get(key, default)
-    if value is None:
-        return None
-    try:
-        return kind(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(
-            f"simulator setting '{key}' must be a {kind.__name__}, got {value!r}"
-        ) from exc
-
-
 def open_adapter(role: str, settings: Mapping[str, Any]) -> SimArm | SimStereoRig:
     """The `sim` adapter: role "robot" gives the module's SimArm (a Robot), "camera" its
     SimStereoRig (a StereoCamera); settings as in the package docstring."""
     if role not in ("robot", "camera"):
         raise InvalidInputError(f"the sim adapter offers roles 'robot' and 'camera', not {role!r}")
     module = get_module(
-        str(settings.get("preset", "kiwifruit")),
-        _setting(settings, "seed", int, 0),
-        str(settings.get("module", "m1")),
-        camera_scale=_setting(settings, "camera_scale", float, None),
+        setting(settings, "preset", str, "kiwifruit", adapter="sim"),
+        setting(settings, "seed", int, 0, adapter="sim"),
+        setting(settings, "module", str, "m1", adapter="sim"),
+        camera_scale=setting(settings, "camera_scale", float, None, adapter="sim"),
     )
     if role == "camera":
         return module.rig
-    speed_factor = _setting(settings, "speed_factor", float, 1.0)
+    speed_factor = setting(settings, "speed_factor", float, 1.0, adapter="sim")
     if not speed_factor > 0:
         raise InvalidInputError(f"speed_factor must be positive, got {speed_factor}")
     module.arm.speed_factor = speed_factor

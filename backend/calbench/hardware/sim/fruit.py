@@ -21,7 +21,7 @@ from calbench.hardware.sim.rig import pixel_rays
 from calbench.vision.camera import CameraModel
 
 KIWIFRUIT_BGR = (45.0, 95.0, 125.0)  # brown, fuzzy skin
-CHILI_HSV = (3.0, 215.0, 150.0)  # OpenCV HSV; shading only lowers V
+CHILI_HSV = (3.0, 215.0, 138.0)  # OpenCV HSV; shading lowers V, noise stays under 151
 
 
 @dataclass(frozen=True)
@@ -77,12 +77,21 @@ def red_chilies(
     rng: np.random.Generator, *, T_w_r: NDArray[np.float64], n: int = 5,
     depth: tuple[float, float] = (0.35, 0.55),
 ) -> FruitScene:
-    """`n` red chilies (semi-axes 8 x 8 x 45 mm, hanging with a tilt) at 300-600 mm before the
-    rig (seed 002 §3.2), on foliage 0.2 m behind the farthest; world positions."""
+    """Up to `n` red chilies (semi-axes 8 x 8 x 45 mm, hanging with a tilt), apart from each
+    other in the image, at 350-550 mm before the rig (seed 002 §3.2), on foliage 0.2 m behind
+    the farthest; world positions."""
     colour = _hsv_to_bgr(*CHILI_HSV)
     fruit = []
-    for _ in range(n):
+    placed: list[NDArray[np.float64]] = []
+    for _ in range(50 * n):
+        if len(placed) == n:
+            break
         p_r = np.array([rng.uniform(-0.12, 0.12), rng.uniform(-0.08, 0.08), rng.uniform(*depth)])
+        ray = p_r[:2] / p_r[2]
+        # Keep the chilies apart in the image (no occlusion): 0.06 across, 0.25 along them.
+        if any(abs(ray[0] - o[0]) < 0.06 and abs(ray[1] - o[1]) < 0.25 for o in placed):
+            continue
+        placed.append(ray)
         tilt = from_rotvec_t([0.0, 0.0, rng.normal(0.0, 0.3)], np.zeros(3))[:3, :3]
         # Hang along the camera's y (down in the image), i.e. the chili's z axis along y_r.
         hang = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])

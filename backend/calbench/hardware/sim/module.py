@@ -54,8 +54,10 @@ class ModuleSpec:
     """Everything a preset fixes about one module (see presets.py).
 
     mount: "fixed" (T_w_r0 is the rig pose in the world), "waist" (T_b_r0 is the rig in the
-    base frame at waist angle 0; the rig turns with joint 0) or "neck" (on `neck`).
-    measurement: "plate" (marker dots) or "sphere" (the fixture seen by the rig).
+    base frame at waist angle 0; the rig turns with joint 0 about `waist_axis`) or "neck".
+    measurement: "plate" (marker dots at `plate_heights`) or "sphere" (the fixture seen by the
+    rig on the neck). grip_angles: for an arm whose inverse kinematics takes the grip's angle
+    (the RV-M1), the angles (rad) the marker is held at in turn, so the wrist pitch varies.
     """
 
     module_id: str
@@ -72,6 +74,9 @@ class ModuleSpec:
     neck: NeckSpec | None = None
     measurement: str = "plate"
     h_ref: float = 0.8
+    plate_heights: tuple[float, ...] = SEED_HEIGHTS
+    waist_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    grip_angles: tuple[float, ...] = ()
     T_w_ref: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     sphere_radius: float = 0.035
     sample_fraction: float = 0.6
@@ -118,7 +123,6 @@ class SimModule:
         self.spec = spec
         self.module_id = spec.module_id
         self.faults = SimFaults()
-        self._rng = rng
         self.arm = SimArm(
             spec.true_geometry,
             name=f"{spec.module_id}/arm",
@@ -152,11 +156,16 @@ class SimModule:
         if spec.mount == "fixed":
             return lambda: spec.T_w_r0
         if spec.mount == "waist":
-            return lambda: compose(
-                T_w_b, from_rotvec_t([0.0, 0.0, self.arm.q_physical[0]], np.zeros(3)), spec.T_b_r0
-            )
+            axis = np.asarray(spec.waist_axis, dtype=np.float64)
+            waist = int(spec.true_geometry.offset_parameter_indices[0])
+            zero = float(spec.true_geometry.parameters[waist])
+
+            def on_waist() -> NDArray[np.float64]:
+                turn = from_rotvec_t(axis * (self.arm.q_physical[0] + zero), np.zeros(3))
+                return compose(T_w_b, turn, spec.T_b_r0)
+
+            return on_waist
         if spec.mount == "neck" and self.neck is not None:
-            neck = self.neck
             T_e_r = spec.neck.T_e_r
             return lambda: compose(T_w_b, self._T_b_e(), T_e_r)
         raise InvalidInputError(f"unknown camera mount '{spec.mount}' for {spec.module_id}")
@@ -192,23 +201,25 @@ class SimModule:
         """Collect about `n` kinematic samples by the module's measurement method."""
         if self.spec.measurement == "sphere":
             return self.observe_sphere(n, rng)
-        per_height = int(np.ceil(n / len(SEED_HEIGHTS)))
-        return self.mark_plate_points(per_height, rng)
+        heights = self.spec.plate_heights
+        return self.mark_plate_points(int(np.ceil(n / len(heights))), rng, heights)
 
     # --- marker dots on the constraint plate (seed 000 §4.3) ------------------------------------
     def mark_plate_points(
         self, per_height: int, rng: np.random.Generator, heights: tuple[float, ...] = SEED_HEIGHTS
     ) -> KinematicSamples:
         """Drive the marker to dots of the 17x13 grid at each plate height, touch off until the
-        dial reads about 4 mm, mark and measure; points are in the world frame."""
+        dial reads about 4 mm, mark and measure; points are in the world frame. The plate gets
+        its tool and setting back afterwards."""
         grid = DotGrid()
+        mounted, setting = self.plate.target, self.plate.setting
         joints, measured, true = [], [], []
         for h in heights:
             self.plate.mount(grid, PlateSetting(height=h))
             T_w_t = self.plate.T_w_t()
             tips = []
             for i in rng.permutation(grid.n_points):
-                got = self._touch_off(T_w_t, grid.object_points()[i, :2])
+                got = self._touch_off(T_w_t, grid.object_points()[i, :2], rng)
                 if got is not None:
                     joints.append(got[0])
                     tips.append(got[1])
@@ -219,6 +230,7 @@ class SimModule:
                 measured.append(marks.points_w)
                 true.append(marks.true_points_w)
         self.arm.home()
+        self.plate.mount(mounted, setting)
         if not joints:
             raise DegenerateDataError(
                 f"{self.module_id}: the marker reached no dot of the plate at {heights} m"
@@ -234,17 +246,20 @@ class SimModule:
         return KinematicSamples(dataset=dataset, true_points=np.vstack(true))
 
     def _touch_off(
-        self, T_w_t: NDArray[np.float64], xy: NDArray[np.float64]
+        self, T_w_t: NDArray[np.float64], xy: NDArray[np.float64], rng: np.random.Generator
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """Joint readings and true tip (world) with the marker pressed on plate point xy."""
         nominal = self.spec.nominal
+        options = {}
+        if self.spec.grip_angles:
+            options["grip_angle"] = float(rng.choice(self.spec.grip_angles))
         T_b_t = compose(self.spec.T_b_w_nominal, T_w_t)
         T_t_b_true = compose(invert(T_w_t), invert(self.spec.T_b_w))
         aim = np.array([xy[0], xy[1], _PRESS])
         comp = 0.0
         for _ in range(4):
             ik = nominal.inverse_kinematics(
-                transform_points(T_b_t, aim[None, :]), self.spec.home_q[None, :]
+                transform_points(T_b_t, aim[None, :]), self.spec.home_q[None, :], **options
             )
             if not ik.success[0]:
                 return None
@@ -356,9 +371,10 @@ class SimModule:
         the right camera frame."""
         p_w = transform_points(invert(self.spec.T_b_w), self.arm.tool_point_base()[None, :])
         centre_r = transform_points(invert(self.rig.T_w_r()), p_w)[0]
+        rig = self.spec.rig
         if settings is None:
-            settings = DepthMapSettings(baseline=float(np.linalg.norm(self.spec.rig.T_r_l[:3, 3])))
-        depth = sphere_depth_map(self.spec.rig.right, centre_r, self.spec.sphere_radius, rng, settings)
+            settings = DepthMapSettings(baseline=float(np.linalg.norm(rig.T_r_l[:3, 3])))
+        depth = sphere_depth_map(rig.right, centre_r, self.spec.sphere_radius, rng, settings)
         return depth, centre_r
 
     # --- fruit ------------------------------------------------------------------------------------

@@ -97,11 +97,15 @@ def board_views(
     K_inv = np.linalg.inv(camera.K)
     views: list[NDArray[np.float64]] = []
     for k in range(n):
-        for _ in range(400):
-            fu, fv = grid[(k + int(rng.integers(0, 2))) % len(grid)]
-            uv = np.array([fu * w, fv * h, 1.0]) + np.append(rng.normal(0.0, 0.05 * w, 2), 0.0)
+        for attempt in range(400):
+            # Start at this view's cell of the grid; move on, nearer the axis and farther
+            # away, when the board does not fit there (a stereo view at the field's edge).
+            fu, fv = grid[(k + attempt // 40) % len(grid)]
+            ease = attempt / 400
+            fu, fv = 0.5 + (fu - 0.5) * (1 - ease), 0.5 + (fv - 0.5) * (1 - ease)
+            uv = np.array([fu * w, fv * h, 1.0]) + np.append(rng.normal(0.0, 0.04 * w, 2), 0.0)
             ray = K_inv @ uv
-            centre = ray / np.linalg.norm(ray) * rng.uniform(*distance)
+            centre = ray / np.linalg.norm(ray) * rng.uniform(*distance) * (1 + 0.5 * ease)
             axis_angle = np.pi * k / max(n, 1) * 2.3 + rng.normal(0.0, 0.3)
             tilt = np.deg2rad(rng.uniform(*tilt_deg))
             axis = np.array([np.cos(axis_angle), np.sin(axis_angle), 0.0])

@@ -91,14 +91,59 @@ def _why_not_found(gray: NDArray[np.uint8], board: Checkerboard) -> str:
         gray, (3, 3), flags=cv2.CALIB_CB_LARGER | _SB_FLAGS
     )
     if ok and meta is not None:
-        rows, cols = meta.shape[:2]
-        if {rows, cols} != {board.rows, board.cols}:
+        # The grid's orientation in the image is arbitrary: state its size the way round the
+        # expected board is stated.
+        a, b = sorted(meta.shape[:2], reverse=board.cols >= board.rows)
+        if {a, b} != {board.rows, board.cols}:
             return (
                 f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
-                f"corners, the image shows a checkerboard of {cols}x{rows} (or part of one)"
+                f"corners, the image shows a checkerboard of {a}x{b} (or part of one)"
             )
         return "board not found: the board is only partly visible or too blurred"
     return "board not found"
+
+
+def _saddle_contrast(gray: NDArray[np.float32], p, ex, ey) -> NDArray[np.float64]:
+    """|I(+,+) + I(-,-) - I(+,-) - I(-,+)| at points p (K, 2), sampling the four quadrants a
+    third of a grid step (ex, ey: (K, 2)) away: about 2x the square contrast at an inner corner,
+    1x on the board's outer edge (where the outside is uniform), ~0 elsewhere."""
+    h, w = gray.shape
+
+    def sample(q: NDArray[np.float64]) -> NDArray[np.float64]:
+        u = np.clip(np.rint(q[:, 0]).astype(int), 0, w - 1)
+        v = np.clip(np.rint(q[:, 1]).astype(int), 0, h - 1)
+        return gray[v, u].astype(np.float64)
+
+    a, b = ex / 3.0, ey / 3.0
+    return np.abs(sample(p + a + b) + sample(p - a - b) - sample(p + a - b) - sample(p - a + b))
+
+
+def extends_beyond(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> bool:
+    """Whether the checkerboard continues past an edge of the (rows, cols, 2) corner grid.
+
+    OpenCV's `findChessboardCorners` accepts a sub-grid of a larger board (8x6 inside a 9x6
+    board); then one grid step beyond an edge there is another row of inner corners. Each
+    edge's extrapolated row is tested with `_saddle_contrast` against the grid's own corners.
+    """
+    g = cv2.GaussianBlur(gray, (0, 0), 1.0).astype(np.float32)
+    h, w = g.shape
+    ex = np.gradient(grid, axis=1)
+    ey = np.gradient(grid, axis=0)
+    inner = _saddle_contrast(g, grid.reshape(-1, 2), ex.reshape(-1, 2), ey.reshape(-1, 2))
+    level = 0.75 * float(np.median(inner))
+    edges = [
+        (grid[:, -1] + ex[:, -1], ex[:, -1], ey[:, -1]),
+        (grid[:, 0] - ex[:, 0], ex[:, 0], ey[:, 0]),
+        (grid[-1] + ey[-1], ex[-1], ey[-1]),
+        (grid[0] - ey[0], ex[0], ey[0]),
+    ]
+    for p, a, b in edges:
+        inside = (p[:, 0] > 2) & (p[:, 0] < w - 3) & (p[:, 1] > 2) & (p[:, 1] < h - 3)
+        if inside.sum() >= 2:
+            contrast = _saddle_contrast(g, p[inside], a[inside], b[inside])
+            if np.mean(contrast > level) >= 0.7:
+                return True
+    return False
 
 
 def _corner_spacing(grid: NDArray[np.float64]) -> float:
@@ -143,4 +188,11 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
     # Pixel centres map as u_full = (u_small + 0.5) / scale - 0.5.
     grid = ((coarse.astype(np.float64) + 0.5) / scale - 0.5).reshape(board.rows, board.cols, 2)
     grid = refine_corners(gray, grid)
+    if extends_beyond(gray, grid):
+        return ChessboardDetection(
+            False,
+            None,
+            f"board not found: wrong board size? the checkerboard in the image is larger than "
+            f"{board.cols}x{board.rows} inner corners",
+        )
     return ChessboardDetection(True, canonical_order(grid), None)

@@ -1,0 +1,221 @@
+"""`calbench calibrate stereo`: a stereo rig from target images seen by both cameras.
+
+    calbench calibrate stereo --board chessboard --cols 9 --rows 6 --square 0.08 \\
+        --left L... --right R... --out STEREO.json [--export opencv-yaml]
+
+`--left` and `--right` each take every file that follows them (shell-expanded globs), up to the
+next option. The two sets must pair up: the same number of files, and names that match once
+"left"/"right" (or a leading "l"/"r" token) are removed, e.g. left01.jpg <-> right01.jpg or
+left/img_07.png <-> right/img_07.png. Each camera's intrinsics are calibrated from all of its
+images in which the target was found; the rig from the pairs found in both. `--board dotgrid`
+takes the seed's dot grid (`--cols 17 --rows 13 --square 0.05`, square = dot pitch).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from tqdm import tqdm
+
+from calbench.cli import calibrate_app
+from calbench.errors import InvalidInputError
+from calbench.io.camera_format import camera_to_dict
+from calbench.io.images import read_image
+from calbench.io.stereo_format import export_stereo_opencv_yaml, stereo_to_dict, write_stereo
+from calbench.vision.detect.chessboard import detect_chessboard
+from calbench.vision.detect.dotgrid import detect_dotgrid
+from calbench.vision.intrinsics import calibrate_intrinsics
+from calbench.vision.stereo import StereoResult, calibrate_stereo
+from calbench.vision.stereo_pairs import align_right_labels, target_symmetries
+from calbench.vision.targets import Checkerboard, DotGrid
+
+MIN_PAIRS = 3
+"""Fewest image pairs, with the target found in both, that the rig is calibrated from."""
+
+EXPORTS = ("opencv-yaml",)
+_SIDE = re.compile(r"left|right|(?:^|(?<=[_\-. ]))[lr](?=[_\-. \d])", re.IGNORECASE)
+
+
+def split_sides(args: list[str]) -> tuple[list[Path], list[Path]]:
+    """Files after `--left` and after `--right` in the extra arguments; InvalidInputError for
+    anything else (an unknown option, a file before either flag)."""
+    sides: dict[str, list[Path]] = {"left": [], "right": []}
+    current: str | None = None
+    for arg in args:
+        flag, _, value = arg.partition("=")
+        if flag in ("--left", "--right"):
+            current = flag[2:]
+            if value:
+                sides[current].append(Path(value))
+        elif arg.startswith("--"):
+            raise InvalidInputError(f"unknown option {arg!r}")
+        elif current is None:
+            raise InvalidInputError(
+                f"unexpected argument {arg!r}: image files follow --left or --right"
+            )
+        else:
+            sides[current].append(Path(arg))
+    return sides["left"], sides["right"]
+
+
+def pair_key(path: Path) -> str:
+    """The name a left and a right image share: the file name without its side marker."""
+    return _SIDE.sub("", path.name.lower(), count=1)
+
+
+def pair_files(left: list[Path], right: list[Path]) -> list[tuple[Path, Path]]:
+    """Left/right pairs by matching names; InvalidInputError when the sets do not pair up."""
+    if not left or not right:
+        raise InvalidInputError("give the images of both cameras: --left L... --right R...")
+    if len(left) != len(right):
+        raise InvalidInputError(
+            f"{len(left)} left images but {len(right)} right images: the sets must pair up"
+        )
+    by_key = {pair_key(p): p for p in right}
+    pairs = []
+    for p in left:
+        q = by_key.get(pair_key(p))
+        if q is None:
+            raise InvalidInputError(
+                f"left image {p.name} has no right partner (expected a name like "
+                f"{p.name.replace('left', 'right')} among the right images)"
+            )
+        pairs.append((p, q))
+    if len({q for _, q in pairs}) != len(pairs):
+        raise InvalidInputError("several left images match the same right image name")
+    return pairs
+
+
+def _detect(paths: list[Path], target, desc: str):
+    """(image_size, per file: (object points, pixels) or None) for one camera."""
+    size = None
+    found: list[tuple[np.ndarray, np.ndarray] | None] = []
+    for path in tqdm(paths, desc=desc, unit="image", file=sys.stderr, disable=None, leave=False):
+        image = read_image(path)
+        h, w = image.shape[:2]
+        if size is None:
+            size = (w, h)
+        elif (w, h) != size:
+            raise InvalidInputError(
+                f"image {path} is {w}x{h} but the first {desc} image is {size[0]}x{size[1]}"
+            )
+        found.append(_detect_one(image, target))
+    return size, found
+
+
+def _detect_one(image, target):
+    if isinstance(target, DotGrid):
+        det = detect_dotgrid(image, target)
+        return (det.object_points(target), det.points) if det.found else None
+    det = detect_chessboard(image, target)
+    return (target.object_points(), det.corners) if det.found else None
+
+
+def _common(a, b):
+    """Object points and both pixel sets restricted to the points found in both images."""
+    (oa, ua), (ob, ub) = a, b
+    keys_a = {tuple(np.round(p, 9)): i for i, p in enumerate(oa)}
+    idx = [
+        (keys_a[tuple(np.round(p, 9))], j)
+        for j, p in enumerate(ob)
+        if tuple(np.round(p, 9)) in keys_a
+    ]
+    ia, ib = (np.array(x, dtype=int) for x in zip(*idx, strict=True)) if idx else ([], [])
+    return oa[ia], ua[ia], ub[ib]
+
+
+def summary(res: StereoResult, n_pairs: int, n_used: int) -> str:
+    """The short human summary printed on stdout."""
+    t = res.T_r_l[:3, 3]
+    return "\n".join(
+        [
+            f"baseline {1000 * res.baseline:.2f} ± {1000 * res.std['baseline']:.2f} mm  "
+            f"(t_r_l = {1000 * t[0]:+.2f}, {1000 * t[1]:+.2f}, {1000 * t[2]:+.2f} mm)",
+            f"rotation {np.degrees(res.rotation):.3f} ± {np.degrees(res.std['rotation']):.3f} deg",
+            f"RMS {res.rms_px:.3f} px, epipolar RMS {res.epipolar_rms_px:.3f} px, "
+            f"triangulation RMS {1000 * res.triangulation_rms_m:.2f} mm",
+            f"pairs used {n_used} of {n_pairs} (start: {res.init})",
+        ]
+    )
+
+
+@calibrate_app.command(
+    "stereo",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+)
+def calibrate_stereo_command(
+    ctx: typer.Context,
+    out: Annotated[Path, typer.Option("--out", help="Output calbench/stereo@1 JSON file.")],
+    board: Annotated[str, typer.Option("--board", help="chessboard or dotgrid.")] = "chessboard",
+    cols: Annotated[int, typer.Option("--cols", help="Inner corners (dots) along a row.")] = 9,
+    rows: Annotated[int, typer.Option("--rows", help="Inner corners (dots) along a column.")] = 6,
+    square: Annotated[float, typer.Option("--square", help="Square side or pitch, m.")] = 0.08,
+    export: Annotated[str | None, typer.Option("--export", help="Also write opencv-yaml.")] = None,
+) -> None:
+    """Calibrate a stereo rig: --left L... --right R... (the files following each flag)."""
+    if board not in ("chessboard", "dotgrid"):
+        raise InvalidInputError(f"unsupported board {board!r}; use chessboard or dotgrid")
+    if export is not None and export not in EXPORTS:
+        raise InvalidInputError(f"unknown export format {export!r}; use {', '.join(EXPORTS)}")
+    pairs = pair_files(*split_sides(list(ctx.args)))
+    target = (
+        Checkerboard(cols, rows, square) if board == "chessboard" else DotGrid(cols, rows, square)
+    )
+    size_l, det_l = _detect([p for p, _ in pairs], target, "left")
+    size_r, det_r = _detect([q for _, q in pairs], target, "right")
+    cameras, docs = [], []
+    for name, size, dets, files in (
+        ("left", size_l, det_l, [p for p, _ in pairs]),
+        ("right", size_r, det_r, [q for _, q in pairs]),
+    ):
+        ok = [i for i, d in enumerate(dets) if d is not None]
+        if len(ok) < MIN_PAIRS:
+            raise InvalidInputError(
+                f"the {board} was found in only {len(ok)} of {len(files)} {name} images; "
+                f"need at least {MIN_PAIRS}"
+            )
+        result = calibrate_intrinsics([dets[i][0] for i in ok], [dets[i][1] for i in ok], size)
+        cameras.append(result.camera)
+        missed = [
+            (files[i].name, f"{board} not found") for i in range(len(files)) if dets[i] is None
+        ]
+        docs.append(
+            camera_to_dict(
+                result.camera,
+                result=result,
+                view_names=[files[i].name for i in ok],
+                rejected_before=missed,
+            )
+        )
+    both = [i for i in range(len(pairs)) if det_l[i] is not None and det_r[i] is not None]
+    obj_r = align_right_labels(
+        [det_l[i][0] for i in both],
+        [det_l[i][1] for i in both],
+        [det_r[i][0] for i in both],
+        [det_r[i][1] for i in both],
+        cameras[0],
+        cameras[1],
+        target_symmetries(cols, rows),
+    )
+    views = [_common(det_l[i], (o, det_r[i][1])) for i, o in zip(both, obj_r, strict=True)]
+    views = [v for v in views if len(v[0]) >= 8]
+    if len(views) < MIN_PAIRS:
+        raise InvalidInputError(
+            f"the {board} was found in both images of only {len(views)} of {len(pairs)} pairs; "
+            f"need at least {MIN_PAIRS}"
+        )
+    res = calibrate_stereo(
+        [v[0] for v in views], [v[1] for v in views], [v[2] for v in views], cameras[0], cameras[1]
+    )
+    write_stereo(out, stereo_to_dict(res, left=docs[0], right=docs[1]))
+    written = [str(out)]
+    if export == "opencv-yaml":
+        export_stereo_opencv_yaml(res, out.with_suffix(".yaml"))
+        written.append(str(out.with_suffix(".yaml")))
+    typer.echo(summary(res, len(pairs), len(views)))
+    typer.echo(f"wrote {', '.join(written)}")

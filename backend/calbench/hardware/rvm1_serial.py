@@ -1,0 +1,287 @@
+"""The `rvm1-serial` adapter: a Mitsubishi Movemaster RV-M1 (seed 002) over RS-232 (pyserial).
+
+The drive unit takes Movemaster command language lines, ASCII terminated by CR. What we know of
+the command set (from the Movemaster EX manuals; the exact reply formats are assumptions to be
+checked against the manual of the controller at hand):
+
+    NT                  nest: return to the mechanical origin (limit switches), sets the origin
+    HO                  home: define the current pose as the origin (not used here)
+    MJ w,s,e,p,r        move joint: turn each joint by an increment in degrees (0.1 deg steps)
+    MP x,y,z,p,r        move to a Cartesian position (mm, deg) (not used)
+    PD n,x,y,z,p,r      position define: store position number n (not used)
+    MO n                move to position number n (not used)
+    SP n                speed level 0 (slowest) .. 9 (fastest)
+    WH                  where: reply "x,y,z,p,r" (mm, deg) of the current pose
+    ER                  error read: reply "0" (no error), "1" (error mode I: hardware,
+                        emergency stop), "2" (error mode II: command or range error)
+    RS                  reset error mode II (not sent: a technician clears errors on purpose)
+
+The adapter uses NT, MJ, SP, ER and WH. The RV-M1 cannot report its joint angles, so the
+adapter counts them: after `home()` (NT) the joints stand at `nest_deg` (a setting), and every
+MJ it sends adds its (rounded) increments. A move is cut into MJ segments of at most
+`max_step_deg`, each followed by ER, whose reply the controller gives once the segment is done
+(it executes commands in order): that is how `move_to` blocks until settled, and why `stop()`
+(the controller has no stop command over the serial line; the hardware emergency stop is the
+real one) halts the arm at the end of the current segment. Every read has a timeout: no answer
+or a garbled one raises HardwareError naming the port, never a hang. A target outside the joint
+limits (seed 002: waist 300 deg, shoulder 130, elbow 110, wrist pitch 180, wrist roll 360; the
+ranges of robot/presets.py `rvm1_nominal`) raises LimitError before any byte is sent.
+
+Settings: port (required, e.g. "/dev/ttyUSB0"), baudrate (9600), bytesize (7), parity ("E"),
+stopbits (2) (the drive unit's DIP switches; check them), timeout_s (2: replies to queries),
+move_timeout_s (30: one segment), max_step_deg (10), nest_deg (5 values, default 0),
+lower_deg / upper_deg (5 values, default the seed's ranges).
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import serial
+from numpy.typing import ArrayLike, NDArray
+
+from calbench.errors import HardwareError, InvalidInputError, LimitError
+from calbench.hardware.registry import setting
+from calbench.robot.rvm1 import JOINT_NAMES
+
+NAME = "rvm1-serial"
+LOWER_DEG = (-150.0, -30.0, -110.0, -90.0, -180.0)
+UPPER_DEG = (150.0, 100.0, 0.0, 90.0, 180.0)
+_POLL_S = 0.05  # the serial port's read timeout: how often a wait looks at the clock
+_NUMBER = r"[+-]?\d+(?:\.\d*)?"
+_WHERE = re.compile(rf"^\s*{_NUMBER}(?:\s*,\s*{_NUMBER}){{4}}\s*$")
+_ERROR_MODES = {"1": "error mode I (hardware fault or emergency stop)",
+                "2": "error mode II (command or range error)"}  # fmt: skip
+
+
+class RVM1Serial:
+    """A Robot over an RV-M1 drive unit on a serial port (module docstring).
+
+    port: an open pyserial port with a short read timeout (or anything with write, flush, read,
+    in_waiting, reset_input_buffer and close); the other arguments as the settings, degrees.
+    """
+
+    def __init__(
+        self,
+        port: serial.Serial,
+        *,
+        name: str = "rvm1",
+        timeout_s: float = 2.0,
+        move_timeout_s: float = 30.0,
+        max_step_deg: float = 10.0,
+        nest_deg: Sequence[float] = (0.0,) * 5,
+        lower_deg: Sequence[float] = LOWER_DEG,
+        upper_deg: Sequence[float] = UPPER_DEG,
+    ) -> None:
+        self._port = port
+        self.name = name
+        self.joint_names: Sequence[str] = JOINT_NAMES
+        self.lower = np.radians(_five(lower_deg, "lower_deg"))
+        self.upper = np.radians(_five(upper_deg, "upper_deg"))
+        self.nest_deg = _five(nest_deg, "nest_deg")
+        if np.any(self.lower > self.upper):
+            raise InvalidInputError(f"RV-M1 '{name}': lower_deg must not exceed upper_deg")
+        if not (timeout_s > 0 and move_timeout_s > 0 and max_step_deg > 0):
+            raise InvalidInputError("timeout_s, move_timeout_s and max_step_deg must be positive")
+        self.timeout_s = float(timeout_s)
+        self.move_timeout_s = float(move_timeout_s)
+        self.max_step_deg = float(max_step_deg)
+        self._io = threading.Lock()
+        self._state = threading.Lock()
+        self._stop = threading.Event()
+        self._q_deg: NDArray[np.float64] | None = None
+        self._speed_level: int | None = None
+
+    # -- Robot protocol -------------------------------------------------------------------
+    def read_joints(self) -> NDArray[np.float64]:
+        """Joint angles (5,) rad, as counted from the nest and the MJ increments sent."""
+        with self._state:
+            if self._q_deg is None:
+                raise HardwareError(
+                    f"RV-M1 '{self.name}': joint angles unknown until home() (NT) has run"
+                )
+            return np.radians(self._q_deg)
+
+    def move_to(self, q: ArrayLike, *, speed: float = 1.0) -> None:
+        """Move to q (5,) rad in MJ segments and block until there (module docstring).
+
+        LimitError before any byte when q is outside the limits; HardwareError when stopped,
+        on a controller error, a garbled reply or no reply."""
+        target = self._checked(q)
+        if not 0 < speed <= 1:
+            raise InvalidInputError(f"speed must be within (0, 1], got {speed}")
+        with self._state:
+            if self._q_deg is None:
+                raise HardwareError(f"RV-M1 '{self.name}': run home() (NT) before moving")
+            start = self._q_deg.copy()
+        self._stop.clear()
+        level = int(round(9 * speed))
+        if level != self._speed_level:
+            self._command(f"SP {level}", self.timeout_s)
+            self._speed_level = level
+        goal = np.round(np.degrees(target), 1)
+        n = max(1, int(np.ceil(np.max(np.abs(goal - start)) / self.max_step_deg - 1e-9)))
+        for k in range(1, n + 1):
+            if self._stop.is_set():
+                raise HardwareError(
+                    f"RV-M1 '{self.name}': move stopped on request after {k - 1} of {n} segments"
+                )
+            with self._state:
+                step = np.round(start + (goal - start) * k / n - self._q_deg, 1)
+            if np.any(step != 0):
+                self._command("MJ " + ",".join(f"{v:+.1f}" for v in step), self.move_timeout_s)
+                with self._state:
+                    self._q_deg = np.round(self._q_deg + step, 1)
+
+    def home(self) -> None:
+        """Nest (NT): drive to the mechanical origin; the joints then read `nest_deg`."""
+        self._stop.clear()
+        self._command("NT", self.move_timeout_s)
+        with self._state:
+            self._q_deg = self.nest_deg.copy()
+
+    def stop(self) -> None:
+        """Stop at the end of the current MJ segment; safe from another thread."""
+        self._stop.set()
+
+    # -- queries ----------------------------------------------------------------------------
+    def where(self) -> NDArray[np.float64]:
+        """WH: the controller's pose (x, y, z mm, pitch, roll deg) as (5,) floats."""
+        with self._io:
+            reply = self._exchange("WH", self.timeout_s)
+        if not _WHERE.match(reply):
+            raise HardwareError(
+                f"RV-M1 '{self.name}' on {self._port_name()}: garbled reply {reply!r} to WH "
+                "(expected 'x,y,z,pitch,roll'); check baud rate and parity"
+            )
+        return np.array([float(v) for v in reply.split(",")])
+
+    def close(self) -> None:
+        """Close the serial port."""
+        self._port.close()
+
+    def __enter__(self) -> RVM1Serial:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- the line ---------------------------------------------------------------------------
+    def _command(self, line: str, timeout: float) -> None:
+        """Send a command, then ER, and check the error reply (waits for the command to end)."""
+        with self._io:
+            self._send(line)
+            reply = self._exchange("ER", timeout)
+        if reply == "0":
+            return
+        if reply in _ERROR_MODES:
+            raise HardwareError(
+                f"RV-M1 '{self.name}' reports {_ERROR_MODES[reply]} after '{line}'; clear it at "
+                "the drive unit (reset) and home again"
+            )
+        raise HardwareError(
+            f"RV-M1 '{self.name}' on {self._port_name()}: garbled reply {reply!r} to ER after "
+            f"'{line}' (expected 0, 1 or 2); check baud rate, parity and the cable"
+        )
+
+    def _exchange(self, line: str, timeout: float) -> str:
+        """Send a query and read its CR-terminated reply within `timeout` seconds."""
+        try:
+            self._port.reset_input_buffer()
+        except (serial.SerialException, OSError) as exc:
+            raise self._lost(exc) from exc
+        self._send(line)
+        t0 = time.monotonic()
+        raw = b""
+        # The port's own timeout is a short poll (set when opened); the deadline is ours.
+        while b"\r" not in raw and time.monotonic() - t0 < timeout:
+            try:
+                raw += self._port.read(max(1, self._port.in_waiting))
+            except (serial.SerialException, OSError) as exc:
+                raise self._lost(exc) from exc
+        raw = raw.split(b"\r", 1)[0] + b"\r" if b"\r" in raw else raw
+        if not raw.endswith(b"\r"):
+            got = f"only {raw!r}" if raw else "no answer"
+            raise HardwareError(
+                f"RV-M1 '{self.name}' on {self._port_name()}: {got} to '{line}' within "
+                f"{time.monotonic() - t0:.1f} s; check power, cable, baud rate and the drive "
+                "unit's mode"
+            )
+        try:
+            return raw.decode("ascii").strip()
+        except UnicodeDecodeError:
+            return raw.decode("latin-1").strip()
+
+    def _send(self, line: str) -> None:
+        try:
+            self._port.write(line.encode("ascii") + b"\r")
+            self._port.flush()
+        except (serial.SerialException, OSError) as exc:
+            raise self._lost(exc) from exc
+
+    def _lost(self, exc: Exception) -> HardwareError:
+        return HardwareError(
+            f"RV-M1 '{self.name}': serial port {self._port_name()} failed ({exc}); is it "
+            "still connected?"
+        )
+
+    def _port_name(self) -> str:
+        return str(getattr(self._port, "port", None) or getattr(self._port, "name", "?"))
+
+    def _checked(self, q: ArrayLike) -> NDArray[np.float64]:
+        arr = np.asarray(q, dtype=np.float64).ravel()
+        if arr.shape != (5,) or not np.all(np.isfinite(arr)):
+            raise InvalidInputError(
+                f"RV-M1 '{self.name}' expects 5 finite joint values in rad, got shape "
+                f"{np.asarray(q).shape}"
+            )
+        for i, (v, lo, hi) in enumerate(zip(arr, self.lower, self.upper, strict=True)):
+            if not lo - 1e-12 <= v <= hi + 1e-12:
+                raise LimitError(
+                    f"RV-M1 joint '{self.joint_names[i]}' target {np.degrees(v):.1f} deg is "
+                    f"outside its limits [{np.degrees(lo):.1f}, {np.degrees(hi):.1f}] deg; "
+                    "not moved"
+                )
+        return arr
+
+
+def _five(values: Sequence[float], what: str) -> NDArray[np.float64]:
+    arr = np.asarray(values, dtype=np.float64).ravel()
+    if arr.shape != (5,) or not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"RV-M1 setting '{what}' needs 5 finite values in degrees")
+    return arr
+
+
+def open_adapter(role: str, settings: Mapping[str, Any]) -> RVM1Serial:
+    """The `rvm1-serial` entry point: role "robot" only; settings in the module docstring."""
+    if role != "robot":
+        raise InvalidInputError(f"the {NAME} adapter offers the role 'robot', not {role!r}")
+    port_name = setting(settings, "port", str, adapter=NAME)
+    timeout_s = setting(settings, "timeout_s", float, 2.0, adapter=NAME)
+    try:
+        port = serial.Serial(
+            port_name,
+            baudrate=setting(settings, "baudrate", int, 9600, adapter=NAME),
+            bytesize=setting(settings, "bytesize", int, 7, adapter=NAME),
+            parity=setting(settings, "parity", str, "E", adapter=NAME),
+            stopbits=setting(settings, "stopbits", float, 2, adapter=NAME),
+            timeout=_POLL_S,
+            write_timeout=timeout_s,
+        )
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise HardwareError(f"RV-M1: cannot open serial port '{port_name}': {exc}") from exc
+    return RVM1Serial(
+        port,
+        name=str(settings.get("name", "rvm1")),
+        timeout_s=timeout_s,
+        move_timeout_s=setting(settings, "move_timeout_s", float, 30.0, adapter=NAME),
+        max_step_deg=setting(settings, "max_step_deg", float, 10.0, adapter=NAME),
+        nest_deg=setting(settings, "nest_deg", list, [0.0] * 5, adapter=NAME),
+        lower_deg=setting(settings, "lower_deg", list, list(LOWER_DEG), adapter=NAME),
+        upper_deg=setting(settings, "upper_deg", list, list(UPPER_DEG), adapter=NAME),
+    )

@@ -1,0 +1,155 @@
+"""The stereo rig file `calbench/stereo@1` (shared/FORMATS.md) and its OpenCV export.
+
+`{"format": "calbench/stereo@1", "left": camera@1, "right": camera@1, "T_r_l": 4x4, "F": 3x3,
+"E": 3x3, "rms_px": .., "epipolar_rms_px": ..}`; the right camera is the stereo frame and T_r_l
+maps left-camera points into it (metres). F and E follow seed 000 Eq. 10 and 12a:
+[q_l 1] F [q_r 1]^T = 0 on undistorted pixels, E = K_l^T F K_r = [t_l_r]_x R_l_r (metric).
+Written beside them, and ignored by readers that do not know them: "baseline_m",
+"triangulation_rms_m", "views_used" and "std" (of "t" m, "rotvec" rad, "baseline" m,
+"rotation" rad). A reader takes the cameras and T_r_l; F and E are derived from them.
+
+`export_stereo_opencv_yaml` writes OpenCV FileStorage YAML as `stereoCalibrate` names its
+outputs (camera 1 = left): M1, D1, M2, D2, R, T (= T_r_l), and E, F in OpenCV's convention
+(x_r^T F x_l = 0, the transposes of ours).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from calbench.errors import InvalidInputError
+from calbench.io.camera_format import camera_from_dict, camera_to_dict
+from calbench.vision.stereo import StereoResult, StereoRig, fundamental_from_rig
+
+STEREO_FORMAT = "calbench/stereo@1"
+
+
+def stereo_to_dict(
+    rig: StereoRig | StereoResult,
+    *,
+    left: Mapping[str, Any] | None = None,
+    right: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The calbench/stereo@1 document of a rig or a calibration result (JSON-ready).
+
+    left, right: camera@1 documents to embed (e.g. with each camera's intrinsics evidence from
+    `camera_to_dict(..., result=...)`); by default the bare cameras of `rig`.
+    """
+    F, E = fundamental_from_rig(rig.camera_l, rig.camera_r, rig.T_r_l)
+    doc: dict[str, Any] = {
+        "format": STEREO_FORMAT,
+        "left": dict(left) if left is not None else camera_to_dict(rig.camera_l),
+        "right": dict(right) if right is not None else camera_to_dict(rig.camera_r),
+        "T_r_l": np.asarray(rig.T_r_l).tolist(),
+        "F": F.tolist(),
+        "E": E.tolist(),
+        "rms_px": None if rig.rms_px is None else float(rig.rms_px),
+        "epipolar_rms_px": None if rig.epipolar_rms_px is None else float(rig.epipolar_rms_px),
+        "baseline_m": float(np.linalg.norm(np.asarray(rig.T_r_l)[:3, 3])),
+    }
+    if isinstance(rig, StereoResult):
+        doc["triangulation_rms_m"] = float(rig.triangulation_rms_m)
+        doc["views_used"] = len(rig.T_r_w)
+        doc["std"] = {
+            k: (np.asarray(v, dtype=float).tolist() if np.ndim(v) else float(v))
+            for k, v in rig.std.items()
+            if k in ("t", "rotvec", "baseline", "rotation")
+        }
+    return doc
+
+
+def _optional_float(d: Mapping[str, Any], key: str) -> float | None:
+    value = d.get(key)
+    if value is None:
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"stereo document: {key!r} is not a number") from exc
+
+
+def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
+    """A StereoRig from a calbench/stereo@1 document; InvalidInputError for anything else."""
+    if not isinstance(d, Mapping):
+        raise InvalidInputError("a stereo document must be a JSON object")
+    fmt = d.get("format")
+    if fmt != STEREO_FORMAT:
+        raise InvalidInputError(
+            f"unsupported stereo format {fmt!r}; this version of calbench reads {STEREO_FORMAT!r}"
+        )
+    cams = []
+    for side in ("left", "right"):
+        if side not in d:
+            raise InvalidInputError(f"stereo document has no {side!r} camera")
+        try:
+            cams.append(camera_from_dict(d[side]))
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"stereo document, {side} camera: {exc}") from exc
+    try:
+        T = np.asarray(d["T_r_l"], dtype=np.float64)
+    except KeyError as exc:
+        raise InvalidInputError("stereo document has no 'T_r_l'") from exc
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError("stereo document: 'T_r_l' is not a numeric 4x4 matrix") from exc
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInputError(f"stereo document: 'T_r_l' must be a finite 4x4, got {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise InvalidInputError("stereo document: the rotation of 'T_r_l' is not a rotation")
+    return StereoRig(
+        cams[0],
+        cams[1],
+        T,
+        rms_px=_optional_float(d, "rms_px"),
+        epipolar_rms_px=_optional_float(d, "epipolar_rms_px"),
+    )
+
+
+def write_stereo(path: str | Path, doc: Mapping[str, Any]) -> None:
+    """Write a stereo@1 document as indented JSON."""
+    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+
+
+def read_stereo(path: str | Path) -> StereoRig:
+    """Read a calbench/stereo@1 file; InvalidInputError naming the file when it is not one."""
+    p = Path(path)
+    try:
+        doc = json.loads(p.read_text())
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read stereo file {p}: {exc.strerror}") from exc
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"stereo file {p} is not valid JSON: {exc}") from exc
+    try:
+        return stereo_from_dict(doc)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{p}: {exc}") from exc
+
+
+def export_stereo_opencv_yaml(rig: StereoRig | StereoResult, path: str | Path) -> None:
+    """Write the rig as OpenCV FileStorage YAML (see the module docstring)."""
+    F, E = fundamental_from_rig(rig.camera_l, rig.camera_r, rig.T_r_l)
+    T = np.asarray(rig.T_r_l)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+    if not fs.isOpened():
+        raise InvalidInputError(f"cannot write {path}")
+    try:
+        fs.write("image_width", int(rig.camera_l.image_size[0]))
+        fs.write("image_height", int(rig.camera_l.image_size[1]))
+        fs.write("M1", rig.camera_l.K)
+        fs.write("D1", rig.camera_l.dist.reshape(1, -1))
+        fs.write("M2", rig.camera_r.K)
+        fs.write("D2", rig.camera_r.dist.reshape(1, -1))
+        fs.write("R", T[:3, :3].copy())
+        fs.write("T", T[:3, 3].reshape(3, 1).copy())
+        fs.write("E", E.T.copy())
+        fs.write("F", F.T.copy())
+        if rig.rms_px is not None:
+            fs.write("rms", float(rig.rms_px))
+    finally:
+        fs.release()

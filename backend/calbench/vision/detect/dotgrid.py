@@ -1,0 +1,279 @@
+"""Dot-grid detection: the stereo target of seed 000 §4.2 (17 x 13 dots at 50 mm by default).
+
+1. Mask: the seed's "simple colour filter" — by default a global Otsu threshold of the grey
+   image (dark dots on light paper), or a mask the caller supplies (e.g. an HSV filter).
+2. Blobs: connected components (`cv2.connectedComponentsWithStats`). Components that are too
+   small, too large, cut by the image border, not compact (area over bounding box below 0.35)
+   or much unlike the median dot are rejected with the reason. Each kept dot's centre is the
+   intensity-weighted centroid of its window (grey level scaled between the paper around it
+   and the ink inside), which is sub-pixel and insensitive to the threshold.
+3. Ordering (the robust path, no all-dots-visible assumption): a seed dot whose four nearest
+   neighbours form a cross fixes two lattice directions; the lattice then grows ring by ring,
+   each unassigned neighbour's position predicted by a homography fitted to the assigned dots
+   within two lattice steps (so perspective and lens distortion are followed locally) and
+   taking the nearest free dot within 0.3 of the local spacing. Missing dots are simply
+   absent; dots off the lattice are rejected as "not on the grid".
+4. Indexing: the grown lattice must span the board (cols x rows, either way round; a missing
+   whole row or column makes the placement ambiguous and the detection fails with the reason).
+   Of the arrangements that are right-handed in the image (as `DotGrid.object_points()` is when
+   the board faces the camera: x to the right, y down), the one whose dot 0 is nearest the
+   image's top-left pixel is taken, the same rule as the chessboard detector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from calbench.errors import InvalidInputError
+from calbench.vision.targets import DotGrid
+
+MATCH_RADIUS = 0.3
+"""Largest distance from a predicted lattice position to accept a dot, in local spacings."""
+
+
+@dataclass(frozen=True)
+class RejectedDot:
+    """A blob that was not used: centre (2,) px, area in px, and why."""
+
+    centre: NDArray[np.float64]
+    area_px: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class DotGridDetection:
+    """found: the lattice was placed on the board; points (N, 2) px of the found dots, sorted
+    by indices (N,) into `board.object_points()` (row * cols + col); rejected blobs; reason
+    when not found."""
+
+    found: bool
+    points: NDArray[np.float64]
+    indices: NDArray[np.int64]
+    rejected: tuple[RejectedDot, ...] = ()
+    reason: str | None = None
+
+    def object_points(self, board: DotGrid) -> NDArray[np.float64]:
+        """(N, 3) target-frame points of the found dots, metres."""
+        return board.object_points()[self.indices]
+
+
+def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    img = np.asarray(image)
+    if img.dtype != np.uint8 or img.ndim not in (2, 3):
+        raise InvalidInputError(f"expected a uint8 image (H, W[, 3]), got {img.dtype} {img.shape}")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
+
+
+def dot_mask(image: NDArray[np.uint8], *, dark_dots: bool = True) -> NDArray[np.uint8]:
+    """Binary mask (H, W) uint8 {0, 255} of the dots by Otsu's threshold of the grey image."""
+    gray = cv2.GaussianBlur(_gray(image), (3, 3), 0)
+    flag = cv2.THRESH_BINARY_INV if dark_dots else cv2.THRESH_BINARY
+    _, mask = cv2.threshold(gray, 0, 255, flag | cv2.THRESH_OTSU)
+    return mask
+
+
+def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.float64]:
+    x, y, w, h = box
+    x0, y0 = max(x - 2, 0), max(y - 2, 0)
+    x1, y1 = min(x + w + 2, gray.shape[1]), min(y + h + 2, gray.shape[0])
+    win = gray[y0:y1, x0:x1].astype(np.float64)
+    if not dark:
+        win = 255.0 - win
+    ring = np.concatenate([win[0], win[-1], win[:, 0], win[:, -1]])
+    paper, ink = np.median(ring), np.percentile(win, 5)
+    wgt = np.clip((paper - win) / max(paper - ink, 1.0), 0.0, 1.0)
+    m = cv2.moments(wgt.astype(np.float32))
+    if m["m00"] <= 0:
+        return np.array([x + (w - 1) / 2.0, y + (h - 1) / 2.0])
+    return np.array([x0 + m["m10"] / m["m00"], y0 + m["m01"] / m["m00"]])
+
+
+def _blobs(gray, mask, dark: bool, min_area_px: float):
+    n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    H, W = mask.shape
+    centres, areas, rejected = [], [], []
+    for k in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[k])
+        c = _weighted_centre(gray, (x, y, w, h), dark)
+        reason = None
+        if area < min_area_px:
+            reason = f"too small: {area} px < {min_area_px:.0f} px"
+        elif x == 0 or y == 0 or x + w >= W or y + h >= H:
+            reason = "cut by the image border"
+        elif area / float(w * h) < 0.35:
+            reason = "not a dot: not compact"
+        if reason:
+            rejected.append(RejectedDot(c, float(area), reason))
+        else:
+            centres.append(c)
+            areas.append(float(area))
+    centres, areas = np.array(centres).reshape(-1, 2), np.array(areas)
+    if len(areas):
+        med = np.median(areas)
+        odd = (areas < 0.25 * med) | (areas > 4.0 * med)
+        for c, a in zip(centres[odd], areas[odd], strict=True):
+            rejected.append(RejectedDot(c, float(a), f"size unlike the other dots ({a:.0f} px)"))
+        centres, areas = centres[~odd], areas[~odd]
+    return centres, areas, rejected
+
+
+def _fit_map(lattice: NDArray[np.float64], px: NDArray[np.float64]):
+    """Homography (>= 5 points in general position) or affine map from lattice to pixels."""
+    if len(lattice) >= 5 and np.ptp(lattice[:, 0]) > 0 and np.ptp(lattice[:, 1]) > 0:
+        H, _ = cv2.findHomography(lattice, px, 0)
+        if H is not None:
+            return lambda q: cv2.perspectiveTransform(q.reshape(-1, 1, 2), H).reshape(-1, 2)
+    A = np.column_stack([lattice, np.ones(len(lattice))])
+    if np.linalg.matrix_rank(A) < 3:
+        return None
+    M, *_ = np.linalg.lstsq(A, px, rcond=None)
+    return lambda q: np.column_stack([q, np.ones(len(q))]) @ M
+
+
+def _seed(centres: NDArray[np.float64], tree: cKDTree, k: int):
+    """Lattice start at dot k: its assignment of the 3x3 neighbourhood, or None."""
+    d, idx = tree.query(centres[k], k=min(9, len(centres)))
+    if len(d) < 5:
+        return None
+    vecs = centres[idx[1:5]] - centres[k]
+    lens = np.linalg.norm(vecs, axis=1)
+    if lens.max() > 1.6 * lens.min():
+        return None
+    e1 = vecs[0]
+    cosang = np.abs(vecs[1:] @ e1) / (lens[1:] * lens[0])
+    perp = np.flatnonzero(cosang < 0.5)
+    if len(perp) == 0:
+        return None
+    e2 = vecs[1 + perp[0]]
+    assigned = {(0, 0): k}
+    for i in (-1, 0, 1):
+        for j in (-1, 0, 1):
+            if (i, j) == (0, 0):
+                continue
+            dist, nb = tree.query(centres[k] + i * e1 + j * e2)
+            if dist < MATCH_RADIUS * min(lens[0], np.linalg.norm(e2)):
+                assigned[(i, j)] = int(nb)
+    if len(assigned) < 7 or len(set(assigned.values())) != len(assigned):
+        return None
+    return assigned
+
+
+def _grow(centres: NDArray[np.float64], tree: cKDTree, assigned: dict, span: int) -> dict:
+    used = set(assigned.values())
+    while True:
+        keys = np.array(list(assigned))
+        lo, hi = keys.min(axis=0), keys.max(axis=0)
+        frontier = {
+            (i + di, j + dj)
+            for i, j in assigned
+            for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
+            if (i + di, j + dj) not in assigned
+        }
+        added = {}
+        for node in frontier:
+            n = np.array(node)
+            if np.any(np.maximum(hi, n) - np.minimum(lo, n) >= span):
+                continue
+            near = np.max(np.abs(keys - n), axis=1) <= 2
+            f = _fit_map(
+                keys[near].astype(np.float64), centres[[assigned[tuple(q)] for q in keys[near]]]
+            )
+            if f is None:
+                continue
+            p = f(np.array([node, (node[0] + 1, node[1]), (node[0], node[1] + 1)], np.float64))
+            spacing = min(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0]))
+            dist, nb = tree.query(p[0])
+            if dist < MATCH_RADIUS * spacing and int(nb) not in used:
+                added.setdefault(int(nb), []).append(node)
+        fresh = {nodes[0]: nb for nb, nodes in added.items() if len(nodes) == 1}
+        if not fresh:
+            return assigned
+        assigned.update(fresh)
+        used.update(fresh.values())
+
+
+def _orient(lattice: NDArray[np.int64], px: NDArray[np.float64], board: DotGrid):
+    """Board indices (N,) for lattice coordinates (N, 2), or (None, reason)."""
+    ext = lattice.max(axis=0) - lattice.min(axis=0) + 1
+    lat = lattice - lattice.min(axis=0)
+    cols, rows = board.cols, board.rows
+    options = []
+    for swap in (False, True):
+        q = lat[:, ::-1] if swap else lat
+        e = ext[::-1] if swap else ext
+        if tuple(e) != (cols, rows):
+            continue
+        for fi in (False, True):
+            for fj in (False, True):
+                c = cols - 1 - q[:, 0] if fi else q[:, 0]
+                r = rows - 1 - q[:, 1] if fj else q[:, 1]
+                options.append((c, r))
+    if not options:
+        return None, (
+            f"only {ext[0]} x {ext[1]} of the {cols} x {rows} dot grid found: a whole row or "
+            "column is missing or hidden, so the dots cannot be placed on the board"
+        )
+    best = None
+    for c, r in options:
+        A = np.column_stack([c, r, np.ones(len(c))])
+        M, *_ = np.linalg.lstsq(A, px, rcond=None)
+        if np.linalg.det(M[:2].T) <= 0:
+            continue  # mirrored: the printed face would look away from the camera
+        origin = M[2]
+        score = float(np.hypot(*origin))
+        if best is None or score < best[0]:
+            best = (score, r * cols + c)
+    if best is None:
+        return None, "the dot lattice is mirrored in the image"
+    return best[1], None
+
+
+def detect_dotgrid(
+    image: NDArray[np.uint8],
+    board: DotGrid | None = None,
+    *,
+    mask: NDArray[np.uint8] | None = None,
+    dark_dots: bool = True,
+    min_area_px: float = 6.0,
+) -> DotGridDetection:
+    """Find the dots of `board` in an image (H, W[, 3]) uint8 and give each its grid index.
+
+    mask: optional (H, W) uint8 mask of dot pixels (default: `dot_mask`). Returns the found
+    dots (some may be missing) with their indices, and every rejected blob with its reason.
+    board defaults to the seed's DotGrid() (17 x 13 at 50 mm).
+    """
+    board = DotGrid() if board is None else board
+    gray = _gray(image)
+    m = dot_mask(gray, dark_dots=dark_dots) if mask is None else np.asarray(mask, np.uint8)
+    if m.shape != gray.shape:
+        raise InvalidInputError(f"mask shape {m.shape} does not match the image {gray.shape}")
+    centres, areas, rejected = _blobs(gray, m, dark_dots, min_area_px)
+    empty = np.zeros((0, 2)), np.zeros(0, np.int64)
+    if len(centres) < 9:
+        return DotGridDetection(False, *empty, tuple(rejected), f"only {len(centres)} dots found")
+    tree = cKDTree(centres)
+    span = max(board.cols, board.rows)
+    order = np.argsort(np.linalg.norm(centres - np.median(centres, axis=0), axis=1))
+    reason = "no dot has a regular lattice of neighbours"
+    for k in order[:10]:
+        start = _seed(centres, tree, int(k))
+        if start is None:
+            continue
+        assigned = _grow(centres, tree, start, span)
+        lattice = np.array(list(assigned), np.int64)
+        blob_idx = np.array(list(assigned.values()))
+        indices, reason = _orient(lattice, centres[blob_idx], board)
+        if indices is None:
+            continue
+        off = np.setdiff1d(np.arange(len(centres)), blob_idx)
+        rejected += [RejectedDot(centres[i], areas[i], "not on the grid") for i in off]
+        s = np.argsort(indices)
+        return DotGridDetection(
+            True, centres[blob_idx][s], indices[s].astype(np.int64), tuple(rejected)
+        )
+    return DotGridDetection(False, *empty, tuple(rejected), reason)

@@ -1,0 +1,105 @@
+"""Hand-eye AX = XB / AX = ZB: accuracy against the Cramer-Rao floor and time, vs OpenCV.
+
+20 poses, seeded; noise 0.5 deg / 1 mm on both the robot and the camera poses (rotation
+right-multiplied, translation additive), redrawn 300 times on the same poses. The floor is
+(J^T J)^-1 of the whitened refinement at the truth (`hand_eye_floor`); ratios are the RMS error
+of X over the square root of the floor's trace (rotation, translation). A second scene has a
+nearly exact robot (0.01 deg / 0.02 mm) and a noisy camera. Run: .venv/bin/python bench/bench_handeye.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.solve.handeye import (
+    HAND_EYE_METHODS,
+    ROBOT_WORLD_METHODS,
+    calibrate_hand_eye,
+    calibrate_robot_world_hand_eye,
+    hand_eye_floor,
+)
+
+X_TRUE = from_rotvec_t([0.3, -0.5, 1.2], [0.05, -0.03, 0.10])
+Z_TRUE = from_rotvec_t([0.1, 0.2, -0.3], [0.6, 0.1, 0.2])
+DRAWS = 300
+
+
+def perturb(T, sr, st, rng):
+    out = T.copy()
+    out[:, :3, :3] = T[:, :3, :3] @ Rotation.from_rotvec(rng.normal(0, sr, (len(T), 3))).as_matrix()
+    out[:, :3, 3] += rng.normal(0, st, (len(T), 3))
+    return out
+
+
+def err(X):
+    return rotation_angle(X[:3, :3] @ X_TRUE[:3, :3].T), np.linalg.norm(X[:3, 3] - X_TRUE[:3, 3])
+
+
+def median_ms(f, n=200):
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(ts))
+
+
+def scene(name, sigma, rng):
+    sra, sta, srb, stb = sigma
+    H = from_rotvec_t(rng.normal(0, 0.6, (20, 3)), rng.uniform(-0.3, 0.3, (20, 3)) + [0.3, 0, 0.5])
+    B = invert(X_TRUE) @ invert(H) @ Z_TRUE
+    floor = hand_eye_floor(H, B, X_TRUE, Z_TRUE, sigma)
+    f = np.sqrt([np.trace(floor[:3, :3]), np.trace(floor[3:6, 3:6])])
+    errors: dict[str, list] = {}
+    kw = {"sigma_rot": (sra, srb), "sigma_trans": (sta, stb)}
+    for _ in range(DRAWS):
+        Hn, Bn = perturb(H, sra, sta, rng), perturb(B, srb, stb, rng)
+        res = calibrate_hand_eye(Hn, Bn, **kw)
+        errors.setdefault("refined (PARK seed)", []).append(err(res.X))
+        for m in HAND_EYE_METHODS:
+            X0 = res.X_closed_form if m == "PARK" else calibrate_hand_eye(
+                Hn, Bn, method=m, refine=False, **kw).X
+            errors.setdefault(f"cv2 {m}", []).append(err(X0))
+        rw = calibrate_robot_world_hand_eye(Hn, Bn, **kw)
+        errors.setdefault("refined (SHAH seed)", []).append(err(rw.X))
+        for m in ROBOT_WORLD_METHODS:
+            X0 = rw.X_closed_form if m == "SHAH" else calibrate_robot_world_hand_eye(
+                Hn, Bn, method=m, refine=False, **kw).X
+            errors.setdefault(f"cv2 RW {m}", []).append(err(X0))
+    print(f"\n## {name}: floor {np.degrees(f[0]):.3f} deg, {f[1] * 1e3:.3f} mm "
+          f"({DRAWS} draws)")
+    print(f"{'method':24s} {'rot/floor':>10s} {'trans/floor':>12s}")
+    for k, e in errors.items():
+        rms = np.sqrt(np.mean(np.square(e), axis=0))
+        print(f"{k:24s} {rms[0] / f[0]:10.3f} {rms[1] / f[1]:12.3f}")
+    return H, B, Hn, Bn, kw
+
+
+def main() -> None:
+    rng = np.random.default_rng(0)
+    s = (np.radians(0.5), 1e-3, np.radians(0.5), 1e-3)
+    H, B, Hn, Bn, kw = scene("both noisy (0.5 deg / 1 mm each)", s, rng)
+    scene("camera noisy, robot nearly exact", (np.radians(0.01), 2e-5, s[2], s[3]), rng)
+
+    A = Hn
+    park = median_ms(lambda: cv2.calibrateHandEye(
+        A[:, :3, :3], A[:, :3, 3], Bn[:, :3, :3], Bn[:, :3, 3], method=cv2.CALIB_HAND_EYE_PARK))
+    closed = median_ms(lambda: calibrate_hand_eye(Hn, Bn, refine=False, **kw))
+    full = median_ms(lambda: calibrate_hand_eye(Hn, Bn, **kw))
+    est = median_ms(lambda: calibrate_hand_eye(Hn, Bn))
+    print("\n## time (median of 200 calls, 20 pairs)")
+    print(f"cv2.calibrateHandEye PARK alone       {park:7.3f} ms  (1.00x)")
+    print(f"calibrate_hand_eye, closed form only   {closed:7.3f} ms  ({closed / park:.2f}x)")
+    print(f"calibrate_hand_eye, refined            {full:7.3f} ms  ({full / park:.2f}x)")
+    print(f"  of which the refinement              {full - closed:7.3f} ms  "
+          f"({(full - closed) / park:.2f}x PARK)")
+    print(f"calibrate_hand_eye, noise estimated    {est:7.3f} ms  ({est / park:.2f}x)")
+
+
+if __name__ == "__main__":
+    main()

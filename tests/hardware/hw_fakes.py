@@ -1,0 +1,157 @@
+"""Fake devices behind the real adapters: an RV-M1 drive unit on a pseudo-terminal and UVC
+captures. Imported by the hardware tests (this folder is put on sys.path by them)."""
+
+from __future__ import annotations
+
+import os
+import re
+import select
+import threading
+import time
+
+import numpy as np
+
+from calbench.hardware.rvm1_serial import RVM1Serial
+
+
+class FakeRVM1:
+    """Plays an RV-M1 drive unit on the master side of a pseudo-terminal.
+
+    mode: "ok" (answers as the controller), "garbage" (answers ER/WH with noise), "silent"
+    (answers nothing), "error" (ER answers 2), or "no-cr" (answers without the terminator).
+    Joint increments are executed at `deg_per_s`; ER is answered once the motion is done.
+    """
+
+    def __init__(self, mode: str = "ok", deg_per_s: float = 120.0) -> None:
+        self.mode = mode
+        self.deg_per_s = deg_per_s
+        self.master, self.slave = os.openpty()
+        self.path = os.ttyname(self.slave)
+        self.lines: list[str] = []
+        self.joints_deg = np.zeros(5)
+        self._busy_until = 0.0
+        self._running = True
+        self._unplugged = False
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    @property
+    def motions(self) -> list[str]:
+        """The motion commands received so far."""
+        return [ln for ln in self.lines if ln.startswith(("MJ", "NT", "MP", "MO"))]
+
+    def _serve(self) -> None:
+        buffer = b""
+        while self._running:
+            try:
+                ready, _, _ = select.select([self.master], [], [], 0.02)
+                if not ready:
+                    continue
+                buffer += os.read(self.master, 1024)
+            except OSError:
+                return
+            while b"\r" in buffer:
+                raw, buffer = buffer.split(b"\r", 1)
+                self._handle(raw.decode("ascii", "replace").strip())
+
+    def _handle(self, line: str) -> None:
+        self.lines.append(line)
+        now = time.monotonic()
+        if line == "NT":
+            self._busy_until = max(now, self._busy_until) + 0.02
+            self.joints_deg = np.zeros(5)
+        elif line.startswith("MJ"):
+            inc = np.array([float(v) for v in re.split(r"\s*,\s*", line[2:].strip())])
+            self._busy_until = max(now, self._busy_until) + np.abs(inc).max() / self.deg_per_s
+            self.joints_deg = self.joints_deg + inc
+        elif line == "ER":
+            time.sleep(max(0.0, self._busy_until - time.monotonic()))
+            self._answer({"ok": "0", "error": "2"}.get(self.mode, "0"))
+        elif line == "WH":
+            self._answer("+250.0,+0.0,+300.0,-90.0,+0.0")
+
+    def _answer(self, text: str) -> None:
+        if self.mode == "silent":
+            return
+        if self.mode == "garbage":
+            text = "\x15#?%"
+        data = text.encode("latin-1") + (b"" if self.mode == "no-cr" else b"\r\n")
+        try:
+            os.write(self.master, data)
+        except OSError:
+            pass
+
+    def unplug(self) -> None:
+        """Pull the cable: the controller end of the line goes away."""
+        self._unplugged = True
+        self._running = False
+        self._thread.join(1.0)
+        os.close(self.master)
+
+    def close(self) -> None:
+        if not self._unplugged:
+            self.unplug()
+        os.close(self.slave)
+
+
+def open_fake_rvm1(fake: FakeRVM1, **options) -> RVM1Serial:
+    """The real adapter factory on the fake's pseudo-terminal."""
+    from calbench.hardware.rvm1_serial import open_adapter
+
+    settings = {"port": fake.path, "timeout_s": 0.5, "move_timeout_s": 2.0}
+    settings.update(options)
+    return open_adapter("robot", settings)
+
+
+class FakeCapture:
+    """A cv2.VideoCapture stand-in: mode "ok", "unplugged" (not opened), "hang" (grab blocks),
+    "no-frame" (grab fails), "wrong-size"; `unplug()` makes later grabs fail."""
+
+    def __init__(self, device, mode: str = "ok", size: tuple[int, int] = (64, 48)) -> None:
+        self.device = device
+        self.mode = mode
+        self.size = size
+        self.props: dict[int, float] = {}
+        self.grabs = 0
+        self.released = False
+        self._release_hang = threading.Event()
+
+    def isOpened(self) -> bool:  # noqa: N802
+        return self.mode != "unplugged"
+
+    def set(self, prop: int, value: float) -> bool:
+        self.props[prop] = value
+        return True
+
+    def grab(self) -> bool:
+        if self.mode == "hang":
+            self._release_hang.wait(30.0)
+            return False
+        self.grabs += 1
+        return self.mode != "no-frame"
+
+    def retrieve(self):
+        w, h = self.size if self.mode != "wrong-size" else (self.size[0] // 2, self.size[1])
+        level = (self.grabs * 10 + (0 if self.device in (0, "left") else 5)) % 256
+        return True, np.full((h, w, 3), level, dtype=np.uint8)
+
+    def release(self) -> None:
+        self.released = True
+        self._release_hang.set()
+
+    def unplug(self) -> None:
+        self.mode = "no-frame"
+
+
+class FakeCaptureFactory:
+    """Hands out FakeCaptures by device, each in the mode given for it (default "ok")."""
+
+    def __init__(self, modes: dict | None = None, size: tuple[int, int] = (64, 48)) -> None:
+        self.modes = modes or {}
+        self.size = size
+        self.opened: dict = {}
+
+    def __call__(self, device):
+        cap = FakeCapture(device, self.modes.get(device, "ok"), self.size)
+        self.opened[device] = cap
+        return cap

@@ -1,0 +1,60 @@
+"""Every hardware adapter passes the one conformance suite (conformance.py)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))  # conformance.py and hw_fakes.py live here
+import conformance  # noqa: E402
+
+
+@pytest.fixture(params=sorted(conformance.ROBOT_HARNESSES))
+def robot_harness(request):
+    harness = conformance.ROBOT_HARNESSES[request.param]()
+    yield harness
+    harness.close()
+
+
+@pytest.fixture(params=sorted(conformance.CAMERA_HARNESSES))
+def camera_harness(request):
+    harness = conformance.CAMERA_HARNESSES[request.param]()
+    yield harness
+    harness.close()
+
+
+def test_robot_implements_the_protocol(robot_harness) -> None:
+    conformance.check_robot_protocol(robot_harness)
+
+
+def test_targets_outside_the_limits_are_refused_before_any_motion(robot_harness) -> None:
+    conformance.check_limits_refused_before_motion(robot_harness)
+
+
+def test_a_move_blocks_until_the_target_is_reached(robot_harness) -> None:
+    conformance.check_move_reaches_target(robot_harness)
+
+
+def test_stop_from_another_thread_ends_a_move_early(robot_harness) -> None:
+    conformance.check_stop_from_another_thread(robot_harness)
+
+
+def test_an_unplugged_robot_raises_hardware_error_without_hanging(robot_harness) -> None:
+    conformance.check_robot_unplugged(robot_harness)
+
+
+def test_captures_are_uint8_bgr_of_image_size_with_increasing_times(camera_harness) -> None:
+    conformance.check_capture(camera_harness)
+
+
+def test_an_unplugged_camera_raises_hardware_error_without_hanging(camera_harness) -> None:
+    conformance.check_camera_unplugged(camera_harness)
+
+
+def test_the_suite_covers_every_registered_adapter_with_a_fake() -> None:
+    covered = {name.split("/")[0] for name in [*conformance.ROBOT_HARNESSES,
+                                               *conformance.CAMERA_HARNESSES]}
+    # basler has no fake (needs pypylon and cameras); every other adapter is exercised.
+    assert {"rvm1-serial", "opencv-uvc", "sim"} <= covered
