@@ -4,7 +4,8 @@
 right-multiplied, translation additive), redrawn 300 times on the same poses. The floor is
 (J^T J)^-1 of the whitened refinement at the truth (`hand_eye_floor`); ratios are the RMS error
 of X over the square root of the floor's trace (rotation, translation). A second scene has a
-nearly exact robot (0.01 deg / 0.02 mm) and a noisy camera. Run: .venv/bin/python bench/bench_handeye.py
+nearly exact robot (0.01 deg / 0.02 mm) and a noisy camera.
+Run: .venv/bin/python bench/bench_handeye.py
 """
 
 from __future__ import annotations
@@ -40,13 +41,15 @@ def err(X):
     return rotation_angle(X[:3, :3] @ X_TRUE[:3, :3].T), np.linalg.norm(X[:3, 3] - X_TRUE[:3, 3])
 
 
-def median_ms(f, n=200):
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+def interleaved_ms(fns: dict, rounds: int = 300) -> dict:
+    """Median time (ms) of each function, called in turn each round so load hits all alike."""
+    times: dict[str, list] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            f()
+            times[k].append(time.perf_counter() - t0)
+    return {k: 1e3 * float(np.median(v)) for k, v in times.items()}
 
 
 def scene(name, sigma, rng):
@@ -86,13 +89,16 @@ def main() -> None:
     H, B, Hn, Bn, kw = scene("both noisy (0.5 deg / 1 mm each)", s, rng)
     scene("camera noisy, robot nearly exact", (np.radians(0.01), 2e-5, s[2], s[3]), rng)
 
-    A = Hn
-    park = median_ms(lambda: cv2.calibrateHandEye(
-        A[:, :3, :3], A[:, :3, 3], Bn[:, :3, :3], Bn[:, :3, 3], method=cv2.CALIB_HAND_EYE_PARK))
-    closed = median_ms(lambda: calibrate_hand_eye(Hn, Bn, refine=False, **kw))
-    full = median_ms(lambda: calibrate_hand_eye(Hn, Bn, **kw))
-    est = median_ms(lambda: calibrate_hand_eye(Hn, Bn))
-    print("\n## time (median of 200 calls, 20 pairs)")
+    t = interleaved_ms({
+        "park": lambda: cv2.calibrateHandEye(
+            Hn[:, :3, :3], Hn[:, :3, 3], Bn[:, :3, :3], Bn[:, :3, 3],
+            method=cv2.CALIB_HAND_EYE_PARK),
+        "closed": lambda: calibrate_hand_eye(Hn, Bn, refine=False, **kw),
+        "full": lambda: calibrate_hand_eye(Hn, Bn, **kw),
+        "est": lambda: calibrate_hand_eye(Hn, Bn),
+    })
+    park, closed, full, est = t["park"], t["closed"], t["full"], t["est"]
+    print("\n## time (median of 300 interleaved calls, 20 pairs)")
     print(f"cv2.calibrateHandEye PARK alone       {park:7.3f} ms  (1.00x)")
     print(f"calibrate_hand_eye, closed form only   {closed:7.3f} ms  ({closed / park:.2f}x)")
     print(f"calibrate_hand_eye, refined            {full:7.3f} ms  ({full / park:.2f}x)")

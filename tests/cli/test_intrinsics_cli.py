@@ -41,7 +41,8 @@ def test_ros_export_and_rejected_images_are_listed(tmp_path: Path, capsys) -> No
     blank = tmp_path / "blank.png"
     cv2.imwrite(str(blank), cv2.imread(LEFT[0]) * 0 + 128)
     out = tmp_path / "cam.json"
-    assert run([*ARGS, "--out", str(out), "--export", "ros-camera-info", *LEFT[:5], str(blank)]) == 0
+    argv = [*ARGS, "--out", str(out), "--export", "ros-camera-info", *LEFT[:5], str(blank)]
+    assert run(argv) == 0
     doc = json.loads(out.read_text())
     assert doc["views_rejected"] == [{"image": "blank.png", "reason": "board not found"}]
     assert "distortion_model: plumb_bob" in (tmp_path / "cam.yaml").read_text()

@@ -98,7 +98,16 @@ def open_fake_rvm1(fake: FakeRVM1, **options) -> RVM1Serial:
     """The real adapter factory on the fake's pseudo-terminal."""
     from calbench.hardware.rvm1_serial import open_adapter
 
-    settings = {"port": fake.path, "timeout_s": 0.5, "move_timeout_s": 2.0}
+    # A pseudo-terminal keeps 8N1 whatever it is told, and pyserial then fails to reconfigure
+    # it; the real drive unit's 7E2 framing is the adapter's default.
+    settings = {
+        "port": fake.path,
+        "timeout_s": 0.5,
+        "move_timeout_s": 2.0,
+        "bytesize": 8,
+        "parity": "N",
+        "stopbits": 1,
+    }
     settings.update(options)
     return open_adapter("robot", settings)
 

@@ -54,7 +54,8 @@ def test_an_unplugged_camera_raises_hardware_error_without_hanging(camera_harnes
 
 
 def test_the_suite_covers_every_registered_adapter_with_a_fake() -> None:
-    covered = {name.split("/")[0] for name in [*conformance.ROBOT_HARNESSES,
-                                               *conformance.CAMERA_HARNESSES]}
+    covered = {
+        name.split("/")[0] for name in [*conformance.ROBOT_HARNESSES, *conformance.CAMERA_HARNESSES]
+    }
     # basler has no fake (needs pypylon and cameras); every other adapter is exercised.
     assert {"rvm1-serial", "opencv-uvc", "sim"} <= covered

@@ -52,6 +52,23 @@ def test_full_calibration_on_simulated_marks_predicts_the_true_tips(kiwifruit) -
     assert true_error < 0.0001  # the marks are measured to ~0.1 mm
 
 
+def test_verification_marks_of_the_calibrated_arm_land_on_the_circular_array(kiwifruit) -> None:
+    samples = kiwifruit.kinematic_samples(60, np.random.default_rng(4))
+    result = calibrate(samples.dataset, "full")
+    array = CircularDotArray()
+    kiwifruit.plate.mount(array, PlateSetting(height=0.7))
+    rng = np.random.default_rng(5)
+    errors = []
+    for model, T_b_w in ((None, None), (result.robot, invert(result.T_measurement_base))):
+        dots = kiwifruit.mark_dots(array.object_points()[:, :2], rng, model=model, T_b_w=T_b_w)
+        assert len(dots.indices) >= 0.8 * array.n_points  # some of the outer ring is out of reach
+        marked_t = transform_points(invert(kiwifruit.plate.T_w_t()), dots.marks.points_w)
+        target = array.object_points()[dots.indices, :2]
+        errors.append(np.linalg.norm(marked_t[:, :2] - target, axis=1))
+    assert errors[0].mean() > 0.005  # nominal: centimetres off
+    assert errors[1].max() < 0.001  # calibrated: within the measurement's 0.1 mm and more
+
+
 def test_daily_calibration_recovers_the_encoder_shift_of_a_power_cycle(kiwifruit) -> None:
     before = kiwifruit.truth()
     old = before.encoder_offsets

@@ -10,6 +10,7 @@ from calbench.geometry.se3 import invert
 from calbench.hardware.sim import build_modules
 from calbench.hardware.sim.sphere import depth_map_points
 from calbench.vision.camera import project_points
+from calbench.vision.sphere import find_sphere_in_depth
 
 
 @pytest.fixture(scope="module")
@@ -71,3 +72,15 @@ def test_sphere_depth_map_points_lie_on_the_fixture() -> None:
     # Disparity noise at z: z^2 s / (f B) with s = 0.25 px, B = 0.1 m.
     sigma_z = centre[2] ** 2 * 0.25 / (camera.fx * 0.1)
     assert np.median(r) == pytest.approx(radius, abs=sigma_z)
+
+
+def test_sphere_finder_locates_the_fixture_in_the_simulated_depth_map() -> None:
+    module = build_modules("robonaut", 0)["m1"]
+    depth, centre = module.sphere_view(np.random.default_rng(7))
+    camera = module.spec.rig.right
+    found = find_sphere_in_depth(depth, camera, centre + [0.02, -0.01, 0.02],
+                                 module.spec.sphere_radius)
+    assert found.found
+    # Thousands of surface points average the per-pixel depth noise (5.5 mm here) down.
+    sigma_z = centre[2] ** 2 * 0.25 / (camera.fx * 0.1)
+    assert np.linalg.norm(found.centre - centre) < 0.4 * sigma_z

@@ -14,7 +14,7 @@ from calbench.robot.presets import (
     robonaut_neck_truth,
 )
 from calbench.solve.closed_loop import train_and_hold_out
-from calbench.solve.kinematic import KinematicDataset, calibrate
+from calbench.solve.kinematic import KinematicDataset
 from calbench.solve.kinematic_model import synthetic_dataset
 
 SIGMA = 0.005

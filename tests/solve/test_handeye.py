@@ -164,6 +164,9 @@ def test_bad_input_is_refused_with_a_clear_message():
         calibrate_hand_eye(H_flat, B)
     with pytest.raises(DegenerateDataError, match="at least 3"):
         calibrate_hand_eye(H[:2], B[:2])
+    H_axis = from_rotvec_t(np.outer(np.linspace(0, 1, 5), [0, 0, 1.0]), H[:, :3, 3])
+    with pytest.raises(DegenerateDataError, match="one axis"):
+        calibrate_hand_eye(H_axis, B)
 
 
 def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
@@ -174,6 +177,7 @@ def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
     park36 = ref["opencv_hand_eye_without_pair36"]["PARK"]
     res = calibrate_hand_eye(T_base_ee, T_cam_tag, setup="eye_to_hand", robust=True)
     assert res.frames == ("T_base_cam", "T_hand_target")
+    assert res.to_dict()["outliers"] == [36]
     assert res.outliers == (36,)
     T_ee_tag = res.Z
     R_park = Rotation.from_quat(park36["quat_xyzw"]).as_matrix()
@@ -187,21 +191,23 @@ def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
 def test_ethz_pose_streams_time_offset_and_hand_eye(ethz_streams):
     (t_hand, T_base_hand), (t_eye, T_target_cam) = ethz_streams
     ref = json.loads((ETHZ / "reference_opencv_results.json").read_text())
-    assert "best_time_offset_s" in ref["opencv-python-headless 5.1.0.95"]
-    step = np.arange(0, len(t_eye), 15)
+    ref = ref["opencv-python-headless 5.1.0.95"]
+    park = ref["hand_eye"]["PARK_best_offset"]
+    step = np.arange(0, len(t_eye), ref["step"])
     t_cam, T_cam_target = t_eye[step], invert(T_target_cam[step])
     offset = estimate_time_offset(t_hand, T_base_hand, t_cam, T_cam_target)
-    assert offset.offset == pytest.approx(-0.018, abs=0.01)
+    assert offset.offset == pytest.approx(ref["best_time_offset_s"], abs=0.01)
     used = offset.used
+    assert offset.scatter < park["pos_spread_rms_mm"] * 1e-3 * 1.05
     H = interpolate_poses(t_cam[used] + offset.offset, t_hand, T_base_hand)
     res = calibrate_hand_eye(H, T_cam_target[used])
-    q = Rotation.from_matrix(res.X[:3, :3]).as_quat()
-    q_ref = np.array([0.607, -0.372, 0.367, -0.599])
-    angle = 2 * np.arccos(min(1.0, abs(q @ q_ref) / np.linalg.norm(q_ref)))
-    assert np.degrees(angle) < 1.0
-    assert np.linalg.norm(res.X[:3, 3] - [0.0005, -0.0176, 0.0049]) < 0.005
+    R_ref = Rotation.from_quat(park["quat_hand_cam_xyzw"]).as_matrix()
+    assert np.degrees(rotation_angle(res.X[:3, :3] @ R_ref.T)) < 1.0
+    assert np.linalg.norm(res.X[:3, 3] - park["t_hand_cam_m"]) < 0.005
     scatter_pos, _ = pose_scatter(H @ res.X @ T_cam_target[used])
-    assert scatter_pos < 0.006
+    # the refinement weighs pairs by their noise, not by this scatter: within 5 % of PARK's
+    assert scatter_pos < park["pos_spread_rms_mm"] * 1e-3 * 1.05
+    assert np.linalg.norm(res.Z[:3, 3] - park["target_in_base_m"]) < 0.005
 
 
 def test_interpolation_refuses_times_outside_the_stream():

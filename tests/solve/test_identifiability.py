@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from calbench.errors import DegenerateDataError
 from calbench.robot.dh import DHChain
-from calbench.robot.presets import robonaut_arm_nominal
-from calbench.solve.identifiability import identifiable_columns
-from calbench.solve.kinematic import calibrate
+from calbench.robot.presets import robonaut_arm_nominal, robonaut_arm_truth
+from calbench.solve.identifiability import cramer_rao_floor, identifiable_columns
+from calbench.solve.kinematic import calibrate, evaluate
 from calbench.solve.kinematic_model import synthetic_dataset
 
 
@@ -59,11 +60,24 @@ def test_offsets_of_an_arm_are_all_identifiable() -> None:
 
 
 def test_a_joint_that_never_moves_is_reported_as_missing_data() -> None:
-    from calbench.errors import DegenerateDataError
-
     data = _data(robonaut_arm_nominal())
     joints = data.joints.copy()
     joints[:, 3] = 0.4
     frozen = synthetic_dataset(data.robot, data.robot, joints)
     with pytest.raises(DegenerateDataError, match="do not determine joints"):
         calibrate(frozen, "full")
+
+
+def test_cramer_rao_floor_matches_the_monte_carlo_error_of_the_offsets_variant() -> None:
+    rng = np.random.default_rng(7)
+    arm, sigma = robonaut_arm_truth(), 0.005
+    q = rng.uniform(arm.lower, arm.upper, (40, 7))
+    held = synthetic_dataset(arm, arm, rng.uniform(arm.lower, arm.upper, (100, 7)))
+    floor = cramer_rao_floor(synthetic_dataset(arm, arm, q), held, sigma, "offsets")
+    # 7 offsets from 120 equations: about sigma * sqrt(3 * 7 / 120) = 2.1 mm
+    assert 0.5 * sigma * np.sqrt(21 / 120) < floor < 2 * sigma * np.sqrt(21 / 120)
+    squared = [evaluate(calibrate(synthetic_dataset(arm, arm, q, sigma=sigma, rng=rng),
+                                  "offsets"), held).fit.rms ** 2 for _ in range(40)]
+    # each draw's squared error is about chi-square with 7 dof (relative std sqrt(2 / 7)):
+    # over 40 draws the RMS has a relative std of about 0.04; 0.15 is over 3 of those
+    assert np.sqrt(np.mean(squared)) == pytest.approx(floor, rel=0.15)

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import DegenerateDataError, InvalidInputError
-from calbench.geometry.se3 import from_R_t, skew
+from calbench.geometry.se3 import from_R_t
 
 
 @dataclass(frozen=True, eq=False)
@@ -127,8 +127,12 @@ def fit_rigid(
     wn = w / w.sum()
     mu_src, mu_dst = wn @ src, wn @ dst
     cs, cd = src - mu_src, dst - mu_dst
-    spread = _spread(cs, w)
-    if spread[1] <= 1e-6 * max(spread[0], 1e-12):
+    C = (cs * wn[:, None]).T @ cs
+    # collinear <=> the second eigenvalue of C vanishes: lambda1 lambda2 ~ the sum of the
+    # principal 2x2 minors, lambda1 ~ trace (no eigen-solver in this hot path)
+    tr = float(np.trace(C))
+    minors = 0.5 * (tr**2 - float(np.sum(C * C)))
+    if minors <= (1e-6 * tr) ** 2 or tr <= 0:
         raise DegenerateDataError(
             "the source points are collinear (or coincident): a rotation about their line is "
             "undetermined; use at least 3 points not on one line"
@@ -158,13 +162,14 @@ def _rigid_covariance(
     [skew(x)^T, I]]; the sums are formed directly.
     """
     x = rotated_src
-    sum_w = float(w.sum())
     wx = w @ x
+    S = np.array([[0.0, -wx[2], wx[1]], [wx[2], 0.0, -wx[0]], [-wx[1], wx[0], 0.0]])
     JtWJ = np.empty((6, 6))
-    JtWJ[:3, :3] = np.eye(3) * float(w @ np.sum(x**2, axis=1)) - (x * w[:, None]).T @ x
-    JtWJ[:3, 3:] = skew(wx)
-    JtWJ[3:, :3] = skew(wx).T
-    JtWJ[3:, 3:] = np.eye(3) * sum_w
+    JtWJ[:3, :3] = -(x * w[:, None]).T @ x
+    JtWJ[:3, :3].flat[::4] += float(w @ np.einsum("ni,ni->n", x, x))
+    JtWJ[:3, 3:] = S
+    JtWJ[3:, :3] = S.T
+    JtWJ[3:, 3:] = np.eye(3) * float(w.sum())
     return sigma2 * np.linalg.inv(JtWJ)
 
 

@@ -95,8 +95,12 @@ _MISSING = object()
 
 
 def setting(
-    settings: Mapping[str, Any], key: str, kind: Callable[[Any], Any], default: Any = _MISSING,
-    *, adapter: str,
+    settings: Mapping[str, Any],
+    key: str,
+    kind: Callable[[Any], Any],
+    default: Any = _MISSING,
+    *,
+    adapter: str,
 ) -> Any:
     """settings[key] converted by `kind`, or `default`; InvalidInputError naming the adapter
     and the key when it is missing (no default) or of the wrong type."""

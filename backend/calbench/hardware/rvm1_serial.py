@@ -275,13 +275,17 @@ def open_adapter(role: str, settings: Mapping[str, Any]) -> RVM1Serial:
         )
     except (serial.SerialException, OSError, ValueError) as exc:
         raise HardwareError(f"RV-M1: cannot open serial port '{port_name}': {exc}") from exc
-    return RVM1Serial(
-        port,
-        name=str(settings.get("name", "rvm1")),
-        timeout_s=timeout_s,
-        move_timeout_s=setting(settings, "move_timeout_s", float, 30.0, adapter=NAME),
-        max_step_deg=setting(settings, "max_step_deg", float, 10.0, adapter=NAME),
-        nest_deg=setting(settings, "nest_deg", list, [0.0] * 5, adapter=NAME),
-        lower_deg=setting(settings, "lower_deg", list, list(LOWER_DEG), adapter=NAME),
-        upper_deg=setting(settings, "upper_deg", list, list(UPPER_DEG), adapter=NAME),
-    )
+    try:
+        return RVM1Serial(
+            port,
+            name=str(settings.get("name", "rvm1")),
+            timeout_s=timeout_s,
+            move_timeout_s=setting(settings, "move_timeout_s", float, 30.0, adapter=NAME),
+            max_step_deg=setting(settings, "max_step_deg", float, 10.0, adapter=NAME),
+            nest_deg=setting(settings, "nest_deg", list, [0.0] * 5, adapter=NAME),
+            lower_deg=setting(settings, "lower_deg", list, list(LOWER_DEG), adapter=NAME),
+            upper_deg=setting(settings, "upper_deg", list, list(UPPER_DEG), adapter=NAME),
+        )
+    except InvalidInputError:
+        port.close()
+        raise

@@ -79,7 +79,9 @@ class _Camera:
 
     def _call(self, fn: Callable[[], Any], what: str) -> Any:
         if self.failed:
-            raise HardwareError(f"{self.label} stopped responding earlier ({self.failed}); reopen it")
+            raise HardwareError(
+                f"{self.label} stopped responding earlier ({self.failed}); reopen it"
+            )
         try:
             return _run_with_timeout(fn, self.timeout, f"{what} the {self.label}")
         except HardwareError as exc:

@@ -102,6 +102,18 @@ class HandEyeResult:
         d = np.diag(self.cov)
         return float(np.sqrt(d[:3].mean())), float(np.sqrt(d[3:6].mean()))
 
+    def to_dict(self) -> dict:
+        """A JSON-ready summary: both transforms by name, std, residual RMS, outliers."""
+        x_name, z_name = self.frames
+        return {
+            "setup": self.setup, "method": self.method, "refined": self.refined,
+            x_name: self.X.tolist(), z_name: self.Z.tolist(),
+            "std_rotation_rad": self.std_X[0], "std_translation_m": self.std_X[1],
+            "residual_rms_rad": float(np.sqrt(np.mean(self.residual_rot**2))),
+            "residual_rms_m": float(np.sqrt(np.mean(self.residual_trans**2))),
+            "outliers": list(self.outliers), "sigma": list(self.sigma),
+        }
+
 
 def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
     if setup not in _FRAMES:
@@ -126,10 +138,23 @@ def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
     return invert(H), B, G
 
 
-def _rotation_spread(A: NDArray[np.float64]) -> float:
-    """Largest relative rotation angle (rad) between the first pose and the others."""
-    rel = np.swapaxes(A[0, :3, :3], -1, -2) @ A[:, :3, :3]
-    return float(np.max(np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)))
+def _check_rotations(A: NDArray[np.float64]) -> None:
+    """Refuse hand motions that cannot determine X: too little rotation, or one axis only."""
+    rel = np.swapaxes(A[0, :3, :3], -1, -2) @ A[1:, :3, :3]
+    rv = Rotation.from_matrix(rel).as_rotvec()
+    angles = np.linalg.norm(rv, axis=1)
+    moving = rv[angles > np.radians(1.0)]
+    if len(moving) < 2:
+        raise DegenerateDataError(
+            "the hand poses rotate by less than 1 deg from the first pose: AX = XB needs "
+            "rotations about at least two different axes"
+        )
+    axes = moving / np.linalg.norm(moving, axis=1, keepdims=True)
+    if np.linalg.svd(axes, compute_uv=False)[1] < 0.05 * np.sqrt(len(axes)):
+        raise DegenerateDataError(
+            "all hand rotations are about one axis: the translation of X along it is "
+            "undetermined; add poses rotating about a second axis"
+        )
 
 
 def _mean_pose(T: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -405,11 +430,7 @@ def calibrate_hand_eye(
     """
     pairs = _check_pairs(T_base_hand, T_cam_target, setup)
     A, B, _ = pairs
-    if _rotation_spread(A) < np.radians(1.0):
-        raise DegenerateDataError(
-            "the hand poses rotate by less than 1 deg: AX = XB needs rotations about at least "
-            "two different axes"
-        )
+    _check_rotations(A)
     X0 = _closed_form_axxb(A, B, method)
     Z0 = _mean_pose(A @ X0 @ B, np.ones(len(A)))
     return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
@@ -429,6 +450,7 @@ def calibrate_robot_world_hand_eye(
     """AX = ZB hand-eye and robot-world calibration (cv2.calibrateRobotWorldHandEye, SHAH or
     LI) plus the same whitened refinement; arguments and frames as `calibrate_hand_eye`."""
     pairs = _check_pairs(T_base_hand, T_cam_target, setup)
+    _check_rotations(pairs[0])
     X0, Z0 = _closed_form_axzb(pairs[0], pairs[1], method)
     return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
 

@@ -28,9 +28,17 @@ from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.rigid import fit_rigid
 from calbench.geometry.se3 import to_rotvec_t
 from calbench.robot.model import ArmModel
-from calbench.solve.identifiability import RANK_TOL, Identifiability, identifiable_columns
+from calbench.solve.identifiability import RANK_TOL, split_identifiable
 from calbench.solve.kinematic_methods import LOSSES, METHODS, Problem, covariance, solve
-from calbench.solve.kinematic_model import BASE_NAMES, KinematicDataset, Layout
+from calbench.solve.kinematic_model import (
+    BASE_NAMES,
+    Group,
+    KinematicDataset,
+    Layout,
+    ParameterMask,
+    free_groups,
+    group_matrix,
+)
 
 __all__ = [
     "Evaluation",
@@ -42,14 +50,6 @@ __all__ = [
     "calibrate",
     "evaluate",
 ]
-
-
-@dataclass(frozen=True)
-class ParameterMask:
-    """A custom variant: the names of the parameters to free (kinematic_model naming)."""
-
-    free: tuple[str, ...]
-    name: str = "custom"
 
 
 @dataclass(frozen=True)
@@ -149,57 +149,6 @@ def _evaluation(ids: tuple[str, ...], residuals: NDArray[np.float64]) -> Evaluat
     return Evaluation(ids, residuals, d, fit)
 
 
-def _free_names(variant: str | ParameterMask, layout: Layout) -> tuple[str, list[str]]:
-    if isinstance(variant, ParameterMask):
-        unknown = [n for n in variant.free if n not in layout.candidates]
-        if unknown:
-            raise InvalidInputError(
-                f"unknown parameter {unknown[0]!r}; parameters are: {', '.join(layout.candidates)}"
-            )
-        return variant.name, list(dict.fromkeys(variant.free))
-    if variant == "full":
-        return "full", list(layout.candidates)
-    if variant in ("offsets", "daily"):
-        return "offsets", layout.offset_names()
-    raise InvalidInputError(f"unknown variant {variant!r}: use 'full', 'offsets' or a mask")
-
-
-def _groups(free: list[str], ties: Sequence[Sequence[str]], layout: Layout
-            ) -> list[list[tuple[int, float]]]:
-    """Free groups [(candidate index, coefficient)], in candidate (priority) order."""
-    index = {n: i for i, n in enumerate(layout.candidates)}
-    tied: dict[str, list[tuple[int, float]]] = {}
-    for tie in ties:
-        members = []
-        for entry in tie:
-            name, coef = (entry[1:], -1.0) if entry.startswith("-") else (entry, 1.0)
-            if name not in index:
-                raise InvalidInputError(f"tie names unknown parameter {name!r}")
-            members.append((index[name], coef))
-        if len(members) < 2:
-            raise InvalidInputError(f"a tie needs two or more parameters, got {list(tie)}")
-        for entry in tie:
-            tied[entry.lstrip("-")] = members
-    groups: list[list[tuple[int, float]]] = []
-    seen: set[int] = set()
-    for name in sorted(free, key=index.__getitem__):
-        members = tied.get(name, [(index[name], 1.0)])
-        if members[0][0] in seen:
-            continue
-        seen.add(members[0][0])
-        groups.append(members)
-    return groups
-
-
-def _group_matrix(groups: list[list[tuple[int, float]]], n_candidates: int
-                  ) -> NDArray[np.float64]:
-    G = np.zeros((n_candidates, len(groups)))
-    for col, members in enumerate(groups):
-        for idx, coef in members:
-            G[idx, col] = coef
-    return G
-
-
 def _check_data(dataset: KinematicDataset) -> None:
     q = dataset.joints if dataset.camera_joints is None else np.hstack(
         [dataset.joints, dataset.camera_joints])
@@ -225,74 +174,8 @@ def _places_tool(robot: ArmModel, joints: NDArray[np.float64]) -> bool:
         return False
 
 
-def _generic_joints(model: ArmModel, n: int, rng: np.random.Generator) -> NDArray[np.float64]:
-    lo = np.clip(np.asarray(model.lower, np.float64), -np.pi, np.pi)
-    hi = np.clip(np.asarray(model.upper, np.float64), -np.pi, np.pi)
-    return rng.uniform(lo, hi, (n, lo.size))
-
-
-_STRUCTURAL: dict[tuple[object, ...], Identifiability] = {}
-
-
-def _structural(problem: Problem, tol: float) -> Identifiability:
-    """The rank test at 2F (>= 30) seeded random configurations within the joint limits.
-
-    It depends only on the nominal models and the free set, so it is kept for the next
-    calibration of the same arm (the daily variant repeats it every power cycle)."""
-    ds, G = problem.layout.dataset, problem.G
-    chains = [ds.robot] if ds.camera_chain is None else [ds.robot, ds.camera_chain]
-    key = (tol, G.tobytes(), G.shape, *(
-        (type(m).__qualname__, getattr(m, "convention", None), tuple(m.parameter_names),
-         np.asarray(m.parameters).tobytes(),
-         np.asarray(m.lower).tobytes(), np.asarray(m.upper).tobytes()) for m in chains))
-    if key not in _STRUCTURAL:
-        rng = np.random.default_rng(0)
-        n = max(2 * G.shape[1], 30)
-        generic = KinematicDataset(
-            robot=ds.robot, joints=_generic_joints(ds.robot, n, rng), points=np.zeros((n, 3)),
-            camera_chain=ds.camera_chain,
-            camera_joints=None if ds.camera_chain is None else _generic_joints(
-                ds.camera_chain, n, rng))
-        # the measurement frame's rotation does not change the rank: identity will do
-        jac = Problem(Layout(generic, np.eye(4)), G).jacobian(np.zeros(G.shape[1]))
-        if len(_STRUCTURAL) >= 64:
-            _STRUCTURAL.pop(next(iter(_STRUCTURAL)))
-        _STRUCTURAL[key] = identifiable_columns(jac, tol=tol)
-    return _STRUCTURAL[key]
-
-
-def _identifiable(problem: Problem, groups: list[list[tuple[int, float]]], tol: float
-                  ) -> tuple[NDArray[np.int64], tuple[str, ...]]:
-    """Kept groups and the names held as unidentifiable, or DegenerateDataError.
-
-    A group the model cannot determine from tool points at any configurations (the rank test
-    at generic configurations in the joint limits) is held and listed; one the model could
-    determine but this data set does not (too few or too alike configurations) is an error.
-    """
-    layout, ds = problem.layout, problem.layout.dataset
-    x0 = np.zeros(problem.G.shape[1])
-    on_data = identifiable_columns(problem.jacobian(x0), tol=tol)
-    structural = _structural(problem, tol)
-    names = [[layout.candidates[i] for i, _ in g] for g in groups]
-    if 3 * ds.n_samples <= structural.rank:
-        raise DegenerateDataError(
-            f"{ds.n_samples} samples give {3 * ds.n_samples} equations, too few for the "
-            f"{structural.rank} identifiable parameters: measure at least "
-            f"{structural.rank // 3 + 1} configurations (3 equations each)"
-        )
-    missing = np.setdiff1d(on_data.dropped, structural.dropped)
-    if missing.size:
-        raise DegenerateDataError(
-            f"the {ds.n_samples} samples do not determine {', '.join(names[missing[0]])}"
-            f"{f' and {missing.size - 1} more' if missing.size > 1 else ''}: measure more "
-            "configurations, spread over every joint's range"
-        )
-    unidentifiable = tuple(n for k in structural.dropped for n in names[k])
-    return np.setdiff1d(np.arange(len(groups)), structural.dropped), unidentifiable
-
-
-def _initial_base(dataset: KinematicDataset, free: list[str]) -> NDArray[np.float64]:
-    if dataset.camera_chain is not None or not set(BASE_NAMES) <= set(free):
+def _initial_base(dataset: KinematicDataset, free: set[str]) -> NDArray[np.float64]:
+    if dataset.camera_chain is not None or not set(BASE_NAMES) <= free:
         return dataset.T_measurement_base
     try:
         fit = fit_rigid(dataset.robot.tool_points(dataset.joints), dataset.points,
@@ -331,12 +214,11 @@ def calibrate(
     _check_data(dataset)
     t_start = time.perf_counter()
     layout = Layout(dataset, dataset.T_measurement_base)
-    label, free = _free_names(variant, layout)
+    label, groups = free_groups(layout, variant, ties)
+    free = {layout.candidates[i] for g in groups for i, _ in g}
     layout = Layout(dataset, _initial_base(dataset, free))
-    groups = _groups(free, ties, layout)
-    G = _group_matrix(groups, len(layout.candidates))
-    problem = Problem(layout, G)
-    kept, unidentifiable = _identifiable(problem, groups, rank_tol)
+    problem = Problem(layout, group_matrix(groups, len(layout.candidates)))
+    kept, unidentifiable = split_identifiable(problem, groups, rank_tol)
     groups = [groups[k] for k in kept]
     problem = problem.restricted(kept)
     sol = solve(problem, method=method, loss=loss, f_scale=f_scale,
@@ -363,11 +245,7 @@ def calibrate(
     )
 
 
-def _member_names(group: list[tuple[int, float]], layout: Layout) -> list[str]:
-    return [layout.candidates[i] for i, _ in group]
-
-
-def _estimates(layout: Layout, groups: list[list[tuple[int, float]]], x: NDArray[np.float64],
+def _estimates(layout: Layout, groups: list[Group], x: NDArray[np.float64],
                cov: NDArray[np.float64], T: NDArray[np.float64]) -> tuple[ParameterEstimate, ...]:
     base_nominal = np.concatenate(to_rotvec_t(layout.dataset.T_measurement_base))
     base_estimate = np.concatenate(to_rotvec_t(T))

@@ -12,7 +12,7 @@ deltas from the start; candidate deltas are G @ x. Residual: r_i = sqrt(w_i) (p_
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,7 @@ class Problem:
         self._jac = np.zeros((0, 0))
         self._res_x: NDArray[np.float64] | None = None
         self._res = np.zeros(0)
+        self.n_residuals = 0  # evaluations of the model (cache hits not counted)
 
     def _joint_shift_map(self) -> NDArray[np.float64] | None:
         """(n_joints, F) joint shifts per free value, or None when the fast path is unsafe."""
@@ -81,6 +82,7 @@ class Problem:
     def residual(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         if self._res_x is not None and np.array_equal(x, self._res_x):
             return self._res
+        self.n_residuals += 1
         if self.S is not None:
             # one sweep gives the points and the Jacobian, which LM asks for at the same x
             robot = self._robot
@@ -126,7 +128,17 @@ def solve(
     f_scale: float | None,
     max_evaluations: int | None,
 ) -> Solution:
-    """Minimise the problem from x = 0 by `method`; see the module docstring."""
+    """Minimise the problem from x = 0 by `method`; see the module docstring.
+
+    Solution.evaluations counts the model evaluations (finite differences included)."""
+    start = problem.n_residuals
+    sol = _solve(problem, method=method, loss=loss, f_scale=f_scale,
+                 max_evaluations=max_evaluations)
+    return replace(sol, evaluations=problem.n_residuals - start)
+
+
+def _solve(problem: Problem, *, method: str, loss: str, f_scale: float | None,
+           max_evaluations: int | None) -> Solution:
     x0 = np.zeros(problem.G.shape[1])
     if x0.size == 0:
         return Solution(x0, 0, 0, None)
@@ -147,8 +159,7 @@ def solve(
         f_scale = max(2.5 * 1.4826 * float(np.median(np.abs(r - np.median(r, axis=0)))), 1e-9)
     res = least_squares(problem.residual, lin.x, jac=jac, method="trf", x_scale="jac",
                         loss=loss, f_scale=f_scale, max_nfev=max_evaluations)
-    out = _checked(res, f_scale)
-    return Solution(out.x, out.evaluations + int(lin.nfev), out.iterations, f_scale)
+    return _checked(res, f_scale)
 
 
 def _checked(res: object, f_scale: float | None) -> Solution:
@@ -165,8 +176,8 @@ def _gauss_newton(problem: Problem, x0: NDArray[np.float64], max_iter: int) -> S
         dQ = -problem.residual(x)
         dx = np.linalg.lstsq(A, dQ, rcond=None)[0]  # Eq. 24b, without forming (A^T A)^-1
         x = x + dx  # Eq. 24c
-        if not np.all(np.isfinite(x)):
-            raise SolverError("Gauss-Newton diverged (seed 000 Eq. 24)")
+        if not np.all(np.isfinite(x)) or np.any(problem.residual(x) == INFEASIBLE):
+            raise SolverError("Gauss-Newton diverged (seed 000 Eq. 24): use method 'lm'")
         if np.linalg.norm(dx) <= 1e-10 * (1.0 + np.linalg.norm(x)):
             return Solution(x, it, it, None)
     return Solution(x, max_iter, max_iter, None)

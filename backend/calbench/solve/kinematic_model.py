@@ -305,3 +305,72 @@ def synthetic_dataset(
         camera_chain=camera_nominal if closed else None,
         camera_joints=camera_joints if closed else None,
     )
+
+
+@dataclass(frozen=True)
+class ParameterMask:
+    """A custom variant: the names of the parameters to free (Layout.candidates naming)."""
+
+    free: tuple[str, ...]
+    name: str = "custom"
+
+
+Group = list[tuple[int, float]]  # one free value: (candidate index, coefficient) pairs
+
+
+def free_groups(
+    layout: Layout, variant: str | ParameterMask, ties: Sequence[Sequence[str]] = ()
+) -> tuple[str, list[Group]]:
+    """The variant's label and its free groups, in candidate (priority) order.
+
+    variant: "full" (every candidate), "offsets" / "daily" (the joint offsets of the arm and
+    the camera chain) or a ParameterMask; ties: groups of names sharing one delta, a leading
+    "-" for an opposite sign ("joints[0].a", "-joints[1].a"). Raises InvalidInputError for
+    an unknown variant or name.
+    """
+    label, free = _free_names(layout, variant)
+    index = {n: i for i, n in enumerate(layout.candidates)}
+    tied: dict[str, Group] = {}
+    for tie in ties:
+        members = []
+        for entry in tie:
+            name, coef = (entry[1:], -1.0) if entry.startswith("-") else (entry, 1.0)
+            if name not in index:
+                raise InvalidInputError(f"tie names unknown parameter {name!r}")
+            members.append((index[name], coef))
+        if len(members) < 2:
+            raise InvalidInputError(f"a tie needs two or more parameters, got {list(tie)}")
+        for entry in tie:
+            tied[entry.lstrip("-")] = members
+    groups: list[Group] = []
+    seen: set[int] = set()
+    for name in sorted(free, key=index.__getitem__):
+        members = tied.get(name, [(index[name], 1.0)])
+        if members[0][0] not in seen:
+            seen.add(members[0][0])
+            groups.append(members)
+    return label, groups
+
+
+def _free_names(layout: Layout, variant: str | ParameterMask) -> tuple[str, list[str]]:
+    if isinstance(variant, ParameterMask):
+        unknown = [n for n in variant.free if n not in layout.candidates]
+        if unknown:
+            raise InvalidInputError(
+                f"unknown parameter {unknown[0]!r}; parameters are: {', '.join(layout.candidates)}"
+            )
+        return variant.name, list(dict.fromkeys(variant.free))
+    if variant == "full":
+        return "full", list(layout.candidates)
+    if variant in ("offsets", "daily"):
+        return "offsets", layout.offset_names()
+    raise InvalidInputError(f"unknown variant {variant!r}: use 'full', 'offsets' or a mask")
+
+
+def group_matrix(groups: list[Group], n_candidates: int) -> NDArray[np.float64]:
+    """G (C, F): candidate deltas = G @ x for free values x, one column per group."""
+    G = np.zeros((n_candidates, len(groups)))
+    for col, members in enumerate(groups):
+        for idx, coef in members:
+            G[idx, col] = coef
+    return G

@@ -576,3 +576,31 @@ def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
         iterations=fit.iterations,
         model_selection=table,
     )
+
+
+def cramer_rao_covariance(
+    camera: CameraModel,
+    T_c_w: Sequence[ArrayLike],
+    object_points: Sequence[ArrayLike],
+    *,
+    distortion: str = "k1k2p1p2k3",
+    pixel_std: float = 1.0,
+) -> NDArray[np.float64]:
+    """The Cramér-Rao floor pixel_std^2 (J^T J)^-1 on (fx, fy, cx, cy, free distortion).
+
+    At the given camera and view poses (T_c_w (4, 4) per view, object points (N_j, 3) metres),
+    for the free coefficients of `distortion` (a key of DISTORTION_MODELS), with the poses
+    estimated too (the intrinsic block of the inverse of the full information matrix). No
+    method can estimate the intrinsics with less variance from such views at that pixel noise.
+    """
+    free = DISTORTION_MODELS[distortion]
+    n_dist = 8 if max(free, default=0) >= 5 else 5
+    dist = np.zeros(n_dist)
+    dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
+    poses = [np.asarray(T, dtype=np.float64) for T in T_c_w]
+    st = _State(camera.K.copy(), dist, [cv2.Rodrigues(T[:3, :3])[0].ravel() for T in poses],
+                [T[:3, 3].copy() for T in poses])
+    objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]
+    imgs = [np.zeros((len(o), 2)) for o in objs]
+    _, blocks = _residuals(objs, imgs, st, free)
+    return pixel_std**2 * np.linalg.inv(_schur(blocks, 0.0)[0])

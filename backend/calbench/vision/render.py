@@ -55,6 +55,7 @@ class Lighting:
 @dataclass(frozen=True)
 class _RayGrid:
     xy: NDArray[np.float64]  # (H, W, 2) normalised ray of every pixel centre
+    xy32: NDArray[np.float32]  # the same in float32, for the fast point labels
     jac: NDArray[np.float32]  # (H, W, 4) dx/du, dx/dv, dy/du, dy/dv
     valid: NDArray[np.bool_]  # (H, W) the distortion is invertible there
     all_valid: bool
@@ -131,7 +132,9 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
     ).astype(np.float32)
     xy = np.stack([x, y], axis=-1)
     xy[~valid] = 0.0
-    return _RayGrid(xy=xy, jac=jac, valid=valid, all_valid=bool(valid.all()))
+    return _RayGrid(
+        xy=xy, xy32=xy.astype(np.float32), jac=jac, valid=valid, all_valid=bool(valid.all())
+    )
 
 
 def ray_grid(camera: CameraModel) -> _RayGrid:
@@ -160,28 +163,35 @@ def _to_target(Hinv: NDArray[np.float64], x: NDArray, y: NDArray):
 
 
 def _label_frame(target: PlanarTarget) -> NDArray[np.float64]:
-    """Affine (3, 3) from target-plane (X, Y, 1) to the frame `_point_labels` works in: square
-    units with the squares on [0, cols + 1) x [0, rows + 1) for a checkerboard, else metres."""
+    """Affine (3, 3) from target-plane (X, Y, 1) to the frame `_point_labels` takes points in:
+    for a checkerboard the texel coordinates of `_checker_cells` (cell c spans c -+ 0.5, as
+    cv2.remap's nearest neighbour rounds), else metres."""
     if not isinstance(target, Checkerboard):
         return np.eye(3)
     ew, eh = target.extent
     s = target.square
-    return np.array([[1 / s, 0, ew / (2 * s)], [0, 1 / s, eh / (2 * s)], [0, 0, 1]])
+    # square units with the squares on [0, cols + 1), plus one margin cell, less half a texel
+    return np.array([[1 / s, 0, ew / (2 * s) + 0.5], [0, 1 / s, eh / (2 * s) + 0.5], [0, 0, 1]])
+
+
+@lru_cache(maxsize=16)
+def _checker_cells(cols: int, rows: int, front: bool) -> NDArray[np.uint8]:
+    """Label of every square and margin cell, (rows + 3, cols + 3); the top-left square dark."""
+    cells = np.full((rows + 3, cols + 3), _PAPER, dtype=np.uint8)
+    if front:
+        j, i = np.mgrid[0 : rows + 1, 0 : cols + 1]
+        cells[1:-1, 1:-1][(i + j) % 2 == 0] = _INK
+    return cells
 
 
 def _point_labels(target: PlanarTarget, P: NDArray[np.float32], front: bool) -> NDArray[np.uint8]:
     """Label (background, paper, ink) of the pattern at the exact points P (h, w, 2) given in
     the frame of `_label_frame`."""
-    X, Y = P[..., 0], P[..., 1]
     if isinstance(target, Checkerboard):
-        paper = (X > -1) & (X < target.cols + 2) & (Y > -1) & (Y < target.rows + 2)
-        labels = paper.astype(np.uint8)
-        if front:
-            ij = np.floor(P).astype(np.int32)
-            i, j = ij[..., 0], ij[..., 1]
-            ink = (i >= 0) & (i <= target.cols) & (j >= 0) & (j <= target.rows)
-            labels[ink & ((i + j) & 1 == 0)] = _INK
-        return labels
+        cells = _checker_cells(target.cols, target.rows, front)
+        return cv2.remap(cells, P, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                         borderValue=_BACKGROUND)  # fmt: skip
+    X, Y = P[..., 0], P[..., 1]
     pw, ph = _paper_extent(target)
     paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
     labels = paper.astype(np.uint8)
@@ -233,18 +243,23 @@ def _fractional(c):
     return (c > 1e-6) & (c < 1 - 1e-6)
 
 
-def _coverage(target: PlanarTarget, X, Y, jX, jY, front: bool):
+def _coverage(target: PlanarTarget, X, Y, jX, jY, need_paper: bool, need_ink: bool):
     """Paper and ink coverage of the boxes around (X, Y) (jX, jY: the (a, b) half-box extents
-    of X and Y), and where the box holds a corner or a curved edge (to be supersampled)."""
-    pw, ph = _paper_extent(target)
-    step = np.array([0.0, 1.0, 0.0])
-    mx, cx = _nearest_step(X, *jX, -pw / 2, pw, 1)
-    my, cy = _nearest_step(Y, *jY, -ph / 2, ph, 1)
-    paper = (step[mx] + (step[mx + 1] - step[mx]) * cx) * (
-        step[my] + (step[my + 1] - step[my]) * cy
-    )
-    corner = _fractional(cx) & _fractional(cy)
-    if not front:
+    of X and Y), and where the box holds a corner or a curved edge (to be supersampled).
+
+    need_paper / need_ink False: the boxes are known to lie on paper / to hold no ink."""
+    if need_paper:
+        pw, ph = _paper_extent(target)
+        step = np.array([0.0, 1.0, 0.0])
+        mx, cx = _nearest_step(X, *jX, -pw / 2, pw, 1)
+        my, cy = _nearest_step(Y, *jY, -ph / 2, ph, 1)
+        paper = (step[mx] + (step[mx + 1] - step[mx]) * cx) * (
+            step[my] + (step[my + 1] - step[my]) * cy
+        )
+        corner = _fractional(cx) & _fractional(cy)
+    else:
+        paper, corner = np.ones_like(X), np.zeros(X.shape, dtype=bool)
+    if not need_ink:
         return paper, np.zeros_like(paper), corner
     if isinstance(target, Checkerboard):
         ink, ink_corner = _checker_ink(target, X, Y, jX, jY)
@@ -318,40 +333,50 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
         return out
     (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
     xy = rays.xy[y0:y1, x0:x1]
-    P = cv2.perspectiveTransform(xy, _label_frame(target) @ Hinv)
+    P = cv2.perspectiveTransform(rays.xy32[y0:y1, x0:x1], _label_frame(target) @ Hinv)
     labels = _point_labels(target, P, front)
     if not all_hit:
         labels[_to_target(Hinv, xy[..., 0], xy[..., 1])[3] == 0] = _BACKGROUND
     if not rays.all_valid:
         labels[~rays.valid[y0:y1, x0:x1]] = _BACKGROUND
     kernel = np.ones((3, 3), np.uint8)
-    edge = cv2.dilate(labels, kernel) != cv2.erode(labels, kernel)
+    lo, hi = cv2.erode(labels, kernel), cv2.dilate(labels, kernel)
     # An edge may cross the outer half of a border pixel without reaching a pixel centre.
-    edge[[0, -1], :] = True
-    edge[:, [0, -1]] = True
-    region = levels[labels]
-    rows, cols = np.nonzero(edge)
-    if rows.size:
-        region[rows, cols] = _edge_levels(
-            rays, Hinv, target, rows + y0, cols + x0, supersample, lighting, front
-        )
+    lo[[0, -1], :] = lo[:, [0, -1]] = _BACKGROUND
+    hi[[0, -1], :] = hi[:, [0, -1]] = _INK
+    region = cv2.LUT(labels, np.resize(levels, 256).astype(np.float32)).reshape(labels.shape)
+    # A pixel whose 3x3 labels agree is covered by its label; the others are on an edge, and
+    # their neighbours' labels say which coverage (paper, ink) can be fractional.
+    rows, cols = np.nonzero(lo != hi)
+    lo_e, hi_e = lo[rows, cols], hi[rows, cols]
+    for need_paper, need_ink, mask in (
+        (False, True, lo_e == _PAPER),
+        (True, False, hi_e == _PAPER),
+        (True, True, (lo_e == _BACKGROUND) & (hi_e == _INK)),
+    ):
+        if mask.any():
+            r, c = rows[mask], cols[mask]
+            region[r, c] = _edge_levels(
+                rays, Hinv, target, r + y0, c + x0, supersample, lighting,
+                need_paper, need_ink and front,
+            )  # fmt: skip
     out[y0:y1, x0:x1] = region
     return out
 
 
-def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, front: bool):
+def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *needs: bool):
     """Box-filtered grey level of the listed pixels: exact coverage of the whole pixel by a
     straight edge, and s x s analytically covered sub-pixels where the pixel holds a corner or
     a curved edge."""
-    levels, complex_ = _box_levels(rays, Hinv, target, rows, cols, 1, lighting, front)
+    levels, complex_ = _box_levels(rays, Hinv, target, rows, cols, 1, lighting, *needs)
     if s > 1 and complex_.any():
         levels[complex_], _ = _box_levels(
-            rays, Hinv, target, rows[complex_], cols[complex_], s, lighting, front
+            rays, Hinv, target, rows[complex_], cols[complex_], s, lighting, *needs
         )
     return levels
 
 
-def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, front: bool):
+def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *needs: bool):
     xy = rays.xy[rows, cols].astype(np.float64)
     jac = rays.jac[rows, cols].astype(np.float64)
     valid = rays.valid[rows, cols]
@@ -375,7 +400,7 @@ def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, fron
                 half * (dYx * jac[:, 0] + dYy * jac[:, 2]),
                 half * (dYx * jac[:, 1] + dYy * jac[:, 3]),
             )
-            paper, ink, corner = _coverage(target, X, Y, jX, jY, front)
+            paper, ink, corner = _coverage(target, X, Y, jX, jY, *needs)
             seen = hit & valid
             total += lighting.background + np.where(
                 seen,

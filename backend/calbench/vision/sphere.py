@@ -31,7 +31,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from calbench.errors import InvalidInputError
-from calbench.vision.camera import CameraModel, unproject_points
+from calbench.vision.camera import CameraModel, project_points, unproject_points
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,19 +58,37 @@ def _not_found(reason: str, votes: float = 0.0) -> SphereDetection:
     return SphereDetection(False, None, None, None, 0, float("nan"), votes, reason)
 
 
-def depth_to_points(depth: ArrayLike, camera: CameraModel) -> NDArray[np.float64]:
+def depth_to_points(
+    depth: ArrayLike, camera: CameraModel, roi: tuple[int, int, int, int] | None = None
+) -> NDArray[np.float64]:
     """Points (M, 3) metres in the camera frame of the valid pixels of a depth map.
 
     depth: (H, W) metres along the optical axis z; pixels with depth <= 0 or not finite carry
-    no measurement and are skipped.
+    no measurement and are skipped. roi: (u0, v0, u1, v1) pixel box (end exclusive) to
+    unproject, default the whole map.
     """
     d = np.asarray(depth, dtype=np.float64)
     if d.ndim != 2:
         raise InvalidInputError(f"depth must be an (H, W) map in metres, got shape {d.shape}")
-    v, u = np.nonzero(np.isfinite(d) & (d > 0))
+    u0, v0, u1, v1 = (0, 0, d.shape[1], d.shape[0]) if roi is None else roi
+    sub = d[v0:v1, u0:u1]
+    v, u = np.nonzero(np.isfinite(sub) & (sub > 0))
     if u.size == 0:
         return np.zeros((0, 3))
-    return unproject_points(camera, np.column_stack([u, v]).astype(np.float64), d[v, u])
+    pixels = np.column_stack([u + u0, v + v0]).astype(np.float64)
+    return unproject_points(camera, pixels, sub[v, u])
+
+
+def _seed_roi(shape, camera: CameraModel, seed, search: float):
+    """Pixel box of the search sphere about the seed, or None when the camera is inside it."""
+    if seed[2] <= 1.2 * search:
+        return None
+    uv = project_points(camera, seed[None])[0]
+    half = 1.5 * max(camera.fx, camera.fy) * search / (seed[2] - search)
+    u0, v0 = np.floor(uv - half).astype(int)
+    u1, v1 = np.ceil(uv + half).astype(int) + 1
+    h, w = shape
+    return max(u0, 0), max(v0, 0), min(max(u1, 0), w), min(max(v1, 0), h)
 
 
 def _fibonacci_directions(n: int) -> NDArray[np.float64]:
@@ -209,5 +227,10 @@ def find_sphere(
 def find_sphere_in_depth(
     depth: ArrayLike, camera: CameraModel, seed: ArrayLike, radius: float, **kwargs
 ) -> SphereDetection:
-    """`find_sphere` on a depth map (H, W) metres seen by `camera` (seed in its frame)."""
-    return find_sphere(depth_to_points(depth, camera), seed, radius, **kwargs)
+    """`find_sphere` on a depth map (H, W) metres seen by `camera` (seed in its frame); only
+    the pixels whose rays can reach the search sphere about the seed are unprojected."""
+    d = np.asarray(depth, dtype=np.float64)
+    seed_c = np.asarray(seed, dtype=np.float64).reshape(3)
+    search = kwargs.get("search_radius") or 4.0 * radius
+    roi = _seed_roi(d.shape, camera, seed_c, search) if d.ndim == 2 else None
+    return find_sphere(depth_to_points(d, camera, roi), seed_c, radius, **kwargs)

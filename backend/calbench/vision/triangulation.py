@@ -74,7 +74,7 @@ def triangulate_linear(
     """Homogeneous DLT of matches x_a, x_b (N, 2) under projections P_a, P_b (3, 4) -> (N, 3).
 
     Coordinates are those of the projections (pixels for K [R | t], normalised for [R | t]).
-    Points at infinity come back with very large coordinates rather than NaN.
+    Points near infinity come back with very large coordinates rather than NaN.
     """
     x_a = np.asarray(x_a, dtype=np.float64)
     x_b = np.asarray(x_b, dtype=np.float64)
@@ -87,12 +87,11 @@ def triangulate_linear(
         ],
         axis=1,
     )
-    A /= np.linalg.norm(A, axis=2, keepdims=True)
-    _, _, Vt = np.linalg.svd(A)
-    Xh = Vt[:, -1, :]
-    w = Xh[:, 3]
-    w = np.where(np.abs(w) < 1e-12, np.copysign(1e-12, w + 1e-300), w)
-    return Xh[:, :3] / w[:, None]
+    # the homogeneous system with X_h = (X, 1): rows A[:, :3] X = -A[:, 3], by its normal
+    # equations (a batched 3x3 solve; much faster than a batched SVD and equal for finite points)
+    M, b = A[:, :, :3], -A[:, :, 3]
+    MtM = np.einsum("nki,nkj->nij", M, M) + 1e-18 * np.eye(3)
+    return np.linalg.solve(MtM, np.einsum("nki,nk->ni", M, b)[..., None])[..., 0]
 
 
 def _pinhole_residuals(
@@ -153,7 +152,7 @@ def triangulate_points(
         JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-12 * np.eye(3)
         step = np.linalg.solve(JtJ, -np.einsum("nki,nk->ni", J, r)[..., None])[..., 0]
         X = X + step
-        if np.max(np.abs(step), initial=0.0) < 1e-12:
+        if np.max(np.abs(step), initial=0.0) < 1e-10:  # metres: far below any noise
             break
     r_l, J_l, z_l = _pinhole_residuals(camera_l.K, R_l, t_l, X, u_l)
     r_r, J_r, z_r = _pinhole_residuals(camera_r.K, I3, z3, X, u_r)

@@ -21,9 +21,10 @@ from calbench.errors import InvalidInputError
 from calbench.hardware.registry import setting
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.faults import SimFaults
-from calbench.hardware.sim.module import KinematicSamples, ModuleSpec, SimModule, SimTruth
+from calbench.hardware.sim.module import SimModule
 from calbench.hardware.sim.presets import PRESETS, module_specs
 from calbench.hardware.sim.rig import RenderSettings, SimStereoRig, StereoRigTruth
+from calbench.hardware.sim.spec import KinematicSamples, ModuleSpec, SimTruth
 
 __all__ = [
     "PRESETS",

@@ -13,7 +13,6 @@ the hand seen by the stereo rig on the neck (seed 001).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,8 +23,14 @@ from calbench.geometry.se3 import compose, from_rotvec_t, invert, transform_poin
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.fruit import FruitScene, kiwifruit_canopy, red_chilies, render_scene
-from calbench.hardware.sim.plate import SEED_HEIGHTS, ConstraintPlate, PlateSetting
-from calbench.hardware.sim.rig import RenderSettings, SimStereoRig, StereoRigTruth
+from calbench.hardware.sim.plate import (
+    SEED_HEIGHTS,
+    ConstraintPlate,
+    MarkMeasurement,
+    PlateSetting,
+)
+from calbench.hardware.sim.rig import RenderSettings, SimStereoRig
+from calbench.hardware.sim.spec import KinematicSamples, MarkedDots, ModuleSpec, SimTruth
 from calbench.hardware.sim.sphere import DepthMapSettings, sphere_depth_map
 from calbench.robot.model import KinematicArm
 from calbench.solve.kinematic_model import KinematicDataset
@@ -33,79 +38,6 @@ from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.targets import DotGrid
 
 _PRESS = 0.004  # marker spring compression aimed at when touching off on the plate, m
-
-
-@dataclass(frozen=True)
-class NeckSpec:
-    """A camera on a chain of its own (Robonaut's neck): nominal and true chains from the arm's
-    root to the eye frame (the chain's last link frame), the home readings and
-    how many leading joints aim the head (the rest stay where they are); T_e_r (4, 4) is the
-    right camera in the eye frame (the eye frame's z is a joint axis, not the optical axis)."""
-
-    nominal: KinematicArm
-    true_geometry: KinematicArm
-    home_q: NDArray[np.float64]
-    T_e_r: NDArray[np.float64]
-    n_aiming: int = 2
-
-
-@dataclass(frozen=True)
-class ModuleSpec:
-    """Everything a preset fixes about one module (see presets.py).
-
-    mount: "fixed" (T_w_r0 is the rig pose in the world), "waist" (T_b_r0 is the rig in the
-    base frame at waist angle 0; the rig turns with joint 0 about `waist_axis`) or "neck".
-    measurement: "plate" (marker dots at `plate_heights`) or "sphere" (the fixture seen by the
-    rig on the neck). grip_angles: for an arm whose inverse kinematics takes the grip's angle
-    (the RV-M1), the angles (rad) the marker is held at in turn, so the wrist pitch varies.
-    """
-
-    module_id: str
-    preset: str
-    nominal: KinematicArm
-    true_geometry: KinematicArm
-    home_q: NDArray[np.float64]
-    rig: StereoRigTruth
-    T_b_w: NDArray[np.float64]
-    T_b_w_nominal: NDArray[np.float64]
-    mount: str = "fixed"
-    T_w_r0: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
-    T_b_r0: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
-    neck: NeckSpec | None = None
-    measurement: str = "plate"
-    h_ref: float = 0.8
-    plate_heights: tuple[float, ...] = SEED_HEIGHTS
-    waist_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    grip_angles: tuple[float, ...] = ()
-    T_w_ref: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
-    sphere_radius: float = 0.035
-    sample_fraction: float = 0.6
-    sphere_px_std: float = 0.25
-
-
-@dataclass(frozen=True)
-class SimTruth:
-    """Ground truth of a module now: the cameras and T_r_l, T_w_r (4, 4), the arm model that
-    maps current readings to the tool point (`robot`), T_b_w, the encoder offsets (n,) rad
-    (true angle - reading) and, with a neck, the camera chain and its offsets."""
-
-    module_id: str
-    stereo: StereoRigTruth
-    T_w_r: NDArray[np.float64]
-    robot: KinematicArm
-    T_b_w: NDArray[np.float64]
-    encoder_offsets: NDArray[np.float64]
-    camera_chain: KinematicArm | None = None
-    camera_encoder_offsets: NDArray[np.float64] | None = None
-
-
-@dataclass(frozen=True)
-class KinematicSamples:
-    """A kinematic data set with the nominal models (`dataset`) and the true tool points (N, 3)
-    in the measurement frame that its measured points estimate."""
-
-    dataset: KinematicDataset
-    true_points: NDArray[np.float64]
 
 
 class SimModule:
@@ -208,57 +140,86 @@ class SimModule:
     def mark_plate_points(
         self, per_height: int, rng: np.random.Generator, heights: tuple[float, ...] = SEED_HEIGHTS
     ) -> KinematicSamples:
-        """Drive the marker to dots of the 17x13 grid at each plate height, touch off until the
-        dial reads about 4 mm, mark and measure; points are in the world frame. The plate gets
-        its tool and setting back afterwards."""
+        """Drive the marker to `per_height` random dots of the 17x13 grid at each plate height
+        with the nominal model, mark and measure them; points are in the world frame. The
+        plate gets its tool and setting back afterwards."""
         grid = DotGrid()
         mounted, setting = self.plate.target, self.plate.setting
-        joints, measured, true = [], [], []
+        runs = []
         for h in heights:
             self.plate.mount(grid, PlateSetting(height=h))
-            T_w_t = self.plate.T_w_t()
-            tips = []
-            for i in rng.permutation(grid.n_points):
-                got = self._touch_off(T_w_t, grid.object_points()[i, :2], rng)
-                if got is not None:
-                    joints.append(got[0])
-                    tips.append(got[1])
-                if len(tips) == per_height:
-                    break
-            if tips:
-                marks = self.plate.mark_and_measure(np.array(tips), rng)
-                measured.append(marks.points_w)
-                true.append(marks.true_points_w)
+            order = rng.permutation(grid.n_points)
+            runs.append(self.mark_dots(grid.object_points()[order, :2], rng, limit=per_height))
         self.arm.home()
         self.plate.mount(mounted, setting)
-        if not joints:
+        runs = [r for r in runs if len(r.joints)]
+        if not runs:
             raise DegenerateDataError(
                 f"{self.module_id}: the marker reached no dot of the plate at {heights} m"
             )
+        joints = np.vstack([r.joints for r in runs])
         dataset = KinematicDataset(
             robot=self.spec.nominal,
-            joints=np.array(joints),
-            points=np.vstack(measured),
+            joints=joints,
+            points=np.vstack([r.marks.points_w for r in runs]),
             T_measurement_base=invert(self.spec.T_b_w_nominal),
             ids=tuple(f"d{i:03d}" for i in range(len(joints))),
             measurement_frame="world",
         )
-        return KinematicSamples(dataset=dataset, true_points=np.vstack(true))
+        return KinematicSamples(
+            dataset=dataset, true_points=np.vstack([r.marks.true_points_w for r in runs])
+        )
+
+    def mark_dots(
+        self,
+        xy_t: NDArray[np.float64],
+        rng: np.random.Generator,
+        *,
+        model: KinematicArm | None = None,
+        T_b_w: NDArray[np.float64] | None = None,
+        limit: int | None = None,
+    ) -> MarkedDots:
+        """Drive the marker to the points xy_t (N, 2) m of the plate's tool frame, as the
+        controller computes them with `model` and `T_b_w` (default: the nominal ones; pass a
+        calibration to verify it, seed 000 §5), pressing until the dial reads about 4 mm;
+        mark and measure each dot reached (at most `limit`). Unreachable points are skipped."""
+        model = self.spec.nominal if model is None else model
+        T_b_w = self.spec.T_b_w_nominal if T_b_w is None else np.asarray(T_b_w, dtype=float)
+        T_w_t = self.plate.T_w_t()
+        indices, joints, tips = [], [], []
+        for i, xy in enumerate(np.asarray(xy_t, dtype=np.float64).reshape(-1, 2)):
+            if limit is not None and len(indices) == limit:
+                break
+            got = self._touch_off(model, compose(T_b_w, T_w_t), xy, rng)
+            if got is not None:
+                indices.append(i)
+                joints.append(got[0])
+                tips.append(got[1])
+        n = self.arm.n_joints
+        marks = (
+            self.plate.mark_and_measure(np.array(tips), rng)
+            if tips
+            else MarkMeasurement(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+        )
+        return MarkedDots(np.array(indices, dtype=np.int64), np.array(joints).reshape(-1, n), marks)
 
     def _touch_off(
-        self, T_w_t: NDArray[np.float64], xy: NDArray[np.float64], rng: np.random.Generator
+        self,
+        model: KinematicArm,
+        T_b_t: NDArray[np.float64],
+        xy: NDArray[np.float64],
+        rng: np.random.Generator,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """Joint readings and true tip (world) with the marker pressed on plate point xy."""
-        nominal = self.spec.nominal
+        """Joint readings and true tip (world) with the marker pressed on tool point xy, the
+        plate's tool believed at T_b_t (base frame)."""
         options = {}
         if self.spec.grip_angles:
             options["grip_angle"] = float(rng.choice(self.spec.grip_angles))
-        T_b_t = compose(self.spec.T_b_w_nominal, T_w_t)
-        T_t_b_true = compose(invert(T_w_t), invert(self.spec.T_b_w))
+        T_t_b_true = compose(invert(self.plate.T_w_t()), invert(self.spec.T_b_w))
         aim = np.array([xy[0], xy[1], _PRESS])
         comp = 0.0
         for _ in range(4):
-            ik = nominal.inverse_kinematics(
+            ik = model.inverse_kinematics(
                 transform_points(T_b_t, aim[None, :]), self.spec.home_q[None, :], **options
             )
             if not ik.success[0]:

@@ -29,8 +29,8 @@ from numpy.typing import NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import compose, from_R_t, from_rotvec_t, invert
-from calbench.hardware.sim.module import ModuleSpec, NeckSpec
 from calbench.hardware.sim.rig import StereoRigTruth
+from calbench.hardware.sim.spec import ModuleSpec, NeckSpec
 from calbench.hardware.sim.views import draw_camera
 from calbench.robot import presets as arm_presets
 from calbench.robot.model import KinematicArm

@@ -2,7 +2,13 @@
 
 The board is found on a copy of the image scaled down to at most `COARSE_SIDE_PX` pixels
 (OpenCV's `findChessboardCorners`, then `findChessboardCornersSB` if that fails), which keeps
-detection fast on 2-megapixel images; the corners are then refined at full resolution.
+detection fast on 2-megapixel images; the corners are then refined at full resolution with
+`cornerSubPix` in a window scaled to the corner spacing. Measured on rendered 1920x1200 views
+(bench/bench_intrinsics.py), this is both about 100x faster than `findChessboardCornersSB` with
+`CALIB_CB_ACCURACY` at full resolution and 2-3x more precise (0.02-0.05 px against 0.07 px RMS
+corner error), so SB serves only as the fallback finder and to measure a board's real size. A
+grid that is a sub-grid of a larger board (which `findChessboardCorners` accepts) is refused
+as a wrong board size.
 
 Corner order: OpenCV returns the grid row by row but may start at any of the grid's corners
 (and, for a square board, run along either axis). The result is re-ordered to the one
@@ -86,63 +92,76 @@ def _find_coarse(gray: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.f
     return corners.reshape(-1, 2) if ok else None
 
 
-def _why_not_found(gray: NDArray[np.uint8], board: Checkerboard) -> str:
+def _visible_board_size(gray: NDArray[np.uint8], board: Checkerboard) -> tuple[int, int] | None:
+    """The inner-corner size of the largest checkerboard `findChessboardCornersSB` sees (with
+    CALIB_CB_LARGER), stated the way round `board` is; None when it sees none."""
     ok, _, meta = cv2.findChessboardCornersSBWithMeta(
         gray, (3, 3), flags=cv2.CALIB_CB_LARGER | _SB_FLAGS
     )
-    if ok and meta is not None:
-        # The grid's orientation in the image is arbitrary: state its size the way round the
-        # expected board is stated.
-        a, b = sorted(meta.shape[:2], reverse=board.cols >= board.rows)
-        if {a, b} != {board.rows, board.cols}:
-            return (
-                f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
-                f"corners, the image shows a checkerboard of {a}x{b} (or part of one)"
-            )
-        return "board not found: the board is only partly visible or too blurred"
-    return "board not found"
+    if not ok or meta is None:
+        return None
+    a, b = sorted(meta.shape[:2], reverse=board.cols >= board.rows)
+    return int(a), int(b)
 
 
-def _saddle_contrast(gray: NDArray[np.float32], p, ex, ey) -> NDArray[np.float64]:
-    """|I(+,+) + I(-,-) - I(+,-) - I(-,+)| at points p (K, 2), sampling the four quadrants a
-    third of a grid step (ex, ey: (K, 2)) away: about 2x the square contrast at an inner corner,
-    1x on the board's outer edge (where the outside is uniform), ~0 elsewhere."""
+def _why_not_found(gray: NDArray[np.uint8], board: Checkerboard) -> str:
+    size = _visible_board_size(gray, board)
+    if size is None:
+        return "board not found"
+    if set(size) != {board.rows, board.cols}:
+        return (
+            f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
+            f"corners, the image shows a checkerboard of {size[0]}x{size[1]} (or part of one)"
+        )
+    return "board not found: the board is only partly visible or too blurred"
+
+
+def _sample(gray: NDArray[np.float32], q: NDArray[np.float64]) -> NDArray[np.float64]:
     h, w = gray.shape
+    u = np.clip(np.rint(q[:, 0]).astype(int), 0, w - 1)
+    v = np.clip(np.rint(q[:, 1]).astype(int), 0, h - 1)
+    return gray[v, u].astype(np.float64)
 
-    def sample(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        u = np.clip(np.rint(q[:, 0]).astype(int), 0, w - 1)
-        v = np.clip(np.rint(q[:, 1]).astype(int), 0, h - 1)
-        return gray[v, u].astype(np.float64)
 
-    a, b = ex / 3.0, ey / 3.0
-    return np.abs(sample(p + a + b) + sample(p - a - b) - sample(p + a - b) - sample(p - a + b))
+def _continues(gray: NDArray[np.float32], p, out, along, contrast: float) -> bool:
+    """Whether the squares just outside a row of points p (K, 2) alternate like a board's.
+
+    One step beyond a board's last inner corners lies its outer edge, with uniform margin or
+    background outside; beyond a sub-grid lies another row of corners, with alternating dark
+    and light squares outside. Samples a third of a step out and either side along the row.
+    """
+    q = p + out / 3.0
+    signed = _sample(gray, q + along / 3.0) - _sample(gray, q - along / 3.0)
+    strong = np.abs(signed) > 0.15 * contrast
+    flips = np.sign(signed[1:]) != np.sign(signed[:-1])
+    return bool(np.mean(strong) >= 0.8 and np.mean(flips) >= 0.8)
 
 
 def extends_beyond(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> bool:
     """Whether the checkerboard continues past an edge of the (rows, cols, 2) corner grid.
 
     OpenCV's `findChessboardCorners` accepts a sub-grid of a larger board (8x6 inside a 9x6
-    board); then one grid step beyond an edge there is another row of inner corners. Each
-    edge's extrapolated row is tested with `_saddle_contrast` against the grid's own corners.
+    board); each edge of the grid is tested with `_continues`, against the contrast of the
+    squares inside the grid. A cheap screen: `detect_chessboard` confirms a positive with SB.
     """
     g = cv2.GaussianBlur(gray, (0, 0), 1.0).astype(np.float32)
     h, w = g.shape
     ex = np.gradient(grid, axis=1)
     ey = np.gradient(grid, axis=0)
-    inner = _saddle_contrast(g, grid.reshape(-1, 2), ex.reshape(-1, 2), ey.reshape(-1, 2))
-    level = 0.75 * float(np.median(inner))
+    centres = (grid[:-1, :-1] + grid[1:, 1:]) / 2.0
+    squares = _sample(g, centres.reshape(-1, 2))
+    contrast = float(np.percentile(squares, 90) - np.percentile(squares, 10))
     edges = [
         (grid[:, -1] + ex[:, -1], ex[:, -1], ey[:, -1]),
-        (grid[:, 0] - ex[:, 0], ex[:, 0], ey[:, 0]),
-        (grid[-1] + ey[-1], ex[-1], ey[-1]),
-        (grid[0] - ey[0], ex[0], ey[0]),
+        (grid[:, 0] - ex[:, 0], -ex[:, 0], ey[:, 0]),
+        (grid[-1] + ey[-1], ey[-1], ex[-1]),
+        (grid[0] - ey[0], -ey[0], ex[0]),
     ]
-    for p, a, b in edges:
-        inside = (p[:, 0] > 2) & (p[:, 0] < w - 3) & (p[:, 1] > 2) & (p[:, 1] < h - 3)
-        if inside.sum() >= 2:
-            contrast = _saddle_contrast(g, p[inside], a[inside], b[inside])
-            if np.mean(contrast > level) >= 0.7:
-                return True
+    for p, out, along in edges:
+        q = p + out / 3.0
+        inside = (q[:, 0] > 2) & (q[:, 0] < w - 3) & (q[:, 1] > 2) & (q[:, 1] < h - 3)
+        if inside.sum() >= 3 and _continues(g, p[inside], out[inside], along[inside], contrast):
+            return True
     return False
 
 
@@ -180,19 +199,25 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
         gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA
     )
     coarse = _find_coarse(small, size)
-    if coarse is None and small is not gray:
-        coarse = _find_coarse(gray, size)
-        scale = 1.0
+    if coarse is None and scale < 0.6:
+        # A board too small to be found in the reduced copy; the classic detector is skipped
+        # here as it can take seconds on a large image without the board.
+        ok, corners = cv2.findChessboardCornersSB(gray, size, flags=_SB_FLAGS)
+        coarse, scale = (corners.reshape(-1, 2), 1.0) if ok else (None, scale)
     if coarse is None:
         return ChessboardDetection(False, None, _why_not_found(small, board))
     # Pixel centres map as u_full = (u_small + 0.5) / scale - 0.5.
     grid = ((coarse.astype(np.float64) + 0.5) / scale - 0.5).reshape(board.rows, board.cols, 2)
     grid = refine_corners(gray, grid)
     if extends_beyond(gray, grid):
-        return ChessboardDetection(
-            False,
-            None,
-            f"board not found: wrong board size? the checkerboard in the image is larger than "
-            f"{board.cols}x{board.rows} inner corners",
-        )
+        # A second opinion, only for suspects: clutter beside a board can look like more
+        # squares; the SB detector measures the board's real size.
+        size = _visible_board_size(small, board)
+        if size is not None and set(size) != {board.rows, board.cols}:
+            return ChessboardDetection(
+                False,
+                None,
+                f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
+                f"corners, the image shows a larger checkerboard of {size[0]}x{size[1]}",
+            )
     return ChessboardDetection(True, canonical_order(grid), None)
