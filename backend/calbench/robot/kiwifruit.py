@@ -32,13 +32,15 @@ theta1 from the horizontal direction, theta2 and theta3' from the planar two-lin
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.robot.model import IKResult, as_joint_batch, as_point_batch, limit_violation
+from calbench.robot.named import NamedParameterArm
 
 PARAMETER_NAMES = (
     "l1", "l2", "l3", "a2", "b2", "c2", "a3", "b3", "c3", "g1", "g2", "g3",
@@ -84,88 +86,28 @@ def four_bar_angle(
 
 
 @dataclass(frozen=True, eq=False)
-class KiwifruitArm:
+class KiwifruitArm(NamedParameterArm):
     """The 3-DOF kiwifruit arm of seed 000 Eq. 18 (module docstring); implements KinematicArm.
 
     values: (15,) parameters in the order of PARAMETER_NAMES (m, rad); lower, upper: (3,)
     joint limits of the readings q, rad.
     """
 
-    name: str
-    values: NDArray[np.float64]
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
+    PARAMETER_NAMES: ClassVar[tuple[str, ...]] = PARAMETER_NAMES
+    N_JOINTS: ClassVar[int] = 3
+    KIND: ClassVar[str] = "kiwifruit arm"
+
     joint_names: tuple[str, ...] = ("theta1", "theta2", "theta3")
     _p: dict[str, float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        values = np.array(self.values, dtype=np.float64).reshape(-1)
-        if values.shape != (len(PARAMETER_NAMES),) or not np.all(np.isfinite(values)):
-            raise InvalidInputError(
-                f"kiwifruit arm '{self.name}' needs {len(PARAMETER_NAMES)} finite parameters "
-                f"({', '.join(PARAMETER_NAMES)})"
-            )
-        lower = np.array(self.lower, dtype=np.float64).reshape(-1)
-        upper = np.array(self.upper, dtype=np.float64).reshape(-1)
-        if lower.shape != (3,) or upper.shape != (3,) or np.any(lower > upper):
-            raise InvalidInputError(f"kiwifruit arm '{self.name}': limits must be 3 intervals")
-        for arr in (values, lower, upper):
-            arr.setflags(write=False)
-        object.__setattr__(self, "values", values)
-        object.__setattr__(self, "lower", lower)
-        object.__setattr__(self, "upper", upper)
+        super().__post_init__()
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
-        object.__setattr__(self, "_p", dict(zip(PARAMETER_NAMES, values.tolist(), strict=True)))
-
-    @classmethod
-    def from_parameters(cls, name: str, parameters: dict[str, float], lower, upper) -> KiwifruitArm:
-        """Build from a {name: value} dict holding every one of PARAMETER_NAMES."""
-        missing = [n for n in PARAMETER_NAMES if n not in parameters]
-        if missing:
-            raise InvalidInputError(f"kiwifruit arm '{name}' lacks parameters {missing}")
-        return cls(name, np.array([parameters[n] for n in PARAMETER_NAMES]), lower, upper)
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, KiwifruitArm):
-            return NotImplemented
-        return (
-            self.name == other.name
-            and self.joint_names == other.joint_names
-            and all(
-                np.array_equal(x, y)
-                for x, y in [
-                    (self.values, other.values),
-                    (self.lower, other.lower),
-                    (self.upper, other.upper),
-                ]
-            )  # fmt: skip
-        )
-
-    __hash__ = None  # type: ignore[assignment]
-
-    @property
-    def n_joints(self) -> int:
-        return 3
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        return PARAMETER_NAMES
-
-    @property
-    def parameters(self) -> NDArray[np.float64]:
-        return self.values.copy()
-
-    @property
-    def parameter_dict(self) -> dict[str, float]:
-        return dict(self._p)
+        object.__setattr__(self, "_p", self.parameter_dict)
 
     @property
     def offset_parameter_indices(self) -> NDArray[np.int64]:
         return np.array([_IDX[f"theta{i}_offset"] for i in (1, 2, 3)], dtype=np.int64)
-
-    def with_parameters(self, parameters: ArrayLike) -> KiwifruitArm:
-        """A copy with the parameter vector (15,) replaced (order of PARAMETER_NAMES)."""
-        return replace(self, values=np.asarray(parameters, dtype=np.float64))
 
     # --- forward model ------------------------------------------------------------------------
     def _angles(self, q: NDArray[np.float64], check: bool = True):

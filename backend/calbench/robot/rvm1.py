@@ -23,13 +23,15 @@ reach with a horizontal grip.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.robot.model import IKResult, as_joint_batch, as_point_batch, limit_violation
+from calbench.robot.named import NamedParameterArm
 
 PARAMETER_NAMES = (
     "L1", "L2", "L3",
@@ -39,68 +41,23 @@ JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
 
 
 @dataclass(frozen=True, eq=False)
-class RVM1Arm:
+class RVM1Arm(NamedParameterArm):
     """The RV-M1 (module docstring); values (8,) in the order of PARAMETER_NAMES; lower,
     upper: (5,) joint limits in rad. Implements calbench.robot.model.KinematicArm."""
 
-    name: str
-    values: NDArray[np.float64]
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
+    PARAMETER_NAMES: ClassVar[tuple[str, ...]] = PARAMETER_NAMES
+    N_JOINTS: ClassVar[int] = 5
+    KIND: ClassVar[str] = "RV-M1"
+
     joint_names: tuple[str, ...] = JOINT_NAMES
 
     def __post_init__(self) -> None:
-        values = np.array(self.values, dtype=np.float64).reshape(-1)
-        if values.shape != (8,) or not np.all(np.isfinite(values)) or np.any(values[:3] <= 0):
-            raise InvalidInputError(
-                f"RV-M1 '{self.name}' needs 8 finite parameters ({', '.join(PARAMETER_NAMES)}) "
-                "with positive lengths"
-            )
-        lower = np.array(self.lower, dtype=np.float64).reshape(-1)
-        upper = np.array(self.upper, dtype=np.float64).reshape(-1)
-        if lower.shape != (5,) or upper.shape != (5,) or np.any(lower > upper):
-            raise InvalidInputError(f"RV-M1 '{self.name}': limits must be 5 intervals")
-        for arr in (values, lower, upper):
-            arr.setflags(write=False)
-        object.__setattr__(self, "values", values)
-        object.__setattr__(self, "lower", lower)
-        object.__setattr__(self, "upper", upper)
+        super().__post_init__()
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
 
-    @classmethod
-    def from_parameters(cls, name: str, parameters: dict[str, float], lower, upper) -> RVM1Arm:
-        """Build from a {name: value} dict holding every one of PARAMETER_NAMES."""
-        missing = [n for n in PARAMETER_NAMES if n not in parameters]
-        if missing:
-            raise InvalidInputError(f"RV-M1 '{name}' lacks parameters {missing}")
-        return cls(name, np.array([parameters[n] for n in PARAMETER_NAMES]), lower, upper)
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, RVM1Arm):
-            return NotImplemented
-        return self.name == other.name and all(
-            np.array_equal(x, y)
-            for x, y in [(self.values, other.values), (self.lower, other.lower),
-                         (self.upper, other.upper)]
-        )  # fmt: skip
-
-    __hash__ = None  # type: ignore[assignment]
-
-    @property
-    def n_joints(self) -> int:
-        return 5
-
-    @property
-    def parameter_names(self) -> tuple[str, ...]:
-        return PARAMETER_NAMES
-
-    @property
-    def parameters(self) -> NDArray[np.float64]:
-        return self.values.copy()
-
-    @property
-    def parameter_dict(self) -> dict[str, float]:
-        return dict(zip(PARAMETER_NAMES, self.values.tolist(), strict=True))
+    def _check_values(self, values: NDArray[np.float64]) -> None:
+        if np.any(values[:3] <= 0):
+            raise InvalidInputError(f"RV-M1 '{self.name}' needs positive lengths L1, L2, L3")
 
     @property
     def offset_parameter_indices(self) -> NDArray[np.int64]:
@@ -110,10 +67,6 @@ class RVM1Arm:
     def reach(self) -> float:
         """L1 + L2 + L3, metres: the farthest grip centre from the shoulder."""
         return float(self.values[:3].sum())
-
-    def with_parameters(self, parameters: ArrayLike) -> RVM1Arm:
-        """A copy with the parameter vector (8,) replaced (order of PARAMETER_NAMES)."""
-        return replace(self, values=np.asarray(parameters, dtype=np.float64))
 
     # --- forward model ------------------------------------------------------------------------
     def _angles(self, q: NDArray[np.float64]):
