@@ -9,7 +9,8 @@
    scale) against `cv2.stereoCalibrate(CALIB_FIX_INTRINSIC)` on the same points: RMS errors of
    the baseline and the rotation over seeds, and their ratio.
 
-Run: .venv/bin/python bench/bench_fruit.py
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_fruit.py (on a shared 2-core machine
+OpenBLAS threads make numpy's dense products up to 10x slower and the timings erratic).
 """
 
 from __future__ import annotations

@@ -26,10 +26,7 @@ def _red_mask(image: np.ndarray) -> np.ndarray:
 
 
 def test_red_chilies_pass_the_seed_hsv_mask_where_they_project(rvm1) -> None:
-    scene = rvm1.fruit_scene(np.random.default_rng(4))
-    rvm1.show(scene)
-    frame = rvm1.rig.capture()
-    rvm1.show(None)
+    frame, scene = rvm1.fruit_view(np.random.default_rng(4))
     T_r_w = invert(rvm1.rig.T_w_r())
     T_l_w = invert(rvm1.spec.rig.T_r_l) @ T_r_w
     for camera, image, T in ((rvm1.spec.rig.right, frame.right, T_r_w),

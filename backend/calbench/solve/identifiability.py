@@ -19,6 +19,7 @@ configurations: the RMS prediction error at other configurations from sigma^2 (J
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -87,7 +88,17 @@ def _generic_joints(model: ArmModel, n: int, rng: np.random.Generator) -> NDArra
     return rng.uniform(lo, hi, (n, lo.size))
 
 
+def places_tool(robot: ArmModel, joints: NDArray[np.float64]) -> bool:
+    """Whether the model gives a finite tool point at every configuration of joints (N, n)."""
+    try:
+        with np.errstate(invalid="ignore"):
+            return bool(np.all(np.isfinite(robot.tool_points(joints))))
+    except InvalidInputError:
+        return False
+
+
 _STRUCTURAL: dict[tuple[object, ...], Identifiability] = {}
+_STRUCTURAL_LOCK = threading.Lock()  # solver jobs may run in threads
 
 
 def _structural(problem: Problem, tol: float) -> Identifiability:
@@ -101,20 +112,34 @@ def _structural(problem: Problem, tol: float) -> Identifiability:
         (type(m).__qualname__, getattr(m, "convention", None), tuple(m.parameter_names),
          np.asarray(m.parameters).tobytes(),
          np.asarray(m.lower).tobytes(), np.asarray(m.upper).tobytes()) for m in chains))
-    if key not in _STRUCTURAL:
-        rng = np.random.default_rng(0)
-        n = max(2 * G.shape[1], 30)
-        generic = KinematicDataset(
-            robot=ds.robot, joints=_generic_joints(ds.robot, n, rng), points=np.zeros((n, 3)),
-            camera_chain=ds.camera_chain,
-            camera_joints=None if ds.camera_chain is None else _generic_joints(
-                ds.camera_chain, n, rng))
-        # the measurement frame's rotation does not change the rank: identity will do
-        jac = Problem(Layout(generic, np.eye(4)), G).jacobian(np.zeros(G.shape[1]))
+    with _STRUCTURAL_LOCK:
+        found = _STRUCTURAL.get(key)
+    if found is not None:
+        return found
+    rng = np.random.default_rng(0)
+    n = max(2 * G.shape[1], 30)
+    joints = _generic_joints(ds.robot, 3 * n, rng)
+    if not places_tool(ds.robot, joints):  # keep configurations where the linkages close
+        joints = joints[[places_tool(ds.robot, q[None]) for q in joints]]
+    if len(joints) < n:
+        raise DegenerateDataError(
+            f"the nominal {ds.robot.name!r} places its tool at too few configurations "
+            "within its joint limits to test identifiability"
+        )
+    joints = joints[:n]
+    generic = KinematicDataset(
+        robot=ds.robot, joints=joints, points=np.zeros((n, 3)),
+        camera_chain=ds.camera_chain,
+        camera_joints=None if ds.camera_chain is None else _generic_joints(
+            ds.camera_chain, n, rng))
+    # the measurement frame's rotation does not change the rank: identity will do
+    jac = Problem(Layout(generic, np.eye(4)), G).jacobian(np.zeros(G.shape[1]))
+    found = identifiable_columns(jac, tol=tol)
+    with _STRUCTURAL_LOCK:
         if len(_STRUCTURAL) >= 64:
             _STRUCTURAL.pop(next(iter(_STRUCTURAL)))
-        _STRUCTURAL[key] = identifiable_columns(jac, tol=tol)
-    return _STRUCTURAL[key]
+        _STRUCTURAL[key] = found
+    return found
 
 
 def split_identifiable(problem: Problem, groups: list[Group], tol: float = RANK_TOL

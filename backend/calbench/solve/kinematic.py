@@ -28,7 +28,7 @@ from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.rigid import fit_rigid
 from calbench.geometry.se3 import to_rotvec_t
 from calbench.robot.model import ArmModel
-from calbench.solve.identifiability import RANK_TOL, split_identifiable
+from calbench.solve.identifiability import RANK_TOL, places_tool, split_identifiable
 from calbench.solve.kinematic_methods import LOSSES, METHODS, Problem, covariance, solve
 from calbench.solve.kinematic_model import (
     BASE_NAMES,
@@ -64,6 +64,8 @@ class FitSummary:
 
 @dataclass(frozen=True)
 class ParameterEstimate:
+    """A freed parameter: value before and after (m or rad) and its std from the fit."""
+
     name: str
     nominal: float
     estimate: float
@@ -157,21 +159,13 @@ def _check_data(dataset: KinematicDataset) -> None:
             f"all {dataset.n_samples} samples are in the same joint configuration: "
             "move the arm between samples"
         )
-    if not _places_tool(dataset.robot, dataset.joints):
+    if not places_tool(dataset.robot, dataset.joints):
         bad = next(i for i, q in enumerate(dataset.joints)
-                   if not _places_tool(dataset.robot, q[None]))
+                   if not places_tool(dataset.robot, q[None]))
         raise InvalidInputError(
             f"sample {dataset.ids[bad]!r}: the nominal {dataset.robot.name!r} gives no tool "
             "point at these joints (a linkage that does not close?)"
         )
-
-
-def _places_tool(robot: ArmModel, joints: NDArray[np.float64]) -> bool:
-    try:
-        with np.errstate(invalid="ignore"):
-            return bool(np.all(np.isfinite(robot.tool_points(joints))))
-    except InvalidInputError:
-        return False
 
 
 def _initial_base(dataset: KinematicDataset, free: set[str]) -> NDArray[np.float64]:

@@ -66,6 +66,7 @@ class Problem:
         return self.G[rows]
 
     def state(self, x: NDArray[np.float64]) -> State:
+        """The models and base pose at free values x (F,), cached for the last x."""
         if self._x is None or not np.array_equal(x, self._x):
             self._state = self.layout.state(self.G @ x)
             self._x = x.copy()
@@ -80,6 +81,7 @@ class Problem:
         return out
 
     def residual(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """sqrt(w_i) (p_i(x) - y_i) stacked, (3N,) m; INFEASIBLE where no point exists."""
         if self._res_x is not None and np.array_equal(x, self._res_x):
             return self._res
         self.n_residuals += 1
@@ -101,6 +103,7 @@ class Problem:
         return self._res
 
     def jacobian(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """d residual / d x, (3N, F), analytic (the Layout's chain rule, or joint shifts)."""
         if self._jac_x is not None and np.array_equal(x, self._jac_x):
             return self._jac
         if self.S is not None:

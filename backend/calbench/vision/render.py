@@ -165,7 +165,11 @@ def _to_target(Hinv: NDArray[np.float64], x: NDArray, y: NDArray):
 def _label_frame(target: PlanarTarget) -> NDArray[np.float64]:
     """Affine (3, 3) from target-plane (X, Y, 1) to the frame `_point_labels` takes points in:
     for a checkerboard the texel coordinates of `_checker_cells` (cell c spans c -+ 0.5, as
-    cv2.remap's nearest neighbour rounds), else metres."""
+    cv2.remap's nearest neighbour rounds), for a dot grid pitch units, else metres."""
+    if isinstance(target, DotGrid):  # pitch units, the dots at integer (i, j)
+        p = target.pitch
+        return np.array([[1 / p, 0, (target.cols - 1) / 2], [0, 1 / p, (target.rows - 1) / 2],
+                         [0, 0, 1]])  # fmt: skip
     if not isinstance(target, Checkerboard):
         return np.eye(3)
     ew, eh = target.extent
@@ -192,6 +196,15 @@ def _point_labels(target: PlanarTarget, P: NDArray[np.float32], front: bool) -> 
         return cv2.remap(cells, P, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                          borderValue=_BACKGROUND)  # fmt: skip
     X, Y = P[..., 0], P[..., 1]
+    if isinstance(target, DotGrid):
+        paper = (X > -1) & (X < target.cols) & (Y > -1) & (Y < target.rows)
+        labels = paper.astype(np.uint8)
+        if front:
+            dx, dy = X - np.rint(X), Y - np.rint(Y)
+            ink = dx * dx + dy * dy < np.float32((target.dot_radius / target.pitch) ** 2)
+            ink &= (X > -0.5) & (X < target.cols - 0.5) & (Y > -0.5) & (Y < target.rows - 0.5)
+            labels[ink] = _INK
+        return labels
     pw, ph = _paper_extent(target)
     paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
     labels = paper.astype(np.uint8)

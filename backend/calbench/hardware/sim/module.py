@@ -20,6 +20,7 @@ from scipy.optimize import least_squares
 
 from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import compose, from_rotvec_t, invert, transform_points
+from calbench.hardware.protocols import StereoFrame
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.fruit import FruitScene, kiwifruit_canopy, red_chilies, render_scene
@@ -345,6 +346,16 @@ class SimModule:
         if self.spec.preset in ("kiwifruit", "harvester"):
             return kiwifruit_canopy(rng, centre_w=self.spec.T_w_ref[:3, 3])
         return red_chilies(rng, T_w_r=self.rig.T_w_r())
+
+    def fruit_view(self, rng: np.random.Generator) -> tuple[StereoFrame, FruitScene]:
+        """One stereo capture of a fresh fruit scene and the scene (its `positions_w` are the
+        true fruit centres); the rig sees the plate again afterwards."""
+        scene = self.fruit_scene(rng)
+        self.show(scene)
+        try:
+            return self.rig.capture(), scene
+        finally:
+            self.show(None)
 
     def show(self, scene: FruitScene | None) -> None:
         """Make the rig see `scene` from now on (None: the plate's tool again)."""

@@ -85,7 +85,7 @@ def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.flo
     if not dark:
         win = 255.0 - win
     ring = np.concatenate([win[0], win[-1], win[:, 0], win[:, -1]])
-    paper, ink = np.median(ring), np.percentile(win, 5)
+    paper, ink = np.median(ring), win.min()
     wgt = np.clip((paper - win) / max(paper - ink, 1.0), 0.0, 1.0)
     m = cv2.moments(wgt.astype(np.float32))
     if m["m00"] <= 0:
