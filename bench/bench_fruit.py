@@ -89,13 +89,15 @@ def _plain_loop(left: np.ndarray, right: np.ndarray) -> list:
     return out
 
 
-def _median_time(fn, repeats: int) -> float:
-    times = []
+def _median_times(fns: dict, repeats: int) -> dict:
+    """Median seconds per call of each function, interleaved so that load changes hit all."""
+    times: dict = {k: [] for k in fns}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {k: float(np.median(v)) for k, v in times.items()}
 
 
 def bench_fruit() -> None:
@@ -109,9 +111,15 @@ def bench_fruit() -> None:
     err = [np.min(np.linalg.norm(P - p, axis=1)) for p in loc.points_r]
     loc_s = locate_fruit(left, right, simple=simple)
     err_s = [np.min(np.linalg.norm(P - p, axis=1)) for p in loc_s.points_r]
-    t_rig = _median_time(lambda: locate_fruit(left, right, rig=RIG), 200)
-    t_simple = _median_time(lambda: locate_fruit(left, right, simple=simple), 200)
-    t_plain = _median_time(lambda: _plain_loop(left, right), 200)
+    t = _median_times(
+        {
+            "rig": lambda: locate_fruit(left, right, rig=RIG),
+            "simple": lambda: locate_fruit(left, right, simple=simple),
+            "plain": lambda: _plain_loop(left, right),
+        },
+        300,
+    )
+    t_rig, t_simple, t_plain = t["rig"], t["simple"], t["plain"]
     print("== fruit localisation, 640x480 pair, 5 chilies ==")
     print(
         f"found {len(loc.fruits)}/5 with the rig, max 3D error {1000 * max(err):.2f} mm; "

@@ -8,7 +8,8 @@
    OpenCV's full-resolution findChessboardCorners takes seconds on some of these views, so it
    is timed on the first TIMED_VIEWS views only; its corners for the accuracy comparison are
    cornerSubPix(11x11) started from the coarse corners (cornerSubPix converges to the same
-   point from any start inside its window).
+   point from any start inside its window). findChessboardCornersSB with CALIB_CB_ACCURACY
+   is measured on the same views, for its corner precision.
 2. Monte Carlo on points (no images): the true corners plus 0.2 px noise, DRAWS draws; the
    spread of fx from both solvers against the Cramér-Rao floor sigma^2 (J^T J)^-1 at the truth.
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.detect.chessboard import detect_chessboard
+from calbench.vision.detect.chessboard import canonical_order, detect_chessboard
 from calbench.vision.intrinsics import calibrate_intrinsics, cramer_rao_covariance
 from calbench.vision.render import render_target
 from calbench.vision.targets import Checkerboard
@@ -40,6 +41,7 @@ TIMED_VIEWS = 5
 DRAWS = 300
 NOISE_PX = 0.2
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
+SB_FLAGS = cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
 
 
 def poses(n: int, rng: np.random.Generator) -> list[np.ndarray]:
@@ -97,6 +99,15 @@ def images_part(Ts) -> None:
         if ok:
             cv2.cornerSubPix(gray, c, (11, 11), (-1, -1), SUBPIX)
         t_cv.append(time.perf_counter() - t)
+    t_sb, err_sb = [], []
+    for img, true in zip(images[:TIMED_VIEWS], truth, strict=False):
+        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        t = time.perf_counter()
+        ok, c = cv2.findChessboardCornersSB(gray, (BOARD.cols, BOARD.rows), flags=SB_FLAGS)
+        t_sb.append(time.perf_counter() - t)
+        if ok:
+            grid = canonical_order(c.reshape(BOARD.rows, BOARD.cols, 2).astype(np.float64))
+            err_sb.append(np.sum((grid - true) ** 2, axis=1))
     cv = []
     for img, c in zip(images, ours, strict=True):
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
@@ -121,6 +132,10 @@ def images_part(Ts) -> None:
           f"{np.median(t_cv) / np.median(t_ours):.1f}x")
     print(f"corner RMS error vs truth  calbench {corner_rms(ours):.4f} px   OpenCV "
           f"{corner_rms(cv):.4f} px   ratio {corner_rms(cv) / corner_rms(ours):.2f}x")
+    rms_sb = float(np.sqrt(np.mean(err_sb))) if err_sb else float("nan")
+    print(f"findChessboardCornersSB + CALIB_CB_ACCURACY (first {TIMED_VIEWS} views): "
+          f"{1000 * np.median(t_sb):.0f} ms/view, found {len(err_sb)}, corner RMS error "
+          f"{rms_sb:.4f} px")
     print(f"solve      calbench {ms_ours:7.1f} ms ({ours_result.distortion_model})   OpenCV "
           f"{ms_cv:7.1f} ms   ratio OpenCV/calbench {ms_cv / ms_ours:.2f}")
     print("errors vs truth (fx, fy, cx, cy) px:")

@@ -192,10 +192,12 @@ def check_stop_from_another_thread(h: RobotHarness) -> None:
         except HardwareError as exc:
             outcome["error"] = exc
 
+    p0 = h.physical()
     th = threading.Thread(target=move, daemon=True)
     t0 = time.monotonic()
     th.start()
-    time.sleep(0.1)
+    while np.array_equal(h.physical(), p0) and time.monotonic() - t0 < HANG_S:
+        time.sleep(0.005)  # stop once the arm is under way
     robot.stop()
     th.join(HANG_S)
     assert not th.is_alive(), "move_to did not end after stop()"

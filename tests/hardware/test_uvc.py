@@ -42,9 +42,16 @@ def test_the_requested_resolution_is_set_on_both_devices() -> None:
         assert cap.props[cv2.CAP_PROP_FPS] == 30
 
 
-def test_a_camera_that_is_not_connected_is_named() -> None:
+def test_a_camera_that_is_not_connected_is_named_and_the_other_released() -> None:
+    factory = FakeCaptureFactory({"right": "unplugged"})
     with pytest.raises(HardwareError, match=r"right camera \(device 'right'\) is not connected"):
-        _camera(FakeCaptureFactory({"right": "unplugged"}))
+        _camera(factory)
+    assert factory.opened["left"].released
+
+
+def test_a_device_that_does_not_exist_is_reported_by_opencv_as_not_connected() -> None:
+    with pytest.raises(HardwareError, match=r"left camera \(device 97\) is not connected"):
+        open_adapter("camera", {"left": 97, "right": 98})
 
 
 def test_a_hanging_driver_times_out_and_the_camera_stays_failed() -> None:

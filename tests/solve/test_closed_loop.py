@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from calbench.errors import InvalidInputError
+from calbench.robot.dh import DHChain
 from calbench.robot.presets import (
     robonaut_arm_nominal,
     robonaut_arm_truth,
@@ -15,7 +16,7 @@ from calbench.robot.presets import (
 )
 from calbench.solve.closed_loop import train_and_hold_out
 from calbench.solve.kinematic import KinematicDataset
-from calbench.solve.kinematic_model import synthetic_dataset
+from calbench.solve.kinematic_model import Layout, synthetic_dataset
 
 SIGMA = 0.005
 CHI3_MEAN = 1.5958  # mean of |n| for n ~ N(0, I_3)
@@ -87,3 +88,20 @@ def test_a_camera_chain_with_a_base_pose_is_refused() -> None:
         KinematicDataset(robot=data.robot, joints=data.joints, points=data.points,
                          T_measurement_base=T, camera_chain=data.camera_chain,
                          camera_joints=data.camera_joints)
+
+
+@pytest.mark.parametrize("convention", ["modified", "standard"])
+def test_analytic_jacobian_of_the_closed_loop_matches_finite_differences(convention) -> None:
+    neck = robonaut_neck_truth()
+    neck = DHChain(neck.name, neck.joints, convention, neck.tool)
+    data = _closed(robonaut_arm_truth(), robonaut_arm_truth(), neck, neck, 8, seed=4)
+    layout = Layout(data, np.eye(4))
+    rng = np.random.default_rng(5)
+    x = rng.normal(0.0, 0.01, len(layout.candidates))
+    J = layout.jacobian(layout.state(x))
+    h = 1e-6
+    for k in range(len(layout.candidates)):
+        e = np.zeros_like(x)
+        e[k] = h
+        fd = (layout.predict(layout.state(x + e)) - layout.predict(layout.state(x - e))) / (2 * h)
+        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7, err_msg=layout.candidates[k])

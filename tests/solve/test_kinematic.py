@@ -23,7 +23,7 @@ from calbench.solve.kinematic import (
     calibrate,
     evaluate,
 )
-from calbench.solve.kinematic_model import synthetic_dataset
+from calbench.solve.kinematic_model import Layout, synthetic_dataset
 
 SIGMA = 0.005  # m per axis, ANCHORS.md's set-up
 T_MB = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.2, 1.0])
@@ -296,3 +296,16 @@ def test_joints_where_the_nominal_linkage_does_not_close_are_named() -> None:
                                points=np.zeros((21, 3)))
     with pytest.raises(InvalidInputError, match="sample 's005'.*gives no tool point"):
         calibrate(spoiled, "full")
+
+
+def test_analytic_jacobian_of_the_open_chain_matches_finite_differences() -> None:
+    data = _small(6)
+    layout = Layout(data, T_MB)
+    x = np.random.default_rng(6).normal(0.0, 0.05, len(layout.candidates))  # base turned too
+    J = layout.jacobian(layout.state(x))
+    h = 1e-6
+    for k in range(len(layout.candidates)):
+        e = np.zeros_like(x)
+        e[k] = h
+        fd = (layout.predict(layout.state(x + e)) - layout.predict(layout.state(x - e))) / (2 * h)
+        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7, err_msg=layout.candidates[k])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ import pytest
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.detect.dotgrid import detect_dotgrid
+from calbench.vision.detect.dotgrid import common_dots, detect_dotgrid
 from calbench.vision.targets import DotGrid
 
 BOARD = DotGrid(cols=11, rows=8, pitch=0.05)
@@ -86,10 +88,19 @@ def test_rendered_stereo_views_give_subpixel_dots_in_both_cameras() -> None:
     board = DotGrid()  # the seed's 17 x 13 at 50 mm
     T_r_l = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
     T_r_w = from_rotvec_t([0.25, -0.3, 0.1], [0.02, 0.0, 1.25])
-    for T in (T_r_w, invert(T_r_l) @ T_r_w):
+    dets = []
+    for T in (invert(T_r_l) @ T_r_w, T_r_w):
         img = render.render_target(cam, board, T, noise_std=2.0, rng=np.random.default_rng(0))
         det = detect_dotgrid(img, board)
         assert det.found and len(det.indices) == board.n_points
         truth = project_points(cam, board.object_points(), T)[det.indices]
         err = np.linalg.norm(det.points - truth, axis=1)
         assert np.sqrt(np.mean(err**2)) < 0.1
+        dets.append(det)
+    keep = np.ones(board.n_points, bool)
+    keep[[3, 50]] = False  # dots one camera missed
+    partial = replace(dets[1], points=dets[1].points[keep], indices=dets[1].indices[keep])
+    obj, u_l, u_r = common_dots(dets[0], partial, board)
+    assert len(obj) == board.n_points - 2
+    assert np.allclose(u_r, project_points(cam, obj, T_r_w), atol=0.3)
+    assert np.allclose(u_l, project_points(cam, obj, invert(T_r_l) @ T_r_w), atol=0.3)

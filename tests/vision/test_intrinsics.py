@@ -227,3 +227,29 @@ def test_real_learning_opencv_12x12_matches_reference() -> None:
     assert abs(result.camera.fy - ref["fy"]) < 0.01 * ref["fy"]
     assert abs(result.camera.cx - ref["cx"]) < 15 and abs(result.camera.cy - ref["cy"]) < 15
     assert 0.25 < result.rms_px < 0.45 and len(result.used) == 10
+
+
+def test_calibrates_rendered_views_end_to_end() -> None:
+    from calbench.vision.render import render_target
+
+    camera = CameraModel(np.array([[700.0, 0, 321.0], [0, 700.0, 199.0], [0, 0, 1]]),
+                         [-0.2, 0.08, 0.0005, -0.0003, 0.0], (640, 400))
+    board = Checkerboard(9, 6, 0.04)
+    rng = np.random.default_rng(10)
+    corners, obj = [], board.object_points()
+    while len(corners) < 10:
+        rv = np.append(rng.uniform(-0.6, 0.6, 2), rng.uniform(-0.2, 0.2))
+        z = rng.uniform(0.7, 1.1)
+        T = from_rotvec_t(rv, [rng.uniform(-0.1, 0.1) * z, rng.uniform(-0.05, 0.05) * z, z])
+        uv = project_points(camera, obj, T)
+        if uv.min() < 25 or uv[:, 0].max() > 615 or uv[:, 1].max() > 375:
+            continue
+        image = render_target(camera, board, T, blur_sigma_px=0.7, noise_std=2.0, rng=rng)
+        detection = detect_chessboard(image, board)
+        assert detection.found, detection.reason
+        corners.append(detection.corners)
+    result = calibrate_intrinsics([obj] * 10, corners, camera.image_size)
+    err = intrinsics_of(result.camera) - intrinsics_of(camera)
+    std = np.array([result.std[k] for k in ("fx", "fy", "cx", "cy")])
+    assert result.rms_px < 0.1 and result.rejected == ()
+    assert np.all(np.abs(err) < 4 * std), (err, std)

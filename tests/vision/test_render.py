@@ -89,8 +89,12 @@ def test_grey_levels_equal_the_exact_pixel_coverage() -> None:
 
 @pytest.mark.parametrize(
     "target",
-    [DotGrid(9, 7, 0.05, 0.01), CircularDotArray((0.08, 0.16), (8, 16), dot_radius=0.008)],
-    ids=["dotgrid", "circular"],
+    [
+        DotGrid(9, 7, 0.05, 0.01),
+        DotGrid(8, 6, 0.05, 0.012),
+        CircularDotArray((0.08, 0.16), (8, 16), dot_radius=0.008),
+    ],
+    ids=["dotgrid-odd", "dotgrid-even", "circular"],
 )
 def test_dot_ink_centroids_equal_the_projected_circles_centroids(target) -> None:
     camera, T = vga(), from_rotvec_t(np.array([-0.5, 0.3, 0.4]), np.array([0.03, -0.01, 0.75]))

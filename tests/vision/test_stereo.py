@@ -136,6 +136,17 @@ def test_predicted_std_matches_the_spread_over_seeds() -> None:
     assert np.all((ratio_rv > 0.6) & (ratio_rv < 1.5))
 
 
+def test_a_mislabelled_pair_is_rejected_and_the_rig_still_recovered() -> None:
+    obj, L, R, _ = synthetic_views(np.random.default_rng(7), n_views=8, noise_px=0.2)
+    R[3] = R[3][::-1]  # the right detector read this board from the other end
+    res = calibrate_stereo(obj, L, R, CAM_L, CAM_R, ransac=True)
+    assert res.used == (0, 1, 2, 4, 5, 6, 7)
+    assert [i for i, _ in res.rejected] == [3] and "median" in res.rejected[0][1]
+    assert len(res.T_r_w) == 7
+    assert abs(res.baseline - BASELINE) < 4 * res.std["baseline"]
+    assert res.rms_px < 0.35
+
+
 def test_joint_refinement_of_intrinsics_recovers_focal_lengths() -> None:
     wrong_l = CameraModel(CAM_L.K * [[1.01], [1.01], [1]], CAM_L.dist, CAM_L.image_size)
     obj, L, R, _ = synthetic_views(np.random.default_rng(4), n_views=10, noise_px=0.2)

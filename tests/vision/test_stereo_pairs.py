@@ -6,8 +6,8 @@ import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t, invert
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.stereo import calibrate_stereo
-from calbench.vision.stereo_pairs import align_right_labels, target_symmetries
+from calbench.vision.stereo import board_pose, calibrate_stereo
+from calbench.vision.stereo_pairs import align_right_labels, stereo_views, target_symmetries
 from calbench.vision.targets import Checkerboard
 
 CAM = CameraModel(np.array([[700.0, 0, 320], [0, 700.0, 240], [0, 0, 1]]), np.zeros(5), (640, 480))
@@ -38,3 +38,24 @@ def test_pairs_labelled_half_a_turn_apart_are_realigned() -> None:
 
 def test_square_boards_have_four_symmetries() -> None:
     assert len(target_symmetries(7, 7)) == 4 and len(target_symmetries(9, 6)) == 2
+
+
+def test_stereo_views_keep_pairs_found_in_both_and_points_seen_twice() -> None:
+    rng = np.random.default_rng(1)
+    obj = BOARD.object_points()
+    found_l, found_r = [], []
+    for v in range(4):
+        T = from_rotvec_t(rng.normal(0, 0.25, 3), [rng.normal(0, 0.03), 0.0, 0.9])
+        u_l = project_points(CAM, obj, invert(T_R_L) @ T)
+        u_r = project_points(CAM, obj, T)
+        found_l.append((obj[2:], u_l[2:]))  # the left camera missed points 0 and 1
+        found_r.append((obj[::-1], u_r[::-1]) if v == 2 else (obj, u_r))
+    found_r[1] = None  # not found in the right image of pair 1
+    sv = stereo_views(found_l, found_r, CAM, CAM, target_symmetries(9, 6))
+    assert sv.pairs == (0, 2, 3)
+    for o, a, b in zip(sv.object_points, sv.image_points_l, sv.image_points_r, strict=True):
+        assert len(o) == 52
+        T_l_w = board_pose(CAM, o, a)
+        T_r_w = board_pose(CAM, o, b)
+        # consistent labels: every pair gives the same rig
+        assert np.allclose(T_r_w @ invert(T_l_w), T_R_L, atol=1e-6)

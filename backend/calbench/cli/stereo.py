@@ -23,15 +23,19 @@ import typer
 from tqdm import tqdm
 
 from calbench.cli import calibrate_app
+from calbench.cli._detect import detect_chessboard_files
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import camera_to_dict
 from calbench.io.images import read_image
 from calbench.io.stereo_format import export_stereo_opencv_yaml, stereo_to_dict, write_stereo
-from calbench.vision.detect.chessboard import detect_chessboard
-from calbench.vision.detect.dotgrid import detect_dotgrid
 from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.stereo import StereoResult, calibrate_stereo
-from calbench.vision.stereo_pairs import align_right_labels, target_symmetries
+from calbench.vision.stereo_pairs import (
+    TargetPoints,
+    stereo_views,
+    target_points,
+    target_symmetries,
+)
 from calbench.vision.targets import Checkerboard, DotGrid
 
 MIN_PAIRS = 3
@@ -92,9 +96,16 @@ def pair_files(left: list[Path], right: list[Path]) -> list[tuple[Path, Path]]:
 
 
 def _detect(paths: list[Path], target, desc: str):
-    """(image_size, per file: (object points, pixels) or None) for one camera."""
+    """(image_size, per file: (object points, pixels) or None) for one camera; checkerboards
+    through the shared `cli._detect` helper, dot grids here."""
+    if isinstance(target, Checkerboard):
+        found = detect_chessboard_files(paths, target, desc=desc)
+        points = [
+            (target.object_points(), d.corners) if d.found else None for d in found.detections
+        ]
+        return found.image_size, points
     size = None
-    found: list[tuple[np.ndarray, np.ndarray] | None] = []
+    found_dots: list[TargetPoints | None] = []
     for path in tqdm(paths, desc=desc, unit="image", file=sys.stderr, disable=None, leave=False):
         image = read_image(path)
         h, w = image.shape[:2]
@@ -104,33 +115,12 @@ def _detect(paths: list[Path], target, desc: str):
             raise InvalidInputError(
                 f"image {path} is {w}x{h} but the first {desc} image is {size[0]}x{size[1]}"
             )
-        found.append(_detect_one(image, target))
-    return size, found
+        found_dots.append(target_points(image, target))
+    return size, found_dots
 
 
-def _detect_one(image, target):
-    if isinstance(target, DotGrid):
-        det = detect_dotgrid(image, target)
-        return (det.object_points(target), det.points) if det.found else None
-    det = detect_chessboard(image, target)
-    return (target.object_points(), det.corners) if det.found else None
-
-
-def _common(a, b):
-    """Object points and both pixel sets restricted to the points found in both images."""
-    (oa, ua), (ob, ub) = a, b
-    keys_a = {tuple(np.round(p, 9)): i for i, p in enumerate(oa)}
-    idx = [
-        (keys_a[tuple(np.round(p, 9))], j)
-        for j, p in enumerate(ob)
-        if tuple(np.round(p, 9)) in keys_a
-    ]
-    ia, ib = (np.array(x, dtype=int) for x in zip(*idx, strict=True)) if idx else ([], [])
-    return oa[ia], ua[ia], ub[ib]
-
-
-def summary(res: StereoResult, n_pairs: int, n_used: int) -> str:
-    """The short human summary printed on stdout."""
+def summary(res: StereoResult, n_pairs: int, rejected: list[tuple[str, str]]) -> str:
+    """The short human summary printed on stdout; rejected: (pair name, reason)."""
     t = res.T_r_l[:3, 3]
     return "\n".join(
         [
@@ -139,8 +129,9 @@ def summary(res: StereoResult, n_pairs: int, n_used: int) -> str:
             f"rotation {np.degrees(res.rotation):.3f} ± {np.degrees(res.std['rotation']):.3f} deg",
             f"RMS {res.rms_px:.3f} px, epipolar RMS {res.epipolar_rms_px:.3f} px, "
             f"triangulation RMS {1000 * res.triangulation_rms_m:.2f} mm",
-            f"pairs used {n_used} of {n_pairs} (start: {res.init})",
+            f"pairs used {len(res.used)} of {n_pairs} (start: {res.init})",
         ]
+        + [f"  rejected {name}: {why}" for name, why in rejected]
     )
 
 
@@ -192,18 +183,9 @@ def calibrate_stereo_command(
                 rejected_before=missed,
             )
         )
-    both = [i for i in range(len(pairs)) if det_l[i] is not None and det_r[i] is not None]
-    obj_r = align_right_labels(
-        [det_l[i][0] for i in both],
-        [det_l[i][1] for i in both],
-        [det_r[i][0] for i in both],
-        [det_r[i][1] for i in both],
-        cameras[0],
-        cameras[1],
-        target_symmetries(cols, rows),
-    )
-    views = [_common(det_l[i], (o, det_r[i][1])) for i, o in zip(both, obj_r, strict=True)]
-    views = [v for v in views if len(v[0]) >= 8]
+    sv = stereo_views(det_l, det_r, cameras[0], cameras[1], target_symmetries(cols, rows))
+    views = list(zip(sv.object_points, sv.image_points_l, sv.image_points_r, strict=True))
+    names = [f"{pairs[i][0].name} / {pairs[i][1].name}" for i in sv.pairs]
     if len(views) < MIN_PAIRS:
         raise InvalidInputError(
             f"the {board} was found in both images of only {len(views)} of {len(pairs)} pairs; "
@@ -217,5 +199,5 @@ def calibrate_stereo_command(
     if export == "opencv-yaml":
         export_stereo_opencv_yaml(res, out.with_suffix(".yaml"))
         written.append(str(out.with_suffix(".yaml")))
-    typer.echo(summary(res, len(pairs), len(views)))
+    typer.echo(summary(res, len(pairs), [(names[i], why) for i, why in res.rejected]))
     typer.echo(f"wrote {', '.join(written)}")

@@ -132,10 +132,13 @@ class UVCStereoCamera:
         self.image_size = (int(width), int(height))
         self.last_skew_s = 0.0
         self._lock = threading.Lock()
-        self._cameras = (
-            _Camera("left", left, factory, timeout_s),
-            _Camera("right", right, factory, timeout_s),
-        )
+        left_camera = _Camera("left", left, factory, timeout_s)
+        try:
+            right_camera = _Camera("right", right, factory, timeout_s)
+        except HardwareError:
+            left_camera.capture.release()
+            raise
+        self._cameras = (left_camera, right_camera)
         for cam in self._cameras:
             cam._call(lambda c=cam: c.capture.set(cv2.CAP_PROP_FRAME_WIDTH, width), "configuring")
             cam._call(lambda c=cam: c.capture.set(cv2.CAP_PROP_FRAME_HEIGHT, height), "configuring")

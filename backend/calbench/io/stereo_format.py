@@ -5,8 +5,9 @@
 maps left-camera points into it (metres). F and E follow seed 000 Eq. 10 and 12a:
 [q_l 1] F [q_r 1]^T = 0 on undistorted pixels, E = K_l^T F K_r = [t_l_r]_x R_l_r (metric).
 Written beside them, and ignored by readers that do not know them: "baseline_m",
-"triangulation_rms_m", "views_used" and "std" (of "t" m, "rotvec" rad, "baseline" m,
-"rotation" rad). A reader takes the cameras and T_r_l; F and E are derived from them.
+"triangulation_rms_m", "views_used", "views_rejected" (index into the calibrated views and
+reason) and "std" (of "t" m, "rotvec" rad, "baseline" m, "rotation" rad). A reader takes the
+cameras and T_r_l; F and E are derived from them.
 
 `export_stereo_opencv_yaml` writes OpenCV FileStorage YAML as `stereoCalibrate` names its
 outputs (camera 1 = left): M1, D1, M2, D2, R, T (= T_r_l), and E, F in OpenCV's convention
@@ -56,6 +57,7 @@ def stereo_to_dict(
     if isinstance(rig, StereoResult):
         doc["triangulation_rms_m"] = float(rig.triangulation_rms_m)
         doc["views_used"] = len(rig.T_r_w)
+        doc["views_rejected"] = [{"view": int(i), "reason": why} for i, why in rig.rejected]
         doc["std"] = {
             k: (np.asarray(v, dtype=float).tolist() if np.ndim(v) else float(v))
             for k, v in rig.std.items()

@@ -123,6 +123,7 @@ def evaluate(
     data set's). Predictions follow FORMATS.md: T_measurement_base @ T_b_n(q) @ tool, or
     inv(T_root_camera(c)) @ T_b_n(q) @ tool in a closed loop.
     """
+    T: NDArray[np.float64] | None
     if isinstance(model, KinematicResult):
         robot, T, chain = model.robot, model.T_measurement_base, model.camera_chain
     else:
@@ -241,21 +242,23 @@ def calibrate(
 
 def _estimates(layout: Layout, groups: list[Group], x: NDArray[np.float64],
                cov: NDArray[np.float64], T: NDArray[np.float64]) -> tuple[ParameterEstimate, ...]:
-    base_nominal = np.concatenate(to_rotvec_t(layout.dataset.T_measurement_base))
-    base_estimate = np.concatenate(to_rotvec_t(T))
+    order = {name: k for k, name in enumerate(layout.candidates)}
+    base: dict[str, tuple[float, float]] = {}
+    if any(layout.candidates[idx] in BASE_NAMES for g in groups for idx, _ in g):
+        before = np.concatenate(to_rotvec_t(layout.dataset.T_measurement_base))
+        after = np.concatenate(to_rotvec_t(T))
+        base = {n: (float(before[k]), float(after[k])) for k, n in enumerate(BASE_NAMES)}
     out = []
     for col, group in enumerate(groups):
         for idx, coef in group:
             name = layout.candidates[idx]
             std = abs(coef) * float(np.sqrt(max(cov[col, col], 0.0)))
-            if name in BASE_NAMES:
-                k = BASE_NAMES.index(name)
-                out.append(ParameterEstimate(name, float(base_nominal[k]),
-                                             float(base_estimate[k]), std))
+            if name in base:
+                out.append(ParameterEstimate(name, base[name][0], base[name][1], std))
             else:
                 nominal = float(layout.nominal[idx])
                 out.append(ParameterEstimate(name, nominal, nominal + coef * float(x[col]), std))
-    return tuple(sorted(out, key=lambda p: layout.candidates.index(p.name)))
+    return tuple(sorted(out, key=lambda p: order[p.name]))
 
 
 def _down_weighted(evaluation: Evaluation, loss: str, f_scale: float | None) -> tuple[str, ...]:

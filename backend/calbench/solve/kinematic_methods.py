@@ -74,10 +74,12 @@ class Problem:
         return self._state
 
     def restricted(self, kept: NDArray[np.int64]) -> Problem:
-        """The problem on the free groups `kept`, reusing the Jacobian at x = 0 if known."""
+        """The problem on the free groups `kept`, reusing what is known at x = 0."""
         out = Problem(self.layout, self.G[:, kept])
         if self._jac_x is not None and not np.any(self._jac_x):
             out._jac, out._jac_x = self._jac[:, kept], np.zeros(kept.size)
+        if self._res_x is not None and not np.any(self._res_x):
+            out._res, out._res_x = self._res, np.zeros(kept.size)
         return out
 
     def residual(self, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import check_transform, from_R_t, invert, skew
+from calbench.robot.dh import DHChain
 from calbench.robot.model import ArmModel
 
 CAMERA_PREFIX = "camera_chain."
@@ -59,8 +60,8 @@ class KinematicDataset:
     joints: NDArray[np.float64]
     points: NDArray[np.float64]
     T_measurement_base: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
-    weights: NDArray[np.float64] | None = None
-    ids: tuple[str, ...] | None = None
+    weights: NDArray[np.float64] = None  # type: ignore[assignment]  # default: ones (N,)
+    ids: tuple[str, ...] = None  # type: ignore[assignment]  # default: "s000", "s001", ...
     camera_chain: ArmModel | None = None
     camera_joints: NDArray[np.float64] | None = None
     measurement_frame: str = "camera"
@@ -164,18 +165,22 @@ class Layout:
     """Candidate parameters of a data set and the map from free values x to models.
 
     candidates: names in identifiability priority (base, tool, arm joints, camera chain);
-    nominal: (C,) their values at the start (base deltas 0); groups: the free values as
-    lists of (candidate index, coefficient).
+    nominal: (C,) their values at the start (base deltas 0); T0: the base pose the base
+    deltas perturb. `state` turns candidate deltas (C,) into models, `predict` and `jacobian`
+    give the points (N, 3) and d points / d deltas (N, 3, C).
     """
 
     def __init__(self, dataset: KinematicDataset, T0: NDArray[np.float64]) -> None:
         self.dataset = dataset
         self.T0 = T0
+        self.camera_joints: NDArray[np.float64] = (
+            np.zeros((dataset.n_samples, 0)) if dataset.camera_joints is None
+            else dataset.camera_joints
+        )
         arm_names = list(dataset.robot.parameter_names)
         order = sorted(range(len(arm_names)), key=lambda i: not arm_names[i].startswith("tool"))
         self.arm_index = np.array(order, dtype=np.int64)
         names = [] if dataset.camera_chain is not None else list(BASE_NAMES)
-        self.base_slot = 0 if dataset.camera_chain is None else -1
         self.arm_slot = len(names)
         names += [arm_names[i] for i in order]
         self.camera_index = np.zeros(0, dtype=np.int64)
@@ -229,7 +234,7 @@ class Layout:
         if state.camera_chain is None:
             T = state.T_measurement_base
             return p_b @ T[:3, :3].T + T[:3, 3]
-        T_c_root = invert(state.camera_chain.link_transforms(self.dataset.camera_joints))
+        T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))
         return np.einsum("nij,nj->ni", T_c_root[:, :3, :3], p_b) + T_c_root[:, :3, 3]
 
     def jacobian(self, state: State) -> NDArray[np.float64]:
@@ -246,18 +251,21 @@ class Layout:
             J[:, :, 0:3] = -(R @ skew(state.p_b)) @ right_jacobian_so3(state.base_delta[:3])
             J[:, :, 3:6] = self.T0[:3, :3]
             return J
-        T_c_root = invert(state.camera_chain.link_transforms(ds.camera_joints))
+        T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))
         J[:, :, arm] = np.einsum("nij,njk->nik", T_c_root[:, :3, :3], J_arm)
         J[:, :, self.camera_slot :] = self._camera_jacobian(state)
         return J
 
     def _camera_jacobian(self, state: State) -> NDArray[np.float64]:
-        # The ArmModel protocol has no Jacobian of the link pose: central differences of the
-        # camera chain alone (a few parameters) are accurate to ~1e-10 and cheap.
-        ds = self.dataset
+        """d p_c / d camera-chain parameters (N, 3, K) for p_c = inv(T_root_camera) p_root."""
         chain = state.camera_chain
         assert chain is not None
-        p_b = state.p_b
+        if isinstance(chain, DHChain):
+            return _dh_camera_jacobian(chain, self.camera_joints, state.p_b,
+                                       self.camera_index)
+        # Other models offer no Jacobian of the link pose: central differences of the camera
+        # chain alone (a few parameters) are accurate to ~1e-10.
+        ds = self.dataset
         base = chain.parameters
         out = np.zeros((ds.n_samples, 3, self.camera_index.size))
         for col, k in enumerate(self.camera_index):
@@ -265,10 +273,37 @@ class Layout:
             for sign in (1.0, -1.0):
                 params = base.copy()
                 params[k] += sign * _FD_STEP
-                T = invert(chain.with_parameters(params).link_transforms(ds.camera_joints))
-                pts.append(np.einsum("nij,nj->ni", T[:, :3, :3], p_b) + T[:, :3, 3])
+                T = invert(chain.with_parameters(params).link_transforms(self.camera_joints))
+                pts.append(np.einsum("nij,nj->ni", T[:, :3, :3], state.p_b) + T[:, :3, 3])
             out[:, :, col] = (pts[0] - pts[1]) / (2.0 * _FD_STEP)
         return out
+
+
+def _dh_camera_jacobian(chain: DHChain, c: NDArray[np.float64], p_root: NDArray[np.float64],
+                        index: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Analytic d p_c / d DH parameters of the camera chain, (N, 3, len(index)).
+
+    A DH parameter moves the camera frame rigidly in the root frame: theta (alpha) turns it
+    about the joint's z (x) axis through that frame's origin, d (a) slides it along z (x).
+    A small motion (omega, v) of the camera frame moves a fixed root point, seen from the
+    camera, by -R^T (omega x p + v), i.e. -R^T (u x (p - o)) for a turn about axis u through
+    o and -R^T u for a slide (R: the camera frame's rotation in the root frame)."""
+    frames = chain.frame_transforms(c)  # (n+1, N, 4, 4), frame 0 the root
+    R, o = frames[:, :, :3, :3], frames[:, :, :3, 3]
+    modified = chain.convention == "modified"
+    cols = []
+    for k in index:
+        i, field = divmod(int(k), 4)  # joint i (0-based): theta_offset, d, a, alpha
+        if field in (0, 1):
+            f = i + 1 if modified else i  # the frame whose z is joint i's axis
+            axis, origin = R[f, :, :, 2], o[f]
+        else:
+            f = i if modified else i + 1  # the frame whose x is joint i's common normal
+            axis, origin = R[f, :, :, 0], o[f]
+        turn = field in (0, 3)
+        cols.append(np.cross(axis, p_root - origin) if turn else axis)
+    J_root = np.stack(cols, axis=-1)  # (N, 3, K), the root-frame motion of p relative to cam
+    return -np.einsum("nji,njk->nik", R[-1], J_root)
 
 
 def synthetic_dataset(

@@ -4,6 +4,11 @@ A point p_c = (X, Y, Z) in the camera frame (metres, z forward, x right, y down)
 x = X/Z, y = Y/Z, is distorted with k1, k2, p1, p2, k3 (and optionally the rational k4, k5, k6),
 then mapped by K to pixels (u, v); pixel (0, 0) is the centre of the top-left pixel (seed 000
 Eq. 2 with OpenCV's distortion). `dist` is in OpenCV's order (k1, k2, p1, p2, k3[, k4, k5, k6]).
+
+`project_points` maps points to pixels; `undistort_points` and `unproject_points` invert it
+(pixels to normalised coordinates, unit rays or points at a depth); `undistort_maps` /
+`undistort_image` remove the distortion from images; `projection_jacobians` gives the
+derivatives of the pixels with respect to the pose, the intrinsics and the distortion.
 """
 
 from __future__ import annotations
@@ -68,9 +73,8 @@ def project_points(
     already in the camera frame. Uses `cv2.projectPoints`.
     """
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    T = np.eye(4) if T_c_w is None else np.asarray(T_c_w, dtype=np.float64)
-    rvec, _ = cv2.Rodrigues(T[:3, :3])
-    uv, _ = cv2.projectPoints(pts, rvec, T[:3, 3], camera.K, camera.dist)
+    rvec, tvec = _split_T(T_c_w)
+    uv, _ = cv2.projectPoints(pts, rvec, tvec, camera.K, camera.dist)
     return uv.reshape(-1, 2)
 
 

@@ -17,7 +17,7 @@ free) and every view's pose T_c_w.
    intrinsics: S = U - sum_j W_j V_j^-1 W_j^T. Derivatives are `cv2.projectPoints`' analytic
    ones.
 3. Evidence: per-view RMS, outlier views rejected with a reason, the distortion model chosen by
-   a likelihood-ratio test (distortion="auto"), and the parameter covariance
+   a Wald test on the richest model's fit (distortion="auto"), and the parameter covariance
    sigma^2 S^-1 with sigma^2 = sum r^2 / (2N - n_parameters) (the Cramér-Rao form).
 """
 
@@ -65,7 +65,7 @@ class IntrinsicsResult:
     rms_px: over all used points. std: "fx", "fy", "cx", "cy" in pixels and "dist" (one per
     coefficient of camera.dist, 0.0 for held-fixed ones). residuals: per used view (N_j, 2)
     pixels, projected minus observed. covariance: of the free intrinsic parameters, named in
-    parameter_names. model_selection: (model, rms_px, likelihood-ratio statistic) per model
+    parameter_names. model_selection: (model, Wald statistic, chi2 threshold) per model
     tried by distortion="auto".
     """
 
@@ -398,27 +398,35 @@ def _fit(objs, imgs, st: _State, model: str, max_iterations: int) -> _Fit:
 
 
 def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations: int):
-    """Fit each model of a nested ladder and keep a richer one only when its likelihood-ratio
-    statistic (cost drop / sigma^2 of the richer fit) passes chi2 at AUTO_P_VALUE.
+    """Fit the richest model of a nested ladder; keep the simplest model whose left-out
+    coefficients are jointly insignificant in that fit, and refit it.
 
-    The richest model is fitted first, from st; the simpler ones start from its solution
-    (their extra coefficients zeroed), which takes only a few iterations.
+    Significance is the Wald statistic theta_s^T C_s^-1 theta_s of the left-out coefficients
+    theta_s (C_s their block of the richest fit's covariance), against chi2 with len(theta_s)
+    degrees of freedom at AUTO_P_VALUE: asymptotically the likelihood-ratio test, for one fit
+    instead of one per model. Returns (chosen fit, richest fit, (model, statistic, threshold)
+    per model).
     """
     richest = _fit(objs, imgs, st, models[-1], max_iterations)
-    fits = [_fit(objs, imgs, richest.state, m, max_iterations) for m in models[:-1]]
-    fits.append(richest)
-    chosen = fits[0]
-    table = [(chosen.model, _rms(chosen), float("inf"))]
-    for fit in fits[1:]:
-        stat = (chosen.cost - fit.cost) / max(fit.sigma2, 1e-300)
-        if stat > chi2.ppf(1.0 - AUTO_P_VALUE, len(fit.free) - len(chosen.free)):
-            chosen = fit
-        table.append((fit.model, _rms(fit), float(stat)))
-    return chosen, richest, tuple(table)
-
-
-def _rms(fit: _Fit) -> float:
-    return float(np.sqrt(2.0 * fit.cost / fit.n_obs))
+    if len(models) == 1:
+        return richest, richest, ()
+    cov = richest.unit_covariance() * richest.sigma2
+    theta = _intrinsic_vector(richest.state, richest.free)
+    table, chosen_model = [], models[-1]
+    for model in models:
+        left_out = [4 + k for k, i in enumerate(richest.free) if i not in DISTORTION_MODELS[model]]
+        stat, limit = 0.0, 0.0
+        if left_out:
+            sub = theta[left_out]
+            # pinv: a singular block (unobservable coefficients) counts as insignificant.
+            stat = float(sub @ np.linalg.pinv(cov[np.ix_(left_out, left_out)]) @ sub)
+            limit = float(chi2.ppf(1.0 - AUTO_P_VALUE, len(left_out)))
+        table.append((model, stat, limit))
+        if stat <= limit and chosen_model == models[-1]:
+            chosen_model = model
+    if chosen_model == models[-1]:
+        return richest, richest, tuple(table)
+    return _fit(objs, imgs, richest.state, chosen_model, max_iterations), richest, tuple(table)
 
 
 def _check_observable(fit: _Fit, image_size: tuple[int, int]) -> NDArray[np.float64]:

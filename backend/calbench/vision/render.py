@@ -4,13 +4,16 @@ Every pixel centre (u, v) is undistorted once per camera to a normalised ray (x,
 Newton inverse of OpenCV's distortion model (accurate to far below 1e-4 px), together with the
 ray's Jacobian d(x, y)/d(u, v); the grid is cached, since it does not depend on the pose. For a
 pose T_c_w the ray meets the target plane z = 0 at (X, Y) = dehomog(H^-1 (x, y, 1)) with
-H = [r1 r2 t] of T_c_w. The pattern is point-sampled at every pixel centre; pixels whose 3x3
+H = [r1 r2 t] of T_c_w. The pattern is point-sampled at every pixel centre (for speed by
+cv2.remap's nearest neighbour in a texture of one texel per square, or per half pitch plus one
+wrapped dot cell whose texels near the dot's edge say "unsure"); pixels whose 3x3
 neighbourhood holds more than one label (background, paper, ink) lie on an edge and are
 re-evaluated with `supersample` x `supersample` sub-samples, each carrying the exact coverage of
 its sub-pixel box by the locally linearised edge (the box distribution of the edge function over
 the box has a trapezoid CDF), and averaged: a box filter over the pixel. A straight edge is thus
 rendered with its exact pixel coverage, so corners and dot centres agree with `project_points`
 (see tests/vision/test_render.py). Then the lighting gain, a Gaussian blur and seeded noise.
+Only the target's bounding box (from a coarse grid of rays) is evaluated.
 
 Decisions: the checkerboard's top-left square is dark, the board carries a white margin of one
 square; dot targets are dark dots on white paper of the target's `extent`; outside the paper,
@@ -32,7 +35,9 @@ from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel
 from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
 
-_BACKGROUND, _PAPER, _INK = 0, 1, 2
+_BACKGROUND, _PAPER, _INK, _UNSURE = 0, 1, 2, 3
+_DOT_CELL = 255  # a dot grid cell whose label the fine dot texture decides
+_DOT_TEXELS = 256  # texels per pitch of the dot texture (small enough to stay in cache)
 _COARSE = 8  # stride of the coarse grid that finds the target's bounding box
 
 
@@ -80,26 +85,15 @@ def _distort(dist: NDArray[np.float64], x: NDArray, y: NDArray):
     return xd, yd, (j00, j01, j10, j11)
 
 
-@lru_cache(maxsize=8)
-def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> _RayGrid:
-    K = np.frombuffer(K_bytes).reshape(3, 3)
-    dist = np.frombuffer(dist_bytes)
-    A_inv = np.linalg.inv(K[:2, :2])
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    du, dv = u - K[0, 2], v - K[1, 2]
-    xt = A_inv[0, 0] * du + A_inv[0, 1] * dv
-    yt = A_inv[1, 1] * dv
-    # OpenCV's fixed-point undistortion is a fast start; Newton steps then converge fully.
-    start = cv2.undistortPoints(
-        np.stack([u, v], axis=-1).reshape(-1, 1, 2),
-        K,
-        dist,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 1e-12),
-    ).reshape(height, width, 2)
-    x, y = start[..., 0].ravel(), start[..., 1].ravel()
-    xt, yt = xt.ravel(), yt.ravel()
-    active = np.arange(x.size)
-    for _ in range(20):
+def _newton_undistort(dist, xt, yt, x, y, tol: float):
+    """Solve distort(x, y) = (xt, yt) by Newton from (x, y) (flat arrays, updated in place).
+
+    Returns the Jacobian (4 arrays) of the distortion at each point's last evaluation and the
+    last step's size: converged where it is below `tol` (the error after it is ~ its square)."""
+    jac = np.zeros((4, x.size))
+    last = np.full(x.size, np.inf)
+    active: slice | NDArray[np.intp] = slice(None)  # a slice while all points iterate: no copies
+    for _ in range(30):
         xa, ya = x[active], y[active]
         xd, yd, (j00, j01, j10, j11) = _distort(dist, xa, ya)
         ex, ey = xd - xt[active], yd - yt[active]
@@ -109,17 +103,50 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
         step_x = np.clip((j11 * ex - j01 * ey) / det, -0.5, 0.5)
         step_y = np.clip((j00 * ey - j10 * ex) / det, -0.5, 0.5)
         x[active], y[active] = xa - step_x, ya - step_y
-        active = active[~(np.maximum(np.abs(step_x), np.abs(step_y)) < 1e-10)]
-        if active.size == 0:
+        for k, j in enumerate((j00, j01, j10, j11)):
+            jac[k, active] = j
+        last[active] = np.maximum(np.abs(step_x), np.abs(step_y))
+        pending = np.nonzero(~(last < tol))[0]
+        if pending.size == 0:
             break
-    x, y = x.reshape(height, width), y.reshape(height, width)
-    xt, yt = xt.reshape(height, width), yt.reshape(height, width)
-    xd, yd, (j00, j01, j10, j11) = _distort(dist, x, y)
-    residual_px = np.hypot(K[0, 0] * (xd - xt) + K[0, 1] * (yd - yt), K[1, 1] * (yd - yt))
+        active = pending
+    return jac, last
+
+
+@lru_cache(maxsize=8)
+def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> _RayGrid:
+    K = np.frombuffer(K_bytes).reshape(3, 3)
+    dist = np.frombuffer(dist_bytes)
+    A_inv = np.linalg.inv(K[:2, :2])
+
+    def targets(u, v):
+        du, dv = u - K[0, 2], v - K[1, 2]
+        return (A_inv[0, 0] * du + A_inv[0, 1] * dv).ravel(), (A_inv[1, 1] * dv).ravel()
+
+    # Solve a coarse grid fully (OpenCV's fixed-point undistortion as its start), interpolate
+    # it as the start for every pixel, where one or two Newton steps then converge.
+    step = _COARSE
+    cu, cv = np.meshgrid(
+        np.arange(0, width + step, step, dtype=np.float64),
+        np.arange(0, height + step, step, dtype=np.float64),
+    )
+    start = cv2.undistortPoints(
+        np.stack([cu, cv], axis=-1).reshape(-1, 1, 2), K, dist,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 1e-12),
+    ).reshape(-1, 2)  # fmt: skip
+    x, y = start[:, 0].copy(), start[:, 1].copy()
+    _newton_undistort(dist, *targets(cu, cv), x, y, 1e-12)
+    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    x, y = (
+        cv2.remap(c.reshape(cu.shape).astype(np.float32), u / step, v / step,
+                  cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE).astype(np.float64).ravel()
+        for c in (x, y)
+    )  # fmt: skip
+    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-7)
     det = j00 * j11 - j01 * j10
-    valid = (residual_px < 1e-5) & (det > 0) & np.isfinite(x) & np.isfinite(y)
+    valid = ((last < 1e-7) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
     # d(x, y)/d(u, v) = inverse(d(xd, yd)/d(x, y)) @ A_inv
-    safe = np.where(valid, det, 1.0)
+    safe = np.where(valid.ravel(), det, 1.0)
     i00, i01, i10, i11 = j11 / safe, -j01 / safe, -j10 / safe, j00 / safe
     jac = np.stack(
         [
@@ -129,8 +156,8 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
             i10 * A_inv[0, 1] + i11 * A_inv[1, 1],
         ],
         axis=-1,
-    ).astype(np.float32)
-    xy = np.stack([x, y], axis=-1)
+    ).astype(np.float32).reshape(height, width, 4)
+    xy = np.stack([x, y], axis=-1).reshape(height, width, 2)
     xy[~valid] = 0.0
     return _RayGrid(
         xy=xy, xy32=xy.astype(np.float32), jac=jac, valid=valid, all_valid=bool(valid.all())
@@ -163,48 +190,69 @@ def _to_target(Hinv: NDArray[np.float64], x: NDArray, y: NDArray):
 
 
 def _label_frame(target: PlanarTarget) -> NDArray[np.float64]:
-    """Affine (3, 3) from target-plane (X, Y, 1) to the frame `_point_labels` takes points in:
-    for a checkerboard the texel coordinates of `_checker_cells` (cell c spans c -+ 0.5, as
-    cv2.remap's nearest neighbour rounds), for a dot grid pitch units, else metres."""
-    if isinstance(target, DotGrid):  # pitch units, the dots at integer (i, j)
-        p = target.pitch
-        return np.array([[1 / p, 0, (target.cols - 1) / 2], [0, 1 / p, (target.rows - 1) / 2],
-                         [0, 0, 1]])  # fmt: skip
-    if not isinstance(target, Checkerboard):
+    """Affine (3, 3) from target-plane (X, Y, 1) to the texel coordinates of the target's cell
+    texture (`_cells`; texel c spans c -+ 0.5, as cv2.remap's nearest neighbour rounds):
+    squares plus a margin cell for a checkerboard, half-pitch cells for a dot grid; metres for
+    other targets."""
+    if isinstance(target, Checkerboard):
+        cell, (ew, eh) = target.square, target.extent
+        ox, oy = ew / (2 * cell) + 0.5, eh / (2 * cell) + 0.5  # one margin cell, half a texel
+    elif isinstance(target, DotGrid):
+        cell, (ew, eh) = target.pitch / 2, target.extent
+        ox, oy = ew / (2 * cell) - 0.5, eh / (2 * cell) - 0.5
+    else:
         return np.eye(3)
-    ew, eh = target.extent
-    s = target.square
-    # square units with the squares on [0, cols + 1), plus one margin cell, less half a texel
-    return np.array([[1 / s, 0, ew / (2 * s) + 0.5], [0, 1 / s, eh / (2 * s) + 0.5], [0, 0, 1]])
+    return np.array([[1 / cell, 0, ox], [0, 1 / cell, oy], [0, 0, 1]])
 
 
 @lru_cache(maxsize=16)
-def _checker_cells(cols: int, rows: int, front: bool) -> NDArray[np.uint8]:
-    """Label of every square and margin cell, (rows + 3, cols + 3); the top-left square dark."""
-    cells = np.full((rows + 3, cols + 3), _PAPER, dtype=np.uint8)
+def _cells(target: Checkerboard | DotGrid, front: bool) -> NDArray[np.uint8]:
+    """Label of every cell: checkerboard squares (top-left dark) with a margin cell around;
+    dot grid half-pitch cells, `_DOT_CELL` where a dot may be (the margin is plain paper)."""
+    if isinstance(target, Checkerboard):
+        cells = np.full((target.rows + 3, target.cols + 3), _PAPER, dtype=np.uint8)
+        if front:
+            j, i = np.mgrid[0 : target.rows + 1, 0 : target.cols + 1]
+            cells[1:-1, 1:-1][(i + j) % 2 == 0] = _INK
+        return cells
+    cells = np.full((2 * target.rows + 2, 2 * target.cols + 2), _PAPER, dtype=np.uint8)
     if front:
-        j, i = np.mgrid[0 : rows + 1, 0 : cols + 1]
-        cells[1:-1, 1:-1][(i + j) % 2 == 0] = _INK
+        cells[1:-1, 1:-1] = _DOT_CELL
     return cells
 
 
-def _point_labels(target: PlanarTarget, P: NDArray[np.float32], front: bool) -> NDArray[np.uint8]:
-    """Label (background, paper, ink) of the pattern at the exact points P (h, w, 2) given in
-    the frame of `_label_frame`."""
-    if isinstance(target, Checkerboard):
-        cells = _checker_cells(target.cols, target.rows, front)
-        return cv2.remap(cells, P, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                         borderValue=_BACKGROUND)  # fmt: skip
+@lru_cache(maxsize=8)
+def _dot_texture(radius_over_pitch: float) -> NDArray[np.uint8]:
+    """One pitch cell, dot in the middle, `_DOT_TEXELS` texels a side; texels within a texel
+    of the dot's edge are `_UNSURE` (nearest-neighbour lookup may pick the wrong side)."""
+    c = (np.arange(_DOT_TEXELS) + 0.5) / _DOT_TEXELS - 0.5
+    dist = np.hypot(*np.meshgrid(c, c))
+    tex = np.where(dist < radius_over_pitch, _INK, _PAPER).astype(np.uint8)
+    tex[np.abs(dist - radius_over_pitch) < 1.0 / _DOT_TEXELS] = _UNSURE
+    return tex
+
+
+def _point_labels(target: PlanarTarget, xy32, Hinv, front: bool) -> NDArray[np.uint8]:
+    """Label (background, paper, ink, or unsure) of the pattern at the exact points where the
+    rays xy32 (h, w, 2) meet the target plane (Hinv: normalised ray to target plane)."""
+    if isinstance(target, Checkerboard | DotGrid):
+        P = cv2.perspectiveTransform(xy32, _label_frame(target) @ Hinv)
+        labels = cv2.remap(_cells(target, front), P, None, cv2.INTER_NEAREST,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=_BACKGROUND)  # fmt: skip
+        if isinstance(target, Checkerboard) or not front:
+            return labels
+        # Dots repeat every pitch: a wrapped texture of one cell, the dot at pitch (0, 0).
+        # Cell coordinates c (half pitches) to texels: dot i at u = (c - ox) / 2 + (cols - 1) / 2
+        # = i, texel (u + 1/2) n - 1/2.
+        n, frame = _DOT_TEXELS, _label_frame(target)
+        ox = n * ((target.cols - 1) / 2 - frame[0, 2] / 2) + n / 2 - 0.5
+        oy = n * ((target.rows - 1) / 2 - frame[1, 2] / 2) + n / 2 - 0.5
+        P = cv2.transform(P, np.array([[n / 2, 0, ox], [0, n / 2, oy]]))
+        dots = cv2.remap(_dot_texture(target.dot_radius / target.pitch), P, None,
+                         cv2.INTER_NEAREST, borderMode=cv2.BORDER_WRAP)  # fmt: skip
+        return cv2.min(labels, dots)
+    P = cv2.perspectiveTransform(xy32, Hinv)
     X, Y = P[..., 0], P[..., 1]
-    if isinstance(target, DotGrid):
-        paper = (X > -1) & (X < target.cols) & (Y > -1) & (Y < target.rows)
-        labels = paper.astype(np.uint8)
-        if front:
-            dx, dy = X - np.rint(X), Y - np.rint(Y)
-            ink = dx * dx + dy * dy < np.float32((target.dot_radius / target.pitch) ** 2)
-            ink &= (X > -0.5) & (X < target.cols - 0.5) & (Y > -0.5) & (Y < target.rows - 0.5)
-            labels[ink] = _INK
-        return labels
     pw, ph = _paper_extent(target)
     paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
     labels = paper.astype(np.uint8)
@@ -346,8 +394,7 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
         return out
     (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
     xy = rays.xy[y0:y1, x0:x1]
-    P = cv2.perspectiveTransform(rays.xy32[y0:y1, x0:x1], _label_frame(target) @ Hinv)
-    labels = _point_labels(target, P, front)
+    labels = _point_labels(target, rays.xy32[y0:y1, x0:x1], Hinv, front)
     if not all_hit:
         labels[_to_target(Hinv, xy[..., 0], xy[..., 1])[3] == 0] = _BACKGROUND
     if not rays.all_valid:
@@ -360,12 +407,12 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
     region = cv2.LUT(labels, np.resize(levels, 256).astype(np.float32)).reshape(labels.shape)
     # A pixel whose 3x3 labels agree is covered by its label; the others are on an edge, and
     # their neighbours' labels say which coverage (paper, ink) can be fractional.
-    rows, cols = np.nonzero(lo != hi)
+    rows, cols = np.nonzero((lo != hi) | (hi == _UNSURE))
     lo_e, hi_e = lo[rows, cols], hi[rows, cols]
     for need_paper, need_ink, mask in (
-        (False, True, lo_e == _PAPER),
+        (False, True, lo_e >= _PAPER),
         (True, False, hi_e == _PAPER),
-        (True, True, (lo_e == _BACKGROUND) & (hi_e == _INK)),
+        (True, True, (lo_e == _BACKGROUND) & (hi_e >= _INK)),
     ):
         if mask.any():
             r, c = rows[mask], cols[mask]

@@ -94,7 +94,8 @@ class StereoResult:
     "baseline" m, "rotation" rad (expected size of the rotation error) and, when intrinsics
     were refined, "left"/"right" dicts; cov_rig: (6, 6) covariance of (rotvec, t) of T_r_l;
     T_r_l_linear: the linear (8-point) estimate before refinement, or None; init: which start
-    was used ("essential" or "pnp").
+    was used ("essential" or "pnp"); used: indices of the input views kept, in the order of
+    T_r_w; rejected: (view index, reason) of the views dropped as outliers.
     """
 
     camera_l: CameraModel
@@ -112,6 +113,8 @@ class StereoResult:
     T_r_l_linear: NDArray[np.float64] | None = None
     init: str = "essential"
     refined_intrinsics: bool = False
+    used: tuple[int, ...] = ()
+    rejected: tuple[tuple[int, str], ...] = ()
 
     @property
     def baseline(self) -> float:
@@ -276,7 +279,10 @@ def _check_views(object_points, image_points_l, image_points_r) -> _Views:
     return _Views(tuple(obj), tuple(uv_l), tuple(uv_r))
 
 
-def _pnp(camera: CameraModel, obj: NDArray, uv: NDArray) -> NDArray[np.float64]:
+def board_pose(camera: CameraModel, obj: ArrayLike, uv: ArrayLike) -> NDArray[np.float64]:
+    """T_c_w (4, 4) of a target view by PnP: obj (N, 3) metres, uv (N, 2) distorted pixels."""
+    obj = np.asarray(obj, dtype=np.float64)
+    uv = np.asarray(uv, dtype=np.float64)
     ok, rvec, tvec = cv2.solvePnP(obj, uv, camera.K, camera.dist)
     if not ok:
         raise DegenerateDataError("could not place a board view by PnP")
@@ -285,15 +291,18 @@ def _pnp(camera: CameraModel, obj: NDArray, uv: NDArray) -> NDArray[np.float64]:
 
 def _target_scale(views: _Views, camera_l: CameraModel, camera_r: CameraModel, T_r_l) -> float:
     """Metric scale of a unit-baseline rig: known target size over the triangulated size."""
+    X_all = triangulate_points(
+        camera_l, camera_r, T_r_l, np.vstack(views.uv_l), np.vstack(views.uv_r), method="linear"
+    ).points_r
+    ends = np.cumsum([len(o) for o in views.obj])
     scales = []
-    for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True):
-        X = triangulate_points(camera_l, camera_r, T_r_l, a, b, method="linear").points_r
+    for o, X in zip(views.obj, np.split(X_all, ends[:-1]), strict=True):
         spread_tri = np.sqrt(np.sum((X - X.mean(axis=0)) ** 2))
         scales.append(np.sqrt(np.sum((o - o.mean(axis=0)) ** 2)) / max(spread_tri, 1e-300))
     return float(np.median(scales))
 
 
-def linear_stereo(
+def _linear_stereo(
     views: _Views, camera_l: CameraModel, camera_r: CameraModel, *, ransac: bool = False
 ) -> NDArray[np.float64]:
     """The seed's linear estimate of T_r_l: 8-point F, E, SVD with cheirality, metric scale."""
@@ -316,7 +325,7 @@ def linear_stereo(
 def _pnp_stereo(views: _Views, camera_l: CameraModel, camera_r: CameraModel):
     """T_r_l from per-view PnP in each camera: the chordal mean of T_r_w inv(T_l_w)."""
     rel = [
-        _pnp(camera_r, o, b) @ invert(_pnp(camera_l, o, a))
+        board_pose(camera_r, o, b) @ invert(board_pose(camera_l, o, a))
         for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True)
     ]
     U, _, Vt = np.linalg.svd(np.sum([T[:3, :3] for T in rel], axis=0))
@@ -324,6 +333,28 @@ def _pnp_stereo(views: _Views, camera_l: CameraModel, camera_r: CameraModel):
     T[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
     T[:3, 3] = np.median([T_[:3, 3] for T_ in rel], axis=0)
     return T
+
+
+OUTLIER_FACTOR = 5.0
+"""A view whose reprojection RMS exceeds this many times the median (and OUTLIER_FLOOR_PX) is
+dropped once and the bundle rerun: typically a pair whose two detections disagree."""
+OUTLIER_FLOOR_PX = 1.0
+
+
+def _outlier_views(bundle) -> tuple[tuple[int, ...], tuple[tuple[int, str], ...]]:
+    rms = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
+    med = float(np.median(rms))
+    bad = rms > max(OUTLIER_FACTOR * med, OUTLIER_FLOOR_PX)
+    if not bad.any() or bad.all():
+        return tuple(range(len(rms))), ()
+    reasons = tuple(
+        (
+            int(i),
+            f"reprojection RMS {rms[i]:.2f} px, over {OUTLIER_FACTOR:g}x the median {med:.2f} px",
+        )
+        for i in np.flatnonzero(bad)
+    )
+    return tuple(int(i) for i in np.flatnonzero(~bad)), reasons
 
 
 def _std_of_camera(cov: NDArray[np.float64], n_dist: int) -> dict:
@@ -363,7 +394,9 @@ def calibrate_stereo(
     needs >= 2 views in general position), "pnp" (mean of per-view PnP poses) or "auto" (the
     essential start, falling back to PnP when it is degenerate). Then the stereo bundle
     (`stereo_bundle.refine_stereo`) refines T_r_l and the board poses, and also both cameras'
-    K and distortion when refine_intrinsics is true. Returns a StereoResult (metres, rad, px).
+    K and distortion when refine_intrinsics is true; a view far worse than the others (see
+    OUTLIER_FACTOR) is dropped once and named in `rejected`. Returns a StereoResult (metres,
+    rad, px).
     """
     if init not in ("auto", "essential", "pnp"):
         raise InvalidInputError(f"init must be 'auto', 'essential' or 'pnp', got {init!r}")
@@ -371,14 +404,14 @@ def calibrate_stereo(
     T_linear = None
     if init != "pnp" and len(views.obj) >= 2:
         try:
-            T_linear = linear_stereo(views, camera_l, camera_r, ransac=ransac)
+            T_linear = _linear_stereo(views, camera_l, camera_r, ransac=ransac)
         except DegenerateDataError:
             if init == "essential":
                 raise
     elif init == "essential":
         raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
     T_start = T_linear if T_linear is not None else _pnp_stereo(views, camera_l, camera_r)
-    poses = [_pnp(camera_r, o, b) for o, b in zip(views.obj, views.uv_r, strict=True)]
+    poses = [board_pose(camera_r, o, b) for o, b in zip(views.obj, views.uv_r, strict=True)]
     bundle = refine_stereo(
         views.obj,
         views.uv_l,
@@ -389,6 +422,21 @@ def calibrate_stereo(
         poses,
         refine_intrinsics=refine_intrinsics,
     )
+    used, rejected = _outlier_views(bundle)
+    if rejected:
+        views = _Views(
+            *(tuple(getattr(views, f)[i] for i in used) for f in ("obj", "uv_l", "uv_r"))
+        )
+        bundle = refine_stereo(
+            views.obj,
+            views.uv_l,
+            views.uv_r,
+            camera_l,
+            camera_r,
+            bundle.T_r_l,
+            [bundle.T_r_w[i] for i in used],
+            refine_intrinsics=refine_intrinsics,
+        )
     cam_l, cam_r, T_r_l = bundle.camera_l, bundle.camera_r, bundle.T_r_l
     F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
     sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
@@ -396,10 +444,11 @@ def calibrate_stereo(
     q_l = np.vstack([ideal_pixels(cam_l, a) for a in views.uv_l])
     q_r = np.vstack([ideal_pixels(cam_r, b) for b in views.uv_r])
     epi = epipolar_errors(F, q_l, q_r)
-    tri_sq = []
-    for o, a, b, T in zip(views.obj, views.uv_l, views.uv_r, bundle.T_r_w, strict=True):
-        X = triangulate_points(cam_l, cam_r, T_r_l, a, b).points_r
-        tri_sq.append(np.sum((X - transform_points(T, o)) ** 2, axis=1))
+    X = triangulate_points(cam_l, cam_r, T_r_l, np.vstack(views.uv_l), np.vstack(views.uv_r))
+    on_board = np.vstack(
+        [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_w, strict=True)]
+    )
+    tri_sq = np.sum((X.points_r - on_board) ** 2, axis=1)
     std = _rig_std(bundle.cov, T_r_l)
     if bundle.n_intrinsics:
         base = 6 + 6 * len(views.obj)
@@ -414,7 +463,7 @@ def calibrate_stereo(
         E=E,
         rms_px=float(np.sqrt(np.mean(sq))),
         epipolar_rms_px=float(np.sqrt(np.mean(epi**2))),
-        triangulation_rms_m=float(np.sqrt(np.mean(np.concatenate(tri_sq)))),
+        triangulation_rms_m=float(np.sqrt(np.mean(tri_sq))),
         T_r_w=bundle.T_r_w,
         per_view_rms_px=per_view,
         std=std,
@@ -422,4 +471,6 @@ def calibrate_stereo(
         T_r_l_linear=T_linear,
         init="essential" if T_linear is not None else "pnp",
         refined_intrinsics=refine_intrinsics,
+        used=used,
+        rejected=rejected,
     )

@@ -4,11 +4,11 @@ State x = [rotvec_l_r (3), t_l_r (3), (rotvec, t) of T_r_w for each view (6 V), 
 intrinsics are free, (fx, fy, cx, cy, dist...) of the left and then the right camera]. The
 residual of view v is the projected minus the observed pixels of its target points, first in
 the right image (through T_r_w), then in the left (through T_l_r T_r_w), in pixels. The cost is
-half the sum of squares, minimised by Levenberg-Marquardt (scipy's least_squares, MINPACK) with the analytic
-Jacobian (`cv2.projectPoints` derivatives chained through `cv2.composeRT`; each view's rows
-touch only the rig, its own pose and the intrinsics; held dense, which suits up to a few
-hundred thousand residuals). The covariance of x is sigma^2 (J^T J)^-1 with
-sigma^2 = 2 cost / (m - n); its rig block is then carried over to (rotvec, t) of T_r_l.
+half the sum of squares, minimised by scipy's trust-region least squares (trf with LSMR) with
+the analytic Jacobian (`cv2.projectPoints` derivatives chained through `cv2.composeRT`), held
+sparse: each view's rows touch only the rig, its own pose and the intrinsics. The covariance of
+x is sigma^2 (J^T J)^-1 with sigma^2 = 2 cost / (m - n); its rig block is then carried over to
+(rotvec, t) of T_r_l.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
+from scipy.sparse import coo_matrix
 
 from calbench.errors import DegenerateDataError, SolverError
 from calbench.geometry.se3 import from_rotvec_t, invert, to_rotvec_t
@@ -73,6 +74,29 @@ def _view_rows(obj, rv_w, t_w, rv_lr, t_lr, cam_l, cam_r):
     return pred, J_rig, J_pose, jl[:, 6:], jr[:, 6:]
 
 
+def _pattern(sizes: Sequence[int], n_intr: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Row and column indices of the Jacobian's nonzero blocks, in the order `evaluate` fills
+    them: per view the left rows of the rig block, the pose block, then the intrinsics."""
+    V = len(sizes)
+    base = 6 + 6 * V
+    rows, cols = [], []
+
+    def block(r0: int, nr: int, c0: int, nc: int) -> None:
+        r, c = np.meshgrid(np.arange(r0, r0 + nr), np.arange(c0, c0 + nc), indexing="ij")
+        rows.append(r.ravel())
+        cols.append(c.ravel())
+
+    row = 0
+    for v, N in enumerate(sizes):
+        block(row + 2 * N, 2 * N, 0, 6)
+        block(row, 4 * N, 6 + 6 * v, 6)
+        if n_intr:
+            block(row + 2 * N, 2 * N, base, n_intr)
+            block(row, 2 * N, base + n_intr, n_intr)
+        row += 4 * N
+    return np.concatenate(rows), np.concatenate(cols)
+
+
 def _inversion_jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
     """d(rotvec, t of inv(T)) / d(rotvec, t of T) at p (6,), by central differences."""
 
@@ -123,22 +147,20 @@ def refine_stereo(
             camera_from_vector(camera_r, x[base + n_intr :]),
         )
 
+    rows, cols = _pattern([len(o) for o in obj], n_intr)
+
     def evaluate(x: NDArray[np.float64]):
         cam_l, cam_r = cameras(x)
-        pred, J = np.empty(m), np.zeros((m, n))
-        row = 0
+        pred, blocks = [], []
         for v, o in enumerate(obj):
             p = x[6 + 6 * v : 12 + 6 * v]
             out = _view_rows(o, p[:3], p[3:], x[:3], x[3:6], cam_l, cam_r)
-            k = 4 * len(o)
-            pred[row : row + k] = out[0]
-            J[row : row + k, :6] = out[1]
-            J[row : row + k, 6 + 6 * v : 12 + 6 * v] = out[2]
+            pred.append(out[0])
+            blocks += [out[1][2 * len(o) :].ravel(), out[2].ravel()]
             if n_intr:
-                J[row + k // 2 : row + k, base : base + n_intr] = out[3]
-                J[row : row + k // 2, base + n_intr :] = out[4]
-            row += k
-        return pred - observed, J
+                blocks += [out[3].ravel(), out[4].ravel()]
+        J = coo_matrix((np.concatenate(blocks), (rows, cols)), shape=(m, n)).tocsr()
+        return np.concatenate(pred) - observed, J
 
     cache: dict[bytes, tuple] = {}
 
@@ -154,7 +176,8 @@ def refine_stereo(
             lambda x: cached(x)[0],
             x0,
             jac=lambda x: cached(x)[1],
-            method="lm",
+            method="trf",
+            tr_solver="lsmr",
             x_scale="jac",
             xtol=1e-10,
             ftol=1e-10,
@@ -165,7 +188,7 @@ def refine_stereo(
         raise SolverError(f"the stereo bundle failed: {exc}") from exc
     if not np.all(np.isfinite(res.x)):
         raise SolverError("the stereo bundle diverged (non-finite parameters)")
-    J = np.asarray(res.jac)
+    J = res.jac.toarray()
     sigma2 = float(2.0 * res.cost / max(m - n, 1))
     cov = sigma2 * np.linalg.pinv(J.T @ J)
     T_lr = from_rotvec_t(res.x[:3], res.x[3:6])

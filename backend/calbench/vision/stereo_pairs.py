@@ -9,19 +9,29 @@ centre, such a relabelling is a rotation Rz of the object points, and it changes
 apparent rig pose T_r_w inv(T_l_w) by the same rotation. So each pair's right labels are
 chosen, among the target's symmetries, as the ones whose rig pose agrees with the most other
 pairs (a consensus over per-view PnP poses): the rig is the same for every pair.
+
+`stereo_views` turns per-image detections (`target_points`) of both cameras into the views
+`stereo.calibrate_stereo` takes: pairs found in both images, labels aligned, restricted to the
+points seen in both.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from calbench.errors import DegenerateDataError
-from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.geometry.se3 import invert, rotation_angle
 from calbench.vision.camera import CameraModel
+from calbench.vision.detect.chessboard import detect_chessboard
+from calbench.vision.detect.dotgrid import detect_dotgrid
+from calbench.vision.stereo import board_pose
+from calbench.vision.targets import Checkerboard, DotGrid
+
+TargetPoints = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""A detection: target points (N, 3) metres and their pixels (N, 2)."""
 
 AGREE_DEG = 5.0
 """Two pairs agree on the rig when their relative rotations differ by less than this."""
@@ -37,13 +47,6 @@ def _Rz(angle: float) -> NDArray[np.float64]:
     c, s = np.cos(angle), np.sin(angle)
     T[:2, :2] = [[c, -s], [s, c]]
     return T
-
-
-def _pose(camera: CameraModel, obj: NDArray, uv: NDArray) -> NDArray[np.float64]:
-    ok, rvec, tvec = cv2.solvePnP(obj, uv, camera.K, camera.dist)
-    if not ok:
-        raise DegenerateDataError("could not place a board view by PnP")
-    return from_rotvec_t(rvec.ravel(), tvec.ravel())
 
 
 def align_right_labels(
@@ -65,8 +68,8 @@ def align_right_labels(
     V = len(object_points_l)
     rel = []  # rel[v][k]: rig pose of pair v if its right labels are turned by symmetry k
     for v in range(V):
-        T_l_w = _pose(camera_l, object_points_l[v], image_points_l[v])
-        T_r_w = _pose(camera_r, object_points_r[v], image_points_r[v])
+        T_l_w = board_pose(camera_l, object_points_l[v], image_points_l[v])
+        T_r_w = board_pose(camera_r, object_points_r[v], image_points_r[v])
         # relabelled points o' = Rz(a) o are seen under the pose T_r_w Rz(-a)
         rel.append([T_r_w @ _Rz(-a) @ invert(T_l_w) for a in symmetries])
 
@@ -85,3 +88,69 @@ def align_right_labels(
         k = int(np.argmin(angles))
         out.append(np.asarray(object_points_r[v]) @ _Rz(symmetries[k])[:3, :3].T)
     return out
+
+
+def target_points(image: NDArray[np.uint8], target: Checkerboard | DotGrid) -> TargetPoints | None:
+    """Detect a checkerboard or dot grid in an image; (object points, pixels) or None."""
+    if isinstance(target, DotGrid):
+        det = detect_dotgrid(image, target)
+        return (det.object_points(target), det.points) if det.found else None
+    cb = detect_chessboard(image, target)
+    return (target.object_points(), cb.corners) if cb.found else None
+
+
+def common_points(
+    a: TargetPoints, b: TargetPoints
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Object points (N, 3) found in both detections and their pixels (N, 2) in each."""
+    (obj_a, uv_a), (obj_b, uv_b) = a, b
+    key_a = {tuple(np.round(p, 9)): i for i, p in enumerate(obj_a)}
+    pairs = [(key_a[k], j) for j, k in enumerate(map(tuple, np.round(obj_b, 9))) if k in key_a]
+    ia = np.array([i for i, _ in pairs], dtype=int)
+    ib = np.array([j for _, j in pairs], dtype=int)
+    return np.asarray(obj_a)[ia], np.asarray(uv_a)[ia], np.asarray(uv_b)[ib]
+
+
+@dataclass(frozen=True)
+class StereoViews:
+    """Views for `calibrate_stereo`: per view object points (N_v, 3), left and right pixels
+    (N_v, 2); pairs: the index of the input pair each view comes from."""
+
+    object_points: tuple[NDArray[np.float64], ...]
+    image_points_l: tuple[NDArray[np.float64], ...]
+    image_points_r: tuple[NDArray[np.float64], ...]
+    pairs: tuple[int, ...]
+
+
+def stereo_views(
+    found_l: Sequence[TargetPoints | None],
+    found_r: Sequence[TargetPoints | None],
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    symmetries: Sequence[float] = (0.0, np.pi),
+    *,
+    min_points: int = 8,
+) -> StereoViews:
+    """The pairs whose target was found in both images, with aligned labels (see module)."""
+    both = [
+        (i, a, b)
+        for i, (a, b) in enumerate(zip(found_l, found_r, strict=True))
+        if a is not None and b is not None
+    ]
+    if not both:
+        return StereoViews((), (), (), ())
+    obj_r = align_right_labels(
+        [a[0] for _, a, _ in both],
+        [a[1] for _, a, _ in both],
+        [b[0] for _, _, b in both],
+        [b[1] for _, _, b in both],
+        camera_l,
+        camera_r,
+        symmetries,
+    )
+    views = []
+    for (i, a, b), o in zip(both, obj_r, strict=True):
+        obj, uv_l, uv_r = common_points(a, (o, b[1]))
+        if len(obj) >= min_points:
+            views.append((obj, uv_l, uv_r, i))
+    return StereoViews(*(tuple(v[k] for v in views) for k in range(4)))

@@ -33,6 +33,9 @@ from calbench.vision.targets import Checkerboard
 COARSE_SIDE_PX = 1000
 """Longest side of the scaled-down copy the board is searched in."""
 
+MIN_COARSE_SPACING_PX = 10.0
+"""Below this corner spacing in the reduced copy, the board is searched at a finer scale."""
+
 _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 _SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
 
@@ -46,6 +49,12 @@ class ChessboardDetection:
     found: bool
     corners: NDArray[np.float64] | None = None
     reason: str | None = None
+
+
+def _reduce(gray: NDArray[np.uint8], factor: int) -> NDArray[np.uint8]:
+    if factor <= 1:
+        return gray
+    return cv2.resize(gray, None, fx=1.0 / factor, fy=1.0 / factor, interpolation=cv2.INTER_AREA)
 
 
 def to_gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -194,30 +203,38 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
     """
     gray = to_gray(image)
     size = (board.cols, board.rows)
-    scale = min(1.0, COARSE_SIDE_PX / max(gray.shape))
-    small = gray if scale == 1.0 else cv2.resize(
-        gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA
-    )
-    coarse = _find_coarse(small, size)
-    if coarse is None and scale < 0.6:
+    # An integer reduction factor: INTER_AREA is then a plain box average, and fast.
+    factor = int(np.ceil(max(gray.shape) / COARSE_SIDE_PX))
+    small = _reduce(gray, factor)
+    search, coarse = small, _find_coarse(small, size)
+    if coarse is not None and factor >= 2 and _corner_spacing(
+        coarse.reshape(board.rows, board.cols, 2)
+    ) < MIN_COARSE_SPACING_PX:
+        # Squares too small in the reduced copy to place every corner on the right junction.
+        search = _reduce(gray, factor // 2)
+        coarse = _find_coarse(search, size)
+    if coarse is None and factor >= 2:
         # A board too small to be found in the reduced copy; the classic detector is skipped
         # here as it can take seconds on a large image without the board.
         ok, corners = cv2.findChessboardCornersSB(gray, size, flags=_SB_FLAGS)
-        coarse, scale = (corners.reshape(-1, 2), 1.0) if ok else (None, scale)
+        search, coarse = (gray, corners.reshape(-1, 2)) if ok else (small, None)
     if coarse is None:
         return ChessboardDetection(False, None, _why_not_found(small, board))
-    # Pixel centres map as u_full = (u_small + 0.5) / scale - 0.5.
-    grid = ((coarse.astype(np.float64) + 0.5) / scale - 0.5).reshape(board.rows, board.cols, 2)
-    grid = refine_corners(gray, grid)
-    if extends_beyond(gray, grid):
+    coarse_grid = refine_corners(
+        search, coarse.astype(np.float64).reshape(board.rows, board.cols, 2)
+    )
+    if extends_beyond(search, coarse_grid):
         # A second opinion, only for suspects: clutter beside a board can look like more
         # squares; the SB detector measures the board's real size.
-        size = _visible_board_size(small, board)
-        if size is not None and set(size) != {board.rows, board.cols}:
+        visible = _visible_board_size(small, board)
+        if visible is not None and set(visible) != {board.rows, board.cols}:
             return ChessboardDetection(
                 False,
                 None,
                 f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
-                f"corners, the image shows a larger checkerboard of {size[0]}x{size[1]}",
+                f"corners, the image shows a larger checkerboard of {visible[0]}x{visible[1]}",
             )
+    # Pixel centres map as u_full = (u_small + 0.5) * f - 0.5.
+    f = gray.shape[1] / search.shape[1]
+    grid = refine_corners(gray, (coarse_grid + 0.5) * f - 0.5)
     return ChessboardDetection(True, canonical_order(grid), None)

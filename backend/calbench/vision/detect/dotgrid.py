@@ -62,6 +62,15 @@ class DotGridDetection:
         return board.object_points()[self.indices]
 
 
+def common_dots(
+    det_l: DotGridDetection, det_r: DotGridDetection, board: DotGrid
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The dots found in both images of a pair: object points (N, 3) metres and their left and
+    right pixels (N, 2), in index order (the input of `stereo.calibrate_stereo` for one view)."""
+    common, i_l, i_r = np.intersect1d(det_l.indices, det_r.indices, return_indices=True)
+    return board.object_points()[common], det_l.points[i_l], det_r.points[i_r]
+
+
 def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim not in (2, 3):
