@@ -139,3 +139,4 @@ def test_joint_limit_check_names_the_joint() -> None:
     with pytest.raises(LimitError, match=r"j1 would need 85\.9 deg, outside \[-57\.3, 57\.3\] deg"):
         check_joint_limits(chain, [0.0, 1.5, 0.0])
     np.testing.assert_array_equal(check_joint_limits(chain, [0.1, 0.2, 0.3]), [[0.1, 0.2, 0.3]])
+

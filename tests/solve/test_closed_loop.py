@@ -60,7 +60,9 @@ def test_daily_calibration_recovers_joint_offsets_of_arm_and_neck() -> None:
     result = report.result
     assert result.variant == "offsets"
     assert result.fit.n == 75 and report.held_out_after.fit.n == 75
-    assert result.unidentifiable == ("camera_chain.joints[2].theta_offset",)
+    # the neck's eye row is fixed (lower == upper): it has no encoder, so no daily offset
+    assert "camera_chain.joints[2].theta_offset" not in [p.name for p in result.parameters]
+    assert result.unidentifiable == ()
     truth = {f"joints[{i}].theta_offset": arm_day.parameters[4 * i] for i in range(7)}
     # the eye row turns about the pitch axis: the pitch offset takes the eye row's change too
     eye_change = neck_day.parameters[8] - robonaut_neck_truth().parameters[8]

@@ -199,14 +199,20 @@ class Layout:
         self.nominal = nominal
 
     def offset_names(self) -> list[str]:
-        """Joint-offset candidates of the arm and the camera chain (the 'daily' variant)."""
-        names = [self.dataset.robot.parameter_names[i]
-                 for i in self.dataset.robot.offset_parameter_indices]
+        """Joint-offset candidates of the arm and the camera chain (the 'daily' variant).
+
+        A joint fixed by lower == upper (Robonaut's eye row) has no encoder whose zero could
+        shift at a power cycle, so its theta_offset is not a daily parameter.
+        """
+        chains = [("", self.dataset.robot)]
         if self.dataset.camera_chain is not None:
-            chain = self.dataset.camera_chain
-            names += [CAMERA_PREFIX + chain.parameter_names[i]
-                      for i in chain.offset_parameter_indices]
-        return names
+            chains.append((CAMERA_PREFIX, self.dataset.camera_chain))
+        return [
+            prefix + model.parameter_names[index]
+            for prefix, model in chains
+            for joint, index in enumerate(model.offset_parameter_indices)
+            if model.upper[joint] > model.lower[joint]
+        ]
 
     def state(self, delta: NDArray[np.float64]) -> State:
         """Models and base pose for candidate deltas (C,)."""

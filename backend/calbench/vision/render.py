@@ -138,13 +138,13 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
     _newton_undistort(dist, *targets(cu, cv), x, y, 1e-12)
     u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
     x, y = (
-        cv2.remap(c.reshape(cu.shape).astype(np.float32), u / step, v / step,
+        cv2.remap(c.reshape(cu.shape), u / step, v / step,
                   cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE).astype(np.float64).ravel()
         for c in (x, y)
     )  # fmt: skip
-    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-7)
+    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-5)
     det = j00 * j11 - j01 * j10
-    valid = ((last < 1e-7) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
+    valid = ((last < 1e-5) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
     # d(x, y)/d(u, v) = inverse(d(xd, yd)/d(x, y)) @ A_inv
     safe = np.where(valid.ravel(), det, 1.0)
     i00, i01, i10, i11 = j11 / safe, -j01 / safe, -j10 / safe, j00 / safe

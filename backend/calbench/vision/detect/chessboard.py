@@ -1,14 +1,16 @@
 """Checkerboard inner-corner detection, coarse to fine, in a canonical corner order.
 
-The board is found on a copy of the image scaled down to at most `COARSE_SIDE_PX` pixels
-(OpenCV's `findChessboardCorners`, then `findChessboardCornersSB` if that fails), which keeps
-detection fast on 2-megapixel images; the corners are then refined at full resolution with
-`cornerSubPix` in a window scaled to the corner spacing. Measured on rendered 1920x1200 views
-(bench/bench_intrinsics.py), this is both about 100x faster than `findChessboardCornersSB` with
-`CALIB_CB_ACCURACY` at full resolution and 2-3x more precise (0.02-0.05 px against 0.07 px RMS
-corner error), so SB serves only as the fallback finder and to measure a board's real size. A
-grid that is a sub-grid of a larger board (which `findChessboardCorners` accepts) is refused
-as a wrong board size.
+The board is found on a copy of the image reduced by an integer factor to at most
+`COARSE_SIDE_PX` pixels (OpenCV's `findChessboardCorners`, then `findChessboardCornersSB` if
+that fails; a finer copy when the squares come out too small), which keeps detection fast on
+2-megapixel images; the corners are refined with `cornerSubPix` on that copy and then at full
+resolution, in a window of a third of the corner spacing (at most 11 px). Measured by
+bench/bench_intrinsics.py on rendered 1920x1200 views: 13 ms per view and 0.030 px RMS corner
+error, against 0.9 s and 0.130 px for `findChessboardCornersSB` with `CALIB_CB_ACCURACY` at
+full resolution, and against 1-8 s (same 0.030 px) for `findChessboardCorners` +
+`cornerSubPix` at full resolution. So SB serves only as the fallback finder and to measure a
+board's real size. A sub-grid of a larger board (which `findChessboardCorners` accepts, e.g.
+8x6 inside 9x6) is refused as a wrong board size.
 
 Corner order: OpenCV returns the grid row by row but may start at any of the grid's corners
 (and, for a square board, run along either axis). The result is re-ordered to the one
