@@ -154,7 +154,7 @@ def monte_carlo_part(Ts) -> None:
     obj = BOARD.object_points()
     objs = [obj] * len(Ts)
     clean = [project_points(TRUTH, obj, T) for T in Ts]
-    ours, cv, models, t_ours, t_cv = [], [], [], [], []
+    ours, cv, models, t_ours, t_cv, reported = [], [], [], [], [], []
     for _ in range(DRAWS):
         imgs = [u + rng.normal(0, NOISE_PX, u.shape) for u in clean]
         t = time.perf_counter()
@@ -166,6 +166,7 @@ def monte_carlo_part(Ts) -> None:
         ours.append(intrinsics(r.camera.K))
         cv.append(intrinsics(K))
         models.append(r.distortion_model)
+        reported.append(r.std["fx"])
     floor4 = np.sqrt(np.diag(cramer_rao_covariance(
         TRUTH, Ts, objs, distortion="k1k2p1p2", pixel_std=NOISE_PX))[:4])
     floor5 = np.sqrt(np.diag(cramer_rao_covariance(
@@ -182,6 +183,8 @@ def monte_carlo_part(Ts) -> None:
           f"5 coefficients {np.array2string(floor5, precision=3)}")
     print(f"calbench spread {np.array2string(s_ours, precision=3)}  fx spread / floor(4) "
           f"{s_ours[0] / floor4[0]:.3f}, / floor(5) {s_ours[0] / floor5[0]:.3f}; models {chosen}")
+    print(f"calbench reported std(fx), mean over draws / floor(4): "
+          f"{np.mean(reported) / floor4[0]:.3f}")
     print(f"OpenCV   spread {np.array2string(s_cv, precision=3)}  fx spread / floor(5) "
           f"{s_cv[0] / floor5[0]:.3f}")
     print(f"RMSE vs truth  calbench {np.array2string(rmse_ours, precision=3)}   OpenCV "

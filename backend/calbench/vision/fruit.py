@@ -23,8 +23,8 @@ from scipy.optimize import linear_sum_assignment
 
 from calbench.errors import InvalidInputError
 from calbench.vision.detect.blobs import SEED_CHILI_HSV, BlobDetection, HSVBox, detect_blobs
-from calbench.vision.rectify import ParallelStereoModel, parallel_points
 from calbench.vision.epipolar import epipolar_errors, ideal_pixels
+from calbench.vision.rectify import ParallelStereoModel, parallel_points
 from calbench.vision.stereo import StereoRig
 from calbench.vision.triangulation import triangulate_points
 

@@ -15,10 +15,15 @@ free) and every view's pose T_c_w.
    The Jacobian is block-sparse (each view's rows touch its own 6 pose columns and the shared
    intrinsics), so each step solves the normal equations through the Schur complement on the
    intrinsics: S = U - sum_j W_j V_j^-1 W_j^T. Derivatives are `cv2.projectPoints`' analytic
-   ones.
-3. Evidence: per-view RMS, outlier views rejected with a reason, the distortion model chosen by
-   a Wald test on the richest model's fit (distortion="auto"), and the parameter covariance
-   sigma^2 S^-1 with sigma^2 = sum r^2 / (2N - n_parameters) (the Cramér-Rao form).
+   ones. Chosen over `cv2.calibrateCamera` seeded from step 1 by measurement (50 views, 0.2 px
+   noise): both reach the same minimum (fx equal to 1e-4 px), this one in 32 ms against 58 ms.
+3. Evidence: per-view RMS (OpenCV's RMS: sqrt of the mean squared point distance); outlier
+   views (RMS > 3x the median and 0.1 px above it) rejected one at a time with the reason; the
+   distortion model chosen from AUTO_LADDER by a Wald test on the richest model's fit
+   (distortion="auto"); the parameter covariance sigma^2 S^-1 with sigma^2 = sum r^2 /
+   (2N - n_parameters) (the Cramér-Rao form; it agrees with `calibrateCameraExtended`'s std).
+   DegenerateDataError for fewer than 3 usable views, and when the covariance shows f or the
+   principal point undetermined (all views facing the camera squarely).
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import RectBivariateSpline
 
 from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel
@@ -58,7 +59,9 @@ class Lighting:
 
 
 @dataclass(frozen=True)
-class _RayGrid:
+class RayGrid:
+    """The rays of every pixel centre of one camera (see `ray_grid`); arrays (H, W, ...)."""
+
     xy: NDArray[np.float64]  # (H, W, 2) normalised ray of every pixel centre
     xy32: NDArray[np.float32]  # the same in float32, for the fast point labels
     jac: NDArray[np.float32]  # (H, W, 4) dx/du, dx/dv, dy/du, dy/dv
@@ -114,7 +117,7 @@ def _newton_undistort(dist, xt, yt, x, y, tol: float):
 
 
 @lru_cache(maxsize=8)
-def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> _RayGrid:
+def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> RayGrid:
     K = np.frombuffer(K_bytes).reshape(3, 3)
     dist = np.frombuffer(dist_bytes)
     A_inv = np.linalg.inv(K[:2, :2])
@@ -123,8 +126,8 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
         du, dv = u - K[0, 2], v - K[1, 2]
         return (A_inv[0, 0] * du + A_inv[0, 1] * dv).ravel(), (A_inv[1, 1] * dv).ravel()
 
-    # Solve a coarse grid fully (OpenCV's fixed-point undistortion as its start), interpolate
-    # it as the start for every pixel, where one or two Newton steps then converge.
+    # Solve a coarse grid fully (OpenCV's fixed-point undistortion as its start); its cubic
+    # spline starts every pixel so close that one Newton step converges (error ~ step^2).
     step = _COARSE
     cu, cv = np.meshgrid(
         np.arange(0, width + step, step, dtype=np.float64),
@@ -136,36 +139,42 @@ def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int)
     ).reshape(-1, 2)  # fmt: skip
     x, y = start[:, 0].copy(), start[:, 1].copy()
     _newton_undistort(dist, *targets(cu, cv), x, y, 1e-12)
-    u, v = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    ax_u, ax_v = np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64)
     x, y = (
-        cv2.remap(c.reshape(cu.shape), u / step, v / step,
-                  cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE).astype(np.float64).ravel()
+        RectBivariateSpline(cv[:, 0], cu[0], c.reshape(cu.shape))(ax_v, ax_u).ravel()
         for c in (x, y)
-    )  # fmt: skip
-    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-5)
+    )
+    u, v = np.meshgrid(ax_u, ax_v)
+    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-6)
     det = j00 * j11 - j01 * j10
-    valid = ((last < 1e-5) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
+    valid = ((last < 1e-6) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
     # d(x, y)/d(u, v) = inverse(d(xd, yd)/d(x, y)) @ A_inv
     safe = np.where(valid.ravel(), det, 1.0)
     i00, i01, i10, i11 = j11 / safe, -j01 / safe, -j10 / safe, j00 / safe
-    jac = np.stack(
-        [
-            i00 * A_inv[0, 0],
-            i00 * A_inv[0, 1] + i01 * A_inv[1, 1],
-            i10 * A_inv[0, 0],
-            i10 * A_inv[0, 1] + i11 * A_inv[1, 1],
-        ],
-        axis=-1,
-    ).astype(np.float32).reshape(height, width, 4)
+    jac = (
+        np.stack(
+            [
+                i00 * A_inv[0, 0],
+                i00 * A_inv[0, 1] + i01 * A_inv[1, 1],
+                i10 * A_inv[0, 0],
+                i10 * A_inv[0, 1] + i11 * A_inv[1, 1],
+            ],
+            axis=-1,
+        )
+        .astype(np.float32)
+        .reshape(height, width, 4)
+    )
     xy = np.stack([x, y], axis=-1).reshape(height, width, 2)
     xy[~valid] = 0.0
-    return _RayGrid(
+    return RayGrid(
         xy=xy, xy32=xy.astype(np.float32), jac=jac, valid=valid, all_valid=bool(valid.all())
     )
 
 
-def ray_grid(camera: CameraModel) -> _RayGrid:
-    """The cached ray grid of a camera (normalised rays and their pixel Jacobian)."""
+def ray_grid(camera: CameraModel) -> RayGrid:
+    """The cached ray grid of a camera: for every pixel centre the normalised ray (x, y) with
+    z = 1 in the camera frame through the lens distortion, its Jacobian d(x, y)/d(u, v) and
+    whether the distortion is invertible there (reprojects to the pixel within 1e-6 px)."""
     w, h = camera.image_size
     if w <= 0 or h <= 0:
         raise InvalidInputError(f"camera image_size must be positive, got {camera.image_size}")
@@ -362,7 +371,7 @@ def _pose_homography(T_c_w: ArrayLike):
     return np.linalg.inv(H), front
 
 
-def _target_bbox(rays: _RayGrid, Hinv, target: PlanarTarget):
+def _target_bbox(rays: RayGrid, Hinv, target: PlanarTarget):
     """Pixel bounding box (x0, y0, x1, y1) of the paper from a coarse grid of rays, and whether
     every ray there surely meets the plane in front of the camera."""
     h, w = rays.valid.shape

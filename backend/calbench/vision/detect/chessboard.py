@@ -213,8 +213,10 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
         coarse.reshape(board.rows, board.cols, 2)
     ) < MIN_COARSE_SPACING_PX:
         # Squares too small in the reduced copy to place every corner on the right junction.
-        search = _reduce(gray, factor // 2)
-        coarse = _find_coarse(search, size)
+        finer = _reduce(gray, factor // 2)
+        again = _find_coarse(finer, size)
+        if again is not None:
+            search, coarse = finer, again
     if coarse is None and factor >= 2:
         # A board too small to be found in the reduced copy; the classic detector is skipped
         # here as it can take seconds on a large image without the board.

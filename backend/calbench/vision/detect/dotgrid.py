@@ -9,9 +9,10 @@
    and the ink inside), which is sub-pixel and insensitive to the threshold.
 3. Ordering (the robust path, no all-dots-visible assumption): a seed dot whose four nearest
    neighbours form a cross fixes two lattice directions; the lattice then grows ring by ring,
-   each unassigned neighbour's position predicted by a homography fitted to the assigned dots
-   within two lattice steps (so perspective and lens distortion are followed locally) and
-   taking the nearest free dot within 0.3 of the local spacing. Missing dots are simply
+   each unassigned neighbour's position predicted by continuing its grid lines through the two
+   assigned dots before it (or, where there are none, by a homography fitted to the assigned
+   dots within two lattice steps), so perspective and lens distortion are followed locally,
+   and taking the nearest free dot within 0.3 of the local spacing. Missing dots are simply
    absent; dots off the lattice are rejected as "not on the grid".
 4. Indexing: the grown lattice must span the board (cols x rows, either way round; a missing
    whole row or column makes the placement ambiguous and the detection fails with the reason).
@@ -172,6 +173,32 @@ def _seed(centres: NDArray[np.float64], tree: cKDTree, k: int):
     return assigned
 
 
+def _extrapolate(centres, assigned: dict, node) -> tuple[NDArray[np.float64], float] | None:
+    """Position of a lattice node continued along its grid lines (2 p(n-d) - p(n-2d), averaged
+    over the directions that have two assigned dots) and the local spacing; None if none."""
+    preds, steps = [], []
+    for d in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        a = assigned.get((node[0] - d[0], node[1] - d[1]))
+        b = assigned.get((node[0] - 2 * d[0], node[1] - 2 * d[1]))
+        if a is not None and b is not None:
+            preds.append(2 * centres[a] - centres[b])
+            steps.append(np.linalg.norm(centres[a] - centres[b]))
+    if not preds:
+        return None
+    return np.mean(preds, axis=0), float(min(steps))
+
+
+def _predict(centres, assigned: dict, keys, node) -> tuple[NDArray[np.float64], float] | None:
+    """Position and local spacing of a lattice node from a map fitted to nearby dots."""
+    n = np.array(node)
+    near = np.max(np.abs(keys - n), axis=1) <= 2
+    f = _fit_map(keys[near].astype(np.float64), centres[[assigned[tuple(q)] for q in keys[near]]])
+    if f is None:
+        return None
+    p = f(np.array([node, (node[0] + 1, node[1]), (node[0], node[1] + 1)], np.float64))
+    return p[0], float(min(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0])))
+
+
 def _grow(centres: NDArray[np.float64], tree: cKDTree, assigned: dict, span: int) -> dict:
     used = set(assigned.values())
     while True:
@@ -188,15 +215,13 @@ def _grow(centres: NDArray[np.float64], tree: cKDTree, assigned: dict, span: int
             n = np.array(node)
             if np.any(np.maximum(hi, n) - np.minimum(lo, n) >= span):
                 continue
-            near = np.max(np.abs(keys - n), axis=1) <= 2
-            f = _fit_map(
-                keys[near].astype(np.float64), centres[[assigned[tuple(q)] for q in keys[near]]]
-            )
-            if f is None:
+            guess = _extrapolate(centres, assigned, node)
+            if guess is None:
+                guess = _predict(centres, assigned, keys, node)
+            if guess is None:
                 continue
-            p = f(np.array([node, (node[0] + 1, node[1]), (node[0], node[1] + 1)], np.float64))
-            spacing = min(np.linalg.norm(p[1] - p[0]), np.linalg.norm(p[2] - p[0]))
-            dist, nb = tree.query(p[0])
+            p0, spacing = guess
+            dist, nb = tree.query(p0)
             if dist < MATCH_RADIUS * spacing and int(nb) not in used:
                 added.setdefault(int(nb), []).append(node)
         fresh = {nodes[0]: nb for nb, nodes in added.items() if len(nodes) == 1}
