@@ -11,7 +11,8 @@
    point from any start inside its window). findChessboardCornersSB with CALIB_CB_ACCURACY
    is measured on the same views, for its corner precision.
 2. Monte Carlo on points (no images): the true corners plus 0.2 px noise, DRAWS draws; the
-   spread of fx from both solvers against the Cramér-Rao floor sigma^2 (J^T J)^-1 at the truth.
+   spread of fx from both solvers against the Cramér-Rao floor sigma^2 (J^T J)^-1 at the truth;
+   once with the 50 views and once with the first SMALL_VIEWS of them.
 
 Run: .venv/bin/python bench/bench_intrinsics.py
 """
@@ -38,6 +39,7 @@ TRUTH = CameraModel(
 )
 VIEWS = 50
 TIMED_VIEWS = 5
+SMALL_VIEWS = 8
 DRAWS = 300
 NOISE_PX = 0.2
 SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.001)
@@ -149,13 +151,13 @@ def images_part(Ts) -> None:
           f"{np.linalg.norm(err_cv[2:]) / np.linalg.norm(err_ours[2:]):.2f}")
 
 
-def monte_carlo_part(Ts) -> None:
+def monte_carlo_part(Ts, draws: int = DRAWS) -> None:
     rng = np.random.default_rng(2)
     obj = BOARD.object_points()
     objs = [obj] * len(Ts)
     clean = [project_points(TRUTH, obj, T) for T in Ts]
     ours, cv, models, t_ours, t_cv, reported = [], [], [], [], [], []
-    for _ in range(DRAWS):
+    for _ in range(draws):
         imgs = [u + rng.normal(0, NOISE_PX, u.shape) for u in clean]
         t = time.perf_counter()
         r = calibrate_intrinsics(objs, imgs, TRUTH.image_size)
@@ -177,8 +179,8 @@ def monte_carlo_part(Ts) -> None:
     rmse_ours = np.sqrt(np.mean((ours - truth) ** 2, axis=0))
     rmse_cv = np.sqrt(np.mean((cv - truth) ** 2, axis=0))
     chosen = {m: models.count(m) for m in sorted(set(models))}
-    print(f"== Monte Carlo on points: {VIEWS} views, {NOISE_PX} px noise, {DRAWS} draws "
-          f"(std of a std estimate ~{100 / np.sqrt(2 * (DRAWS - 1)):.0f} %)")
+    print(f"== Monte Carlo on points: {len(Ts)} views, {NOISE_PX} px noise, {draws} draws "
+          f"(std of a std estimate ~{100 / np.sqrt(2 * (draws - 1)):.0f} %)")
     print(f"floor std (fx, fy, cx, cy): 4 coefficients {np.array2string(floor4, precision=3)}, "
           f"5 coefficients {np.array2string(floor5, precision=3)}")
     print(f"calbench spread {np.array2string(s_ours, precision=3)}  fx spread / floor(4) "
@@ -199,6 +201,8 @@ def main() -> None:
     Ts = poses(VIEWS, np.random.default_rng(0))
     images_part(Ts)
     monte_carlo_part(Ts)
+    # A small view set, where freeing k3 for a lens without it costs accuracy (ANCHORS).
+    monte_carlo_part(Ts[:SMALL_VIEWS])
 
 
 if __name__ == "__main__":

@@ -67,11 +67,13 @@ def main() -> None:
     ray_grid(LEFT), ray_grid(RIGHT)
     print(f"ray grids of both cameras (cold, cached afterwards): {time.perf_counter() - t:.2f} s")
     tex = _texture(BOARD)
-    opts = {"blur_sigma_px": 0.8, "noise_std": 2.0, "rng": np.random.default_rng(0)}
-    for target, name in ((BOARD, "checkerboard 9x6"), (DotGrid(), "dot grid 17x13")):
+    noisy = {"blur_sigma_px": 0.8, "noise_std": 2.0, "rng": np.random.default_rng(0)}
+    cases = [(BOARD, "checkerboard 9x6, sharp", {}), (BOARD, "checkerboard 9x6, blur+noise", noisy),
+             (DotGrid(), "dot grid 17x13, blur+noise", noisy)]  # fmt: skip
+    for target, name, opts in cases:
         for i, T in enumerate(POSES):
             ours = _best_of(
-                lambda T=T, target=target: render_stereo_pair(
+                lambda T=T, target=target, opts=opts: render_stereo_pair(
                     LEFT, RIGHT, T, T_R_L @ T, target, **opts
                 )
             )

@@ -253,3 +253,25 @@ def test_calibrates_rendered_views_end_to_end() -> None:
     std = np.array([result.std[k] for k in ("fx", "fy", "cx", "cy")])
     assert result.rms_px < 0.1 and result.rejected == ()
     assert np.all(np.abs(err) < 4 * std), (err, std)
+
+
+def test_real_rosi_circle_grid_matches_reference() -> None:
+    from calbench.vision.detect.chessboard import canonical_order
+    from calbench.vision.targets import DotGrid
+
+    folder = "rosi-circlegrid-10x10-eye-in-hand"
+    doc = json.loads((DATA / folder / "reference_opencv_results.json").read_text())
+    ref = doc["spacing_0.025"]["opencv-python-headless 5.1.0.95"]["intrinsics"]
+    centres = []
+    for f in sorted((DATA / folder / "images").glob("*.png")):
+        gray = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        ok, c = cv2.findCirclesGrid(gray, (10, 10), flags=cv2.CALIB_CB_SYMMETRIC_GRID)
+        assert ok, f
+        centres.append(canonical_order(c.reshape(10, 10, 2).astype(np.float64)))
+    obj = DotGrid(10, 10, 0.025).object_points()
+    result = calibrate_intrinsics([obj] * len(centres), centres, (640, 480))
+    # Same detections as the reference run: the same minimum, to well within the std.
+    got = intrinsics_of(result.camera)
+    std = np.array([result.std[k] for k in ("fx", "fy", "cx", "cy")])
+    assert np.all(np.abs(got - [ref["fx"], ref["fy"], ref["cx"], ref["cy"]]) < 0.1 * std)
+    assert result.rms_px == pytest.approx(ref["rms"], abs=1e-3)

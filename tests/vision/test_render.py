@@ -47,7 +47,7 @@ def test_detected_chessboard_corners_agree_with_project_points(dist, pose) -> No
     assert err.max() < 0.1
 
 
-def _brute_force_levels(camera, board, T, n=16) -> np.ndarray:
+def _brute_force_levels(camera, target, T, n=16) -> np.ndarray:
     """Point-sampled reference: n x n samples per pixel undistorted by OpenCV, labelled by hand."""
     w, h = camera.image_size
     offs = (np.arange(n) + 0.5) / n - 0.5
@@ -61,11 +61,21 @@ def _brute_force_levels(camera, board, T, n=16) -> np.ndarray:
         criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-14),
     )
     H = np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
-    P = cv2.perspectiveTransform(rays, np.linalg.inv(H)).reshape(h * n, w * n, 2)
-    i = np.floor(P[..., 0] / board.square + (board.cols + 1) / 2)
-    j = np.floor(P[..., 1] / board.square + (board.rows + 1) / 2)
-    paper = (i >= -1) & (i <= board.cols + 1) & (j >= -1) & (j <= board.rows + 1)
-    ink = (i >= 0) & (i <= board.cols) & (j >= 0) & (j <= board.rows) & ((i + j) % 2 == 0)
+    X, Y = (
+        cv2.perspectiveTransform(rays, np.linalg.inv(H)).reshape(h * n, w * n, 2).transpose(2, 0, 1)
+    )
+    if isinstance(target, Checkerboard):
+        i = np.floor(X / target.square + (target.cols + 1) / 2)
+        j = np.floor(Y / target.square + (target.rows + 1) / 2)
+        paper = (i >= -1) & (i <= target.cols + 1) & (j >= -1) & (j <= target.rows + 1)
+        ink = (i >= 0) & (i <= target.cols) & (j >= 0) & (j <= target.rows) & ((i + j) % 2 == 0)
+    else:
+        paper = (np.abs(X) < target.extent[0] / 2) & (np.abs(Y) < target.extent[1] / 2)
+        i = np.clip(np.rint(X / target.pitch + (target.cols - 1) / 2), 0, target.cols - 1)
+        j = np.clip(np.rint(Y / target.pitch + (target.rows - 1) / 2), 0, target.rows - 1)
+        cx = (i - (target.cols - 1) / 2) * target.pitch
+        cy = (j - (target.rows - 1) / 2) * target.pitch
+        ink = (X - cx) ** 2 + (Y - cy) ** 2 < target.dot_radius**2
     light = Lighting()
     levels = np.where(paper, light.paper, light.background) - np.where(
         ink, light.paper - light.ink, 0
@@ -73,18 +83,21 @@ def _brute_force_levels(camera, board, T, n=16) -> np.ndarray:
     return levels.reshape(h, n, w, n).mean(axis=(1, 3))
 
 
-def test_grey_levels_equal_the_exact_pixel_coverage() -> None:
+@pytest.mark.parametrize(
+    "target", [Checkerboard(5, 4, 0.05), DotGrid(5, 4, 0.05, 0.015)], ids=["checker", "dots"]
+)
+def test_grey_levels_equal_the_exact_pixel_coverage(target) -> None:
     camera = CameraModel(np.array([[180.0, 0, 81], [0, 180, 59], [0, 0, 1]]), STRONG, (160, 120))
-    board = Checkerboard(5, 4, 0.05)
     T = from_rotvec_t(np.array([0.35, -0.3, 0.3]), np.array([0.01, 0.02, 0.6]))
-    rendered = render_target(camera, board, T)[..., 0].astype(float)
-    reference = _brute_force_levels(camera, board, T)
+    rendered = render_target(camera, target, T)[..., 0].astype(float)
+    reference = _brute_force_levels(camera, target, T)
     diff = np.abs(rendered - reference)
     contrast = Lighting().paper - Lighting().ink
-    # 16 x 16 point samples resolve coverage to 1/256 of the contrast (0.8 grey levels); the
-    # image is rounded to whole grey levels.
+    # 16 x 16 regular point samples resolve coverage to 1/256 of the contrast (0.8 grey
+    # levels) per sample row an edge crosses, up to ~4 levels on a curved edge (32 x 32
+    # samples agree with the rendering to 1 level); a missed edge pixel is off by tens.
     assert diff.mean() < 0.1
-    assert diff.max() < 0.015 * contrast
+    assert diff.max() < 0.025 * contrast
 
 
 @pytest.mark.parametrize(

@@ -19,9 +19,10 @@ free) and every view's pose T_c_w.
    noise): both reach the same minimum (fx equal to 1e-4 px), this one in 32 ms against 58 ms.
 3. Evidence: per-view RMS (OpenCV's RMS: sqrt of the mean squared point distance); outlier
    views (RMS > 3x the median and 0.1 px above it) rejected one at a time with the reason; the
-   distortion model chosen from AUTO_LADDER by a Wald test on the richest model's fit
-   (distortion="auto"); the parameter covariance sigma^2 S^-1 with sigma^2 = sum r^2 /
-   (2N - n_parameters) (the Cramér-Rao form; it agrees with `calibrateCameraExtended`'s std).
+   distortion model chosen from AUTO_LADDER by Akaike's criterion on a Wald statistic of the
+   richest model's fit (distortion="auto", see `_select_model`); the parameter covariance
+   sigma^2 S^-1 with sigma^2 = sum r^2 / (2N - n_parameters) (the Cramér-Rao form; it agrees
+   with `calibrateCameraExtended`'s std).
    DegenerateDataError for fewer than 3 usable views, and when the covariance shows f or the
    principal point undetermined (all views facing the camera squarely).
 """
@@ -34,7 +35,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
 from calbench.geometry.se3 import from_R_t, rotation_angle
@@ -50,11 +50,13 @@ DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
 }
 """Free distortion coefficients (indices in OpenCV's order k1 k2 p1 p2 k3 k4 k5 k6) by name."""
 
-AUTO_LADDER = ("k1k2", "k1k2p1p2", "k1k2p1p2k3")
-"""Nested models distortion="auto" climbs; a step is taken only when the data support it."""
+AUTO_LADDER = ("k1k2p1p2", "k1k2p1p2k3")
+"""Nested models distortion="auto" chooses from. Tangential terms stay free as in OpenCV's
+default: dropping them when small but real biased f by 10 % of its std on 8-view sets."""
 
-AUTO_P_VALUE = 1e-3
-"""Likelihood-ratio test level for freeing more distortion coefficients."""
+AUTO_PENALTY = 2.0
+"""Akaike's penalty per coefficient: a richer model is kept when the Wald statistic of its
+extra coefficients exceeds AUTO_PENALTY x their number."""
 
 DIST_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
 MIN_VIEWS = 3
@@ -70,7 +72,7 @@ class IntrinsicsResult:
     rms_px: over all used points. std: "fx", "fy", "cx", "cy" in pixels and "dist" (one per
     coefficient of camera.dist, 0.0 for held-fixed ones). residuals: per used view (N_j, 2)
     pixels, projected minus observed. covariance: of the free intrinsic parameters, named in
-    parameter_names. model_selection: (model, Wald statistic, chi2 threshold) per model
+    parameter_names. model_selection: (model, Wald statistic, threshold) per model
     tried by distortion="auto".
     """
 
@@ -406,9 +408,12 @@ def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations:
     """Fit the richest model of a nested ladder; keep the simplest model whose left-out
     coefficients are jointly insignificant in that fit, and refit it.
 
-    Significance is the Wald statistic theta_s^T C_s^-1 theta_s of the left-out coefficients
-    theta_s (C_s their block of the richest fit's covariance), against chi2 with len(theta_s)
-    degrees of freedom at AUTO_P_VALUE: asymptotically the likelihood-ratio test, for one fit
+    The statistic is the Wald statistic W = theta_s^T C_s^-1 theta_s of the left-out
+    coefficients theta_s (C_s their block of the richest fit's covariance); they are dropped
+    when W <= AUTO_PENALTY x len(theta_s) (Akaike's criterion). This threshold also minimises
+    the mean squared error of every intrinsic: dropping a coefficient of true value theta
+    biases fx by theta Cov(fx, k)/Var(k) and saves Cov(fx, k)^2/Var(k) of variance, so it pays
+    while theta^2/Var(k) < 1, and W - 1 is the unbiased estimate of theta^2/Var(k). One fit,
     instead of one per model. Returns (chosen fit, richest fit, (model, statistic, threshold)
     per model).
     """
@@ -425,7 +430,7 @@ def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations:
             sub = theta[left_out]
             # pinv: a singular block (unobservable coefficients) counts as insignificant.
             stat = float(sub @ np.linalg.pinv(cov[np.ix_(left_out, left_out)]) @ sub)
-            limit = float(chi2.ppf(1.0 - AUTO_P_VALUE, len(left_out)))
+            limit = AUTO_PENALTY * len(left_out)
         table.append((model, stat, limit))
         if stat <= limit and chosen_model == models[-1]:
             chosen_model = model

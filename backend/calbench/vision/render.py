@@ -383,11 +383,13 @@ def _target_bbox(rays: RayGrid, Hinv, target: PlanarTarget):
     if not inside.any():
         return (0, 0, w, h), all_hit  # too small for the coarse grid to see: look everywhere
     rows, cols = np.nonzero(inside)
+    # The paper may reach almost a coarse step beyond the outermost samples inside it; an edge
+    # pixel there and its 3x3 neighbours lie within two more pixels.
     box = (
-        max(0, (cols.min() - 1) * _COARSE),
-        max(0, (rows.min() - 1) * _COARSE),
-        min(w, (cols.max() + 2) * _COARSE),
-        min(h, (rows.max() + 2) * _COARSE),
+        max(0, (cols.min() - 1) * _COARSE - 2),
+        max(0, (rows.min() - 1) * _COARSE - 2),
+        min(w, (cols.max() + 1) * _COARSE + 3),
+        min(h, (rows.max() + 1) * _COARSE + 3),
     )
     return box, all_hit
 
@@ -414,8 +416,10 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
     lo[[0, -1], :] = lo[:, [0, -1]] = _BACKGROUND
     hi[[0, -1], :] = hi[:, [0, -1]] = _INK
     region = cv2.LUT(labels, np.resize(levels, 256).astype(np.float32)).reshape(labels.shape)
-    # A pixel whose 3x3 labels agree is covered by its label; the others are on an edge, and
-    # their neighbours' labels say which coverage (paper, ink) can be fractional.
+    # A straight edge through a pixel's box leaves some of the 3x3 centres (whose hull holds
+    # the box) on either side (a 4-neighbourhood would do for edges, not for corners). A pixel
+    # whose 3x3 labels agree is covered by its label; the others are on an edge, and their
+    # neighbours' labels say which coverage (paper, ink) can be fractional.
     rows, cols = np.nonzero((lo != hi) | (hi == _UNSURE))
     lo_e, hi_e = lo[rows, cols], hi[rows, cols]
     for need_paper, need_ink, mask in (
@@ -437,6 +441,8 @@ def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *ne
     """Box-filtered grey level of the listed pixels: exact coverage of the whole pixel by a
     straight edge, and s x s analytically covered sub-pixels where the pixel holds a corner or
     a curved edge."""
+    if s > 1 and needs[1] and not isinstance(target, Checkerboard):  # dot edges are all curved
+        return _box_levels(rays, Hinv, target, rows, cols, s, lighting, *needs)[0]
     levels, complex_ = _box_levels(rays, Hinv, target, rows, cols, 1, lighting, *needs)
     if s > 1 and complex_.any():
         levels[complex_], _ = _box_levels(
