@@ -452,39 +452,40 @@ def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *ne
 
 
 def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *needs: bool):
-    xy = rays.xy[rows, cols].astype(np.float64)
+    xy = rays.xy[rows, cols]
     jac = rays.jac[rows, cols].astype(np.float64)
     valid = rays.valid[rows, cols]
-    offsets = (np.arange(s) + 0.5) / s - 0.5
+    # The box of a sub-pixel in the target plane: d(X, Y)/d(u, v) at the pixel centre (the
+    # homography's Jacobian chained with the ray's), a fraction of a pixel wide.
+    X, Y, wh, _ = _to_target(Hinv, xy[:, 0], xy[:, 1])
     half = 0.5 / s
+    dXx, dXy = (Hinv[0, 0] - X * Hinv[2, 0]) / wh, (Hinv[0, 1] - X * Hinv[2, 1]) / wh
+    dYx, dYy = (Hinv[1, 0] - Y * Hinv[2, 0]) / wh, (Hinv[1, 1] - Y * Hinv[2, 1]) / wh
+    jX = (
+        half * (dXx * jac[:, 0] + dXy * jac[:, 2]),
+        half * (dXx * jac[:, 1] + dXy * jac[:, 3]),
+    )
+    jY = (
+        half * (dYx * jac[:, 0] + dYy * jac[:, 2]),
+        half * (dYx * jac[:, 1] + dYy * jac[:, 3]),
+    )
+    offsets = (np.arange(s) + 0.5) / s - 0.5
     total = np.zeros(rows.size)
     complex_ = np.zeros(rows.size, dtype=bool)
     for ov in offsets:
         for ou in offsets:
             x = xy[:, 0] + jac[:, 0] * ou + jac[:, 1] * ov
             y = xy[:, 1] + jac[:, 2] * ou + jac[:, 3] * ov
-            X, Y, wh, hit = _to_target(Hinv, x, y)
-            # d(X, Y)/d(x, y) of the homography, chained with the ray Jacobian.
-            dXx, dXy = (Hinv[0, 0] - X * Hinv[2, 0]) / wh, (Hinv[0, 1] - X * Hinv[2, 1]) / wh
-            dYx, dYy = (Hinv[1, 0] - Y * Hinv[2, 0]) / wh, (Hinv[1, 1] - Y * Hinv[2, 1]) / wh
-            jX = (
-                half * (dXx * jac[:, 0] + dXy * jac[:, 2]),
-                half * (dXx * jac[:, 1] + dXy * jac[:, 3]),
-            )
-            jY = (
-                half * (dYx * jac[:, 0] + dYy * jac[:, 2]),
-                half * (dYx * jac[:, 1] + dYy * jac[:, 3]),
-            )
+            X, Y, _, hit = _to_target(Hinv, x, y)
             paper, ink, corner = _coverage(target, X, Y, jX, jY, *needs)
-            seen = hit & valid
-            total += lighting.background + np.where(
-                seen,
+            total += np.where(
+                hit & valid,
                 (lighting.paper - lighting.background) * paper
                 - (lighting.paper - lighting.ink) * ink,
                 0.0,
             )
             complex_ |= corner
-    return (total / (s * s)).astype(np.float32), complex_
+    return (lighting.background + total / (s * s)).astype(np.float32), complex_
 
 
 @lru_cache(maxsize=8)
