@@ -104,9 +104,12 @@ def test_where_parses_the_pose_and_refuses_garbage() -> None:
 def test_an_unplugged_line_is_a_hardware_error_naming_the_port(fake) -> None:
     robot = open_fake_rvm1(fake)
     robot.home()
+    robot.move_to(np.radians([1.0, 0, 0, 0, 0]))
     fake.unplug()
     with pytest.raises(HardwareError, match=f"serial port {fake.path} failed"):
         robot.move_to(np.radians([5.0, 0, 0, 0, 0]))
+    with pytest.raises(HardwareError, match="unknown until home"):
+        robot.read_joints()  # a failed move leaves the arm somewhere in its segment
 
 
 def test_a_port_that_cannot_be_opened_is_named() -> None:

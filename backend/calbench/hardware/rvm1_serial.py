@@ -134,7 +134,12 @@ class RVM1Serial:
             with self._state:
                 step = np.round(start + (goal - start) * k / n - self._q_deg, 1)
             if np.any(step != 0):
-                self._command("MJ " + ",".join(f"{v:+.1f}" for v in step), self.move_timeout_s)
+                try:
+                    self._command("MJ " + ",".join(f"{v:+.1f}" for v in step), self.move_timeout_s)
+                except HardwareError as exc:
+                    with self._state:
+                        self._q_deg = None  # the arm may have moved part of the segment
+                    raise HardwareError(f"{exc}; joint angles now unknown: home() again") from exc
                 with self._state:
                     self._q_deg = np.round(self._q_deg + step, 1)
 

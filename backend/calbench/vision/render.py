@@ -412,9 +412,13 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
         labels[~rays.valid[y0:y1, x0:x1]] = _BACKGROUND
     kernel = np.ones((3, 3), np.uint8)
     lo, hi = cv2.erode(labels, kernel), cv2.dilate(labels, kernel)
-    # An edge may cross the outer half of a border pixel without reaching a pixel centre.
-    lo[[0, -1], :] = lo[:, [0, -1]] = _BACKGROUND
-    hi[[0, -1], :] = hi[:, [0, -1]] = _INK
+    # An edge may cross the outer half of an image border pixel without reaching a centre.
+    for edge, at_border in (
+        (np.s_[0, :], y0 == 0), (np.s_[-1, :], y1 == h), (np.s_[:, 0], x0 == 0),
+        (np.s_[:, -1], x1 == w),
+    ):  # fmt: skip
+        if at_border:
+            lo[edge], hi[edge] = _BACKGROUND, _INK
     region = cv2.LUT(labels, np.resize(levels, 256).astype(np.float32)).reshape(labels.shape)
     # A straight edge through a pixel's box leaves some of the 3x3 centres (whose hull holds
     # the box) on either side (a 4-neighbourhood would do for edges, not for corners). A pixel
