@@ -232,11 +232,16 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
         # squares; the SB detector measures the board's real size.
         visible = _visible_board_size(small, board)
         if visible is not None and set(visible) != {board.rows, board.cols}:
+            seen = (
+                f"the image shows a larger checkerboard of {visible[0]}x{visible[1]}"
+                if visible[0] * visible[1] > board.n_points
+                else "its squares continue beyond the corners found"
+            )
             return ChessboardDetection(
                 False,
                 None,
                 f"board not found: wrong board size? expected {board.cols}x{board.rows} inner "
-                f"corners, the image shows a larger checkerboard of {visible[0]}x{visible[1]}",
+                f"corners, {seen}",
             )
     # Pixel centres map as u_full = (u_small + 0.5) * f - 0.5.
     f = gray.shape[1] / search.shape[1]
