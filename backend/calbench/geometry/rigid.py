@@ -146,7 +146,7 @@ def fit_rigid(
     t = mu_dst - scale * R @ mu_src
     fitted = scale * src @ R.T + t
     residuals = np.linalg.norm(dst - fitted, axis=1)
-    dof = max(3 * np.count_nonzero(w) - 6 - int(with_scale), 1)
+    dof = max(3 * int(np.count_nonzero(w)) - 6 - int(with_scale), 1)
     sigma2 = float(w @ residuals**2) / dof
     cov = _rigid_covariance(scale * src @ R.T, w, sigma2)
     rms = float(np.sqrt(wn @ residuals**2))
@@ -170,7 +170,7 @@ def _rigid_covariance(
     JtWJ[:3, 3:] = S
     JtWJ[3:, :3] = S.T
     JtWJ[3:, 3:] = np.eye(3) * float(w.sum())
-    return sigma2 * np.linalg.inv(JtWJ)
+    return sigma2 * np.linalg.inv(JtWJ)  # type: ignore[return-value]
 
 
 def fit_affine_linear(

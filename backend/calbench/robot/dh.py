@@ -153,8 +153,9 @@ class DHChain:
                 f"chain '{self.name}' has {4 * self.n_joints + 3} parameters, got {p.size}"
             )
         rows = p[:-3].reshape(self.n_joints, 4)
+        # mypy matches the **-unpacked float values against every field, `name: str` included
         joints = tuple(
-            replace(j, **{f: float(v) for f, v in zip(_FIELDS, row, strict=True)})
+            replace(j, **{f: float(v) for f, v in zip(_FIELDS, row, strict=True)})  # type: ignore[arg-type]
             for j, row in zip(self.joints, rows, strict=True)
         )
         return replace(self, joints=joints, tool=p[-3:].copy())

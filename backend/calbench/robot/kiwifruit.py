@@ -235,7 +235,7 @@ class KiwifruitArm(NamedParameterArm):
         q = np.stack([q1, q2, q3], axis=1)
         reached = self._point(*self._angles(np.clip(q, self.lower, self.upper), check=False)[:3])
         residual = np.nan_to_num(np.linalg.norm(reached - targets, axis=1), nan=np.inf)
-        reasons = []
+        reasons: list[str | None] = []
         for i in range(len(targets)):
             if not in_reach[i]:
                 dist = np.hypot(u[i], w[i])

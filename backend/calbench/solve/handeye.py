@@ -9,57 +9,59 @@ per pair, A_i X B_i = Z with B_i = T_cam_target_i:
 - eye-to-hand (camera fixed, target on the hand): A_i = inv(T_base_hand_i), X = T_base_cam,
   Z = T_hand_target.
 
-A closed form seeds the solve: OpenCV's AX = XB solvers on relative motions
-(`cv2.calibrateHandEye`, TSAI, PARK, HORAUD, ANDREFF, DANIILIDIS; default PARK) followed by
-the mean of A_i X B_i for Z, or OpenCV's AX = ZB solvers (`cv2.calibrateRobotWorldHandEye`,
-SHAH, LI). The refinement is a maximum-likelihood solve on the absolute pairs: the state is a
-body perturbation (rotation vector, translation) of X and of Z, 12 parameters; the residual of
-pair i is r_i = (log R_E, t_E) of E_i = Z^-1 A_i X B_i; each r_i is whitened by the covariance
-its pose noise induces to first order (rotation noise right-multiplied, translation noise
-additive, std sigma_rot rad and sigma_trans m for robot and camera), so that
-sum |L_i^-1 r_i|^2 is the negative log-likelihood and sigma^2 (J^T J)^-1 at the truth is the
-floor. Solved by `scipy.optimize.least_squares` with the analytic Jacobian; the whitening is
-recomputed once at the first solution. Robust mode down-weights pairs by their Mahalanobis
-distance (Huber), then drops and lists those beyond the chi-square(6) quantile that an
-inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1 % false alarm rate).
+A closed form seeds the solve (`solve.handeye_closed_form`): Park & Martin's AX = XB on relative
+motions in numpy (default PARK_NUMPY) or OpenCV's (`cv2.calibrateHandEye`: TSAI, PARK, HORAUD,
+ANDREFF, DANIILIDIS), followed by the mean of A_i X B_i for Z; or OpenCV's AX = ZB solvers
+(`cv2.calibrateRobotWorldHandEye`: SHAH, LI). The refinement is a maximum-likelihood solve on
+the absolute pairs: the state is a body perturbation (rotation vector, translation) of X and of
+Z, 12 parameters; the residual of pair i is r_i = (log R_E, t_E) of E_i = Z^-1 A_i X B_i; each
+r_i is whitened by the covariance its pose noise induces to first order (rotation noise
+right-multiplied, translation noise additive, std sigma_rot rad and sigma_trans m for robot and
+camera), so that sum |L_i^-1 r_i|^2 is the negative log-likelihood and sigma^2 (J^T J)^-1 at the
+truth is the floor. Solved by `scipy.optimize.least_squares` with the analytic Jacobian; the
+whitening is recomputed once at the first solution. Robust mode down-weights pairs by their
+Mahalanobis distance (Huber), then drops and lists those beyond the chi-square(6) quantile that
+an inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1 % false alarm rate).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares, nnls
-from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
 from calbench.geometry.se3 import check_transform, from_R_t, invert
+from calbench.solve import _so3
+from calbench.solve.handeye_closed_form import (
+    HAND_EYE_METHODS,
+    PARK_NUMPY,
+    ROBOT_WORLD_METHODS,
+    closed_form_axxb,
+    closed_form_axzb,
+)
+
+__all__ = [
+    "HAND_EYE_METHODS",
+    "PARK_NUMPY",
+    "ROBOT_WORLD_METHODS",
+    "HandEyeResult",
+    "Setup",
+    "calibrate_hand_eye",
+    "calibrate_robot_world_hand_eye",
+    "hand_eye_floor",
+    "pose_scatter",
+]
 
 Setup = Literal["eye_in_hand", "eye_to_hand"]
-HAND_EYE_METHODS = {
-    "TSAI": cv2.CALIB_HAND_EYE_TSAI,
-    "PARK": cv2.CALIB_HAND_EYE_PARK,
-    "HORAUD": cv2.CALIB_HAND_EYE_HORAUD,
-    "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
-    "DANIILIDIS": cv2.CALIB_HAND_EYE_DANIILIDIS,
-}
-ROBOT_WORLD_METHODS = {
-    "SHAH": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH,
-    "LI": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI,
-}
 _FRAMES = {"eye_in_hand": ("T_hand_cam", "T_base_target"),
            "eye_to_hand": ("T_base_cam", "T_hand_target")}
 _MEDIAN_CHI2_3 = float(chi2.median(3))
-_SKEW_BASIS = np.array(
-    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],
-    dtype=np.float64,
-)
 _HUBER_D = float(np.sqrt(chi2.ppf(0.95, 6)))
 
 
@@ -133,7 +135,7 @@ def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
     Rh_t = np.swapaxes(H[:, :3, :3], -1, -2)
     G = np.zeros((len(H), 6, 6))
     G[:, :3, :3] = -H[:, :3, :3]
-    G[:, 3:, :3] = -_skew(np.einsum("nij,nj->ni", Rh_t, H[:, :3, 3]))
+    G[:, 3:, :3] = -_so3.hat(np.einsum("nij,nj->ni", Rh_t, H[:, :3, 3]))
     G[:, 3:, 3:] = -Rh_t
     return invert(H), B, G
 
@@ -141,7 +143,7 @@ def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
 def _check_rotations(A: NDArray[np.float64]) -> None:
     """Refuse hand motions that cannot determine X: too little rotation, or one axis only."""
     rel = np.swapaxes(A[0, :3, :3], -1, -2) @ A[1:, :3, :3]
-    rv = Rotation.from_matrix(rel).as_rotvec()
+    rv = _so3.log(rel)
     angles = np.linalg.norm(rv, axis=1)
     moving = rv[angles > np.radians(1.0)]
     if len(moving) < 2:
@@ -171,89 +173,20 @@ def pose_scatter(T: ArrayLike) -> tuple[float, float]:
     """
     T = check_transform(T, "T")
     M = _mean_pose(T, np.ones(len(T)))
-    rv = Rotation.from_matrix(M[:3, :3].T @ T[:, :3, :3]).as_rotvec()
+    rv = _so3.log(M[:3, :3].T @ T[:, :3, :3])
     pos = np.sqrt(np.mean(np.sum((T[:, :3, 3] - M[:3, 3]) ** 2, axis=1)))
     return float(pos), float(np.sqrt(np.mean(np.sum(rv**2, axis=1))))
 
 
-def _closed_form_axxb(A, B, method: str) -> NDArray[np.float64]:
-    if method not in HAND_EYE_METHODS:
-        raise InvalidInputError(f"method must be one of {sorted(HAND_EYE_METHODS)}, got {method!r}")
-    R, t = cv2.calibrateHandEye(
-        A[:, :3, :3], A[:, :3, 3], B[:, :3, :3], B[:, :3, 3], method=HAND_EYE_METHODS[method]
-    )
-    return from_R_t(R, t.ravel())
-
-
-def _closed_form_axzb(A, B, method: str):
-    if method not in ROBOT_WORLD_METHODS:
-        raise InvalidInputError(
-            f"method must be one of {sorted(ROBOT_WORLD_METHODS)}, got {method!r}"
-        )
-    Ainv = invert(A)
-    R_zi, t_zi, R_xi, t_xi = cv2.calibrateRobotWorldHandEye(
-        list(B[:, :3, :3]), list(B[:, :3, 3:]), list(Ainv[:, :3, :3]), list(Ainv[:, :3, 3:]),
-        method=ROBOT_WORLD_METHODS[method],
-    )
-    return invert(from_R_t(R_xi, t_xi.ravel())), invert(from_R_t(R_zi, t_zi.ravel()))
-
-
-def _skew(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """skew(v) (..., 3, 3) as one matrix product (the inner loop is hot)."""
-    return (v @ _SKEW_BASIS).reshape(v.shape[:-1] + (3, 3))
-
-
-def _jr_inv(phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Inverse right Jacobian of SO(3) at rotation vectors phi (N, 3): (N, 3, 3)."""
-    th = np.sqrt(np.einsum("ni,ni->n", phi, phi))
-    ths = np.maximum(th, 1e-6)
-    c2 = np.where(th < 1e-6, 1 / 12, 1 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
-    S = _skew(phi)
-    return np.eye(3) + 0.5 * S + c2[:, None, None] * (S @ S)
-
-
-def _jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Right Jacobian of SO(3) at one rotation vector phi (3,): (3, 3)."""
-    th = math.sqrt(float(phi @ phi))
-    S = _skew(phi)
-    if th < 1e-6:
-        return np.eye(3) - 0.5 * S
-    return np.eye(3) - (1 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S)
-
-
-def _exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrix of one rotation vector (3,) by Rodrigues' formula."""
-    th = math.sqrt(float(phi @ phi))
-    S = _skew(phi)
-    if th < 1e-8:
-        return np.eye(3) + S
-    return np.eye(3) + math.sin(th) / th * S + (1 - math.cos(th)) / th**2 * (S @ S)
-
-
-def _log(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation vectors (N, 3) of rotation matrices (N, 3, 3); scipy near pi."""
-    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    th = np.arccos(c)
-    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
-    s = np.sin(th)
-    small = th < 1e-6
-    f = np.where(small, 0.5 + th**2 / 12, th / (2 * np.where(small, 1.0, s)))
-    phi = f[:, None] * v
-    near_pi = th > np.pi - 1e-3
-    if np.any(near_pi):
-        phi[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
-    return phi
-
-
 def _apply(T0: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
     """T0 perturbed by p = (rotvec, dt): R0 Exp(rotvec), t0 + dt."""
-    return from_R_t(T0[:3, :3] @ _exp(p[:3]), T0[:3, 3] + p[3:])
+    return from_R_t(T0[:3, :3] @ _so3.exp(p[:3]), T0[:3, 3] + p[3:])
 
 
 def _residuals(A, B, X, Z):
     """Per-pair residuals (N, 6) (log R_E, t_E) of E_i = Z^-1 A_i X B_i, and E (N, 4, 4)."""
     E = invert(Z) @ A @ X @ B
-    return np.concatenate([_log(E[:, :3, :3]), E[:, :3, 3]], axis=1), E
+    return np.concatenate([_so3.log(E[:, :3, :3]), E[:, :3, 3]], axis=1), E
 
 
 def _noise_jacobians(A, B, X, Z, G):
@@ -262,7 +195,7 @@ def _noise_jacobians(A, B, X, Z, G):
     v = B[:, :3, 3] @ X[:3, :3].T + X[:3, 3]
     Ka = np.zeros((len(A), 6, 6))
     Ka[:, :3, :3] = np.swapaxes(B[:, :3, :3], -1, -2) @ X[:3, :3].T
-    Ka[:, 3:, :3] = -Rz_t_Ra @ _skew(v)
+    Ka[:, 3:, :3] = -Rz_t_Ra @ _so3.hat(v)
     Ka[:, 3:, 3:] = Z[:3, :3].T
     if G is not None:
         Ka = Ka @ G
@@ -283,45 +216,66 @@ def _pair_whitening(Ka, Kb, sigma) -> NDArray[np.float64]:
 
 def _jacobian(A, B, X, Z, E, phi, p, skew_tb):
     """d r_i / d p, (N, 6, 12), for the perturbation parameters p of X and Z."""
-    Jx, Jz = _jr(p[:3]), _jr(p[6:9])
-    Jinv = _jr_inv(phi)
+    Jx, Jz = _so3.jr(p[:3]), _so3.jr(p[6:9])
+    Jinv = _so3.jr_inv(phi)
     Rz_t_Ra = Z[:3, :3].T @ A[:, :3, :3]
     J = np.zeros((len(A), 6, 12))
     J[:, :3, 0:3] = Jinv @ (np.swapaxes(B[:, :3, :3], -1, -2) @ Jx)
     J[:, :3, 6:9] = -Jinv @ (np.swapaxes(E[:, :3, :3], -1, -2) @ Jz)
     J[:, 3:, 0:3] = -Rz_t_Ra @ (X[:3, :3] @ skew_tb @ Jx)
     J[:, 3:, 3:6] = Rz_t_Ra
-    J[:, 3:, 6:9] = _skew(E[:, :3, 3]) @ Jz
+    J[:, 3:, 6:9] = _so3.hat(E[:, :3, 3]) @ Jz
     J[:, 3:, 9:12] = -Z[:3, :3].T
     return J
 
 
 def _solve(A, B, X0, Z0, W, w):
-    """Whitened, weighted least squares over (X, Z) from (X0, Z0); returns X, Z, J (whitened)."""
-    sw = np.sqrt(w)[:, None]
-    skew_tb = _skew(B[:, :3, 3])
-    cache: dict[bytes, tuple] = {}
+    """Whitened, weighted least squares over (X, Z) from (X0, Z0); returns X, Z, J (whitened).
+
+    The residual and its Jacobian are built from 3x3 blocks of the pairs (rotation, translation)
+    held once, so that one evaluation costs a few dozen small array operations.
+    """
+    Ra, ta, tb = A[:, :3, :3], A[:, :3, 3], B[:, :3, 3]
+    Rb, Rb_t = B[:, :3, :3], np.swapaxes(B[:, :3, :3], -1, -2)
+    Ws = W * np.sqrt(w)[:, None, None]
+    skew_tb = _so3.hat(tb)
+    J = np.zeros((len(A), 6, 12))
+    state: dict = {}
 
     def evaluate(p):
-        key = p.tobytes()
-        if key not in cache:
-            cache.clear()
-            X, Z = _apply(X0, p[:6]), _apply(Z0, p[6:])
-            cache[key] = (X, Z, *_residuals(A, B, X, Z))
-        return cache[key]
+        if state.get("p") is None or not np.array_equal(state["p"], p):
+            Rx, Rz = X0[:3, :3] @ _so3.exp(p[:3]), Z0[:3, :3] @ _so3.exp(p[6:9])
+            Rz_t_Ra = Rz.T @ Ra
+            R_E = Rz_t_Ra @ (Rx @ Rb)
+            t_E = Rz_t_Ra @ (tb @ Rx.T + X0[:3, 3] + p[3:6])[:, :, None]
+            t_E = t_E[:, :, 0] + (ta - Z0[:3, 3] - p[9:12]) @ Rz
+            r = np.concatenate([_so3.log(R_E), t_E], axis=1)
+            state.clear()
+            state.update(p=p.copy(), Rx=Rx, Rz=Rz, Rz_t_Ra=Rz_t_Ra, R_E=R_E, t_E=t_E, r=r)
+        return state
 
     def fun(p):
-        r = evaluate(p)[2]
-        return (np.einsum("nij,nj->ni", W, r) * sw).ravel()
+        return (Ws @ evaluate(p)["r"][:, :, None]).ravel()
 
     def jac(p):
-        X, Z, r, E = evaluate(p)
-        return (W @ _jacobian(A, B, X, Z, E, r[:, :3], p, skew_tb) * sw[:, :, None]).reshape(-1, 12)
+        e = evaluate(p)
+        if "J" in e:  # least_squares asks at the start, then MINPACK again
+            return e["J"]
+        Jx, Jz = _so3.jr(p[:3]), _so3.jr(p[6:9])
+        Jinv = _so3.jr_inv(e["r"][:, :3])
+        J[:, :3, 0:3] = Jinv @ (Rb_t @ Jx)
+        J[:, :3, 6:9] = -Jinv @ (np.swapaxes(e["R_E"], -1, -2) @ Jz)
+        J[:, 3:, 0:3] = -e["Rz_t_Ra"] @ (e["Rx"] @ skew_tb @ Jx)
+        J[:, 3:, 3:6] = e["Rz_t_Ra"]
+        J[:, 3:, 6:9] = _so3.hat(e["t_E"]) @ Jz
+        J[:, 3:, 9:12] = -e["Rz"].T
+        e["J"] = (Ws @ J).reshape(-1, 12)
+        return e["J"]
 
     sol = least_squares(fun, np.zeros(12), jac=jac, method="lm", xtol=1e-8, ftol=1e-8)
     if not sol.success:
         raise SolverError(f"hand-eye refinement did not converge: {sol.message}")
-    X, Z = evaluate(sol.x)[:2]
+    X, Z = _apply(X0, sol.x[:6]), _apply(Z0, sol.x[6:])
     return X, Z, sol.jac
 
 
@@ -413,25 +367,25 @@ def calibrate_hand_eye(
     T_cam_target: ArrayLike,
     *,
     setup: Setup = "eye_in_hand",
-    method: str = "PARK",
+    method: str = PARK_NUMPY,
     refine: bool = True,
     robust: bool = False,
     sigma_rot: float | Sequence[float] | None = None,
     sigma_trans: float | Sequence[float] | None = None,
 ) -> HandEyeResult:
-    """AX = XB hand-eye calibration (cv2.calibrateHandEye) plus the whitened refinement.
+    """AX = XB hand-eye calibration (a closed form) plus the whitened refinement.
 
-    T_base_hand: (N, 4, 4) hand poses in the base (metres); T_cam_target: (N, 4, 4) target
-    poses in the camera; setup: 'eye_in_hand' (X = T_hand_cam, Z = T_base_target) or
-    'eye_to_hand' (X = T_base_cam, Z = T_hand_target); method: an OpenCV closed form
-    (HAND_EYE_METHODS); sigma_rot (rad) / sigma_trans (m): pose noise std, one value or
-    (robot, camera); estimated from the residuals when None (only their ratio matters for the
-    estimate). Raises DegenerateDataError for fewer than 3 pairs or rotations about one axis.
+    T_base_hand: (N, 4, 4) hand poses in the base (metres); T_cam_target: (N, 4, 4) target poses
+    in the camera; setup: 'eye_in_hand' (X = T_hand_cam, Z = T_base_target) or 'eye_to_hand' (X
+    = T_base_cam, Z = T_hand_target); method: the closed form, PARK_NUMPY or an OpenCV one
+    (HAND_EYE_METHODS); sigma_rot (rad) / sigma_trans (m): pose noise std, one value or (robot,
+    camera); estimated from the residuals when None (only their ratio matters for the estimate).
+    Raises DegenerateDataError for fewer than 3 pairs or rotations about one axis.
     """
     pairs = _check_pairs(T_base_hand, T_cam_target, setup)
     A, B, _ = pairs
     _check_rotations(A)
-    X0 = _closed_form_axxb(A, B, method)
+    X0 = closed_form_axxb(A, B, method)
     Z0 = _mean_pose(A @ X0 @ B, np.ones(len(A)))
     return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
 
@@ -451,7 +405,7 @@ def calibrate_robot_world_hand_eye(
     LI) plus the same whitened refinement; arguments and frames as `calibrate_hand_eye`."""
     pairs = _check_pairs(T_base_hand, T_cam_target, setup)
     _check_rotations(pairs[0])
-    X0, Z0 = _closed_form_axzb(pairs[0], pairs[1], method)
+    X0, Z0 = closed_form_axzb(pairs[0], pairs[1], method)
     return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
 
 
@@ -474,6 +428,6 @@ def hand_eye_floor(
     X, Z = check_transform(X, "X"), check_transform(Z, "Z")
     r, E = _residuals(A, B, X, Z)
     W = _pair_whitening(*_noise_jacobians(A, B, X, Z, G), sigma)
-    J = W @ _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _skew(B[:, :3, 3]))
+    J = W @ _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _so3.hat(B[:, :3, 3]))
     J = J.reshape(-1, 12)
     return np.linalg.inv(J.T @ J)

@@ -18,7 +18,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import check_transform, from_R_t
-from calbench.solve.handeye import Setup, _check_pairs, _closed_form_axxb, pose_scatter
+from calbench.solve.handeye import Setup, _check_pairs, pose_scatter
+from calbench.solve.handeye_closed_form import PARK_NUMPY, closed_form_axxb
 
 
 def interpolate_poses(
@@ -64,7 +65,7 @@ def estimate_time_offset(
     setup: Setup = "eye_in_hand",
     search: tuple[float, float] = (-0.2, 0.2),
     step: float = 0.01,
-    method: str = "PARK",
+    method: str = PARK_NUMPY,
 ) -> TimeOffset:
     """Time offset between a hand pose stream and a camera pose stream.
 
@@ -82,7 +83,7 @@ def estimate_time_offset(
 
     def solve_X(offset: float):
         A, B = pairs(offset)
-        return _closed_form_axxb(A, B, method)
+        return closed_form_axxb(A, B, method)
 
     def cost(offset: float, X) -> float:
         A, B = pairs(offset)

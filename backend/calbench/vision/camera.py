@@ -75,13 +75,13 @@ def project_points(
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     rvec, tvec = _split_T(T_c_w)
     uv, _ = cv2.projectPoints(pts, rvec, tvec, camera.K, camera.dist)
-    return uv.reshape(-1, 2)
+    return uv.reshape(-1, 2)  # type: ignore[return-value]
 
 
 def _split_T(T_c_w: ArrayLike | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     T = np.eye(4) if T_c_w is None else np.asarray(T_c_w, dtype=np.float64)
     rvec, _ = cv2.Rodrigues(T[:3, :3])
-    return rvec.ravel(), T[:3, 3].copy()
+    return rvec.ravel(), T[:3, 3].copy()  # type: ignore[return-value]
 
 
 def undistort_points(camera: CameraModel, pixels: ArrayLike) -> NDArray[np.float64]:
@@ -97,7 +97,7 @@ def undistort_points(camera: CameraModel, pixels: ArrayLike) -> NDArray[np.float
         return np.zeros((0, 2))
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
     xy = cv2.undistortPoints(uv, camera.K, camera.dist, None, None, None, criteria)
-    return xy.reshape(-1, 2)
+    return xy.reshape(-1, 2)  # type: ignore[return-value]
 
 
 def unproject_points(
@@ -125,7 +125,7 @@ def undistort_maps(
     with matrix `K_new` (default: the camera's K) would see. Uses `cv2.initUndistortRectifyMap`.
     """
     K_out = camera.K if K_new is None else np.asarray(K_new, dtype=np.float64)
-    return cv2.initUndistortRectifyMap(
+    return cv2.initUndistortRectifyMap(  # type: ignore[return-value]
         camera.K, camera.dist, None, K_out, camera.image_size, cv2.CV_32FC1
     )
 
@@ -135,7 +135,7 @@ def undistort_image(
 ) -> NDArray[np.uint8]:
     """The image (H, W[, 3]) with the lens distortion removed (see `undistort_maps`)."""
     map_x, map_y = undistort_maps(camera, K_new)
-    return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)
+    return cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -174,7 +174,9 @@ def projection_jacobians_rt(
 ) -> ProjectionJacobians:
     """`projection_jacobians` for a pose given as rvec (3,) rad and tvec (3,) m."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    uv, J = cv2.projectPoints(pts, rvec, tvec, K, dist)
+    uv: NDArray[np.float64]
+    J: NDArray[np.float64]
+    uv, J = cv2.projectPoints(pts, rvec, tvec, K, dist)  # type: ignore[assignment]
     return ProjectionJacobians(
         pixels=uv.reshape(-1, 2), pose=J[:, :6], intrinsics=J[:, 6:10], dist=J[:, 10:]
     )

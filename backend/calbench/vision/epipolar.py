@@ -136,8 +136,9 @@ def epipolar_errors(F: ArrayLike, q_l: ArrayLike, q_r: ArrayLike) -> NDArray[np.
     q_r to the line F^T q_l.
     """
     F = np.asarray(F, dtype=np.float64)
-    h_l = np.column_stack([check_points_2d(q_l, "q_l"), np.ones(len(q_l))])
-    h_r = np.column_stack([check_points_2d(q_r, "q_r"), np.ones(len(q_r))])
+    p_l, p_r = check_points_2d(q_l, "q_l"), check_points_2d(q_r, "q_r")
+    h_l = np.column_stack([p_l, np.ones(len(p_l))])
+    h_r = np.column_stack([p_r, np.ones(len(p_r))])
     line_l = h_r @ F.T
     line_r = h_l @ F
     alg = np.sum(h_l * line_l, axis=1)

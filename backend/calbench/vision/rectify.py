@@ -75,7 +75,7 @@ def rectify_stereo(
     )
     maps_l = cv2.initUndistortRectifyMap(camera_l.K, camera_l.dist, R_l, P_l, size, cv2.CV_32FC1)
     maps_r = cv2.initUndistortRectifyMap(camera_r.K, camera_r.dist, R_r, P_r, size, cv2.CV_32FC1)
-    return Rectification(R_l, R_r, P_l, P_r, Q, maps_l, maps_r)
+    return Rectification(R_l, R_r, P_l, P_r, Q, maps_l, maps_r)  # type: ignore[arg-type]
 
 
 def rectify_points(

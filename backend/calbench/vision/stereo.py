@@ -252,11 +252,11 @@ def _std_of_camera(cov: NDArray[np.float64], n_dist: int) -> dict:
 def _rig_std(cov: NDArray[np.float64], T_r_l: NDArray[np.float64]) -> dict:
     c = cov[:6, :6]
     t = T_r_l[:3, 3]
-    g = t / max(np.linalg.norm(t), 1e-300)
+    g = t / max(float(np.linalg.norm(t)), 1e-300)
     return {
         "rotvec": np.sqrt(np.clip(np.diag(c)[:3], 0.0, None)),
         "t": np.sqrt(np.clip(np.diag(c)[3:], 0.0, None)),
-        "baseline": float(np.sqrt(max(g @ c[3:, 3:] @ g, 0.0))),
+        "baseline": float(np.sqrt(max(float(g @ c[3:, 3:] @ g), 0.0))),
         "rotation": float(np.sqrt(max(np.trace(c[:3, :3]), 0.0))),
     }
 

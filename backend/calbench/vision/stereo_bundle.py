@@ -129,10 +129,10 @@ def refine_stereo(
         raise DegenerateDataError("both cameras need the same distortion model to refine them")
     # the state holds T_l_r, which enters the left projections directly
     rv, t = to_rotvec_t(invert(T_r_l))
-    x0 = [rv, t] + [np.concatenate(to_rotvec_t(T)) for T in T_r_w]
+    blocks = [rv, t] + [np.concatenate(to_rotvec_t(T)) for T in T_r_w]
     if n_intr:
-        x0 += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
-    x0 = np.concatenate(x0)
+        blocks += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
+    x0 = np.concatenate(blocks)
     observed = np.concatenate(
         [np.concatenate([b.ravel(), a.ravel()]) for a, b in zip(uv_l, uv_r, strict=True)]
     )

@@ -96,7 +96,7 @@ def target_points(image: NDArray[np.uint8], target: Checkerboard | DotGrid) -> T
         det = detect_dotgrid(image, target)
         return (det.object_points(target), det.points) if det.found else None
     cb = detect_chessboard(image, target)
-    return (target.object_points(), cb.corners) if cb.found else None
+    return (target.object_points(), cb.corners) if cb.found and cb.corners is not None else None
 
 
 def common_points(
@@ -148,9 +148,14 @@ def stereo_views(
         camera_r,
         symmetries,
     )
-    views = []
+    views: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]] = []
     for (i, a, b), o in zip(both, obj_r, strict=True):
         obj, uv_l, uv_r = common_points(a, (o, b[1]))
         if len(obj) >= min_points:
             views.append((obj, uv_l, uv_r, i))
-    return StereoViews(*(tuple(v[k] for v in views) for k in range(4)))
+    return StereoViews(
+        tuple(v[0] for v in views),
+        tuple(v[1] for v in views),
+        tuple(v[2] for v in views),
+        tuple(v[3] for v in views),
+    )

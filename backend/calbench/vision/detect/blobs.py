@@ -93,13 +93,13 @@ def hsv_mask(
     if not boxes:
         raise InvalidInputError("need at least one HSV box")
     hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
-    mask = np.zeros(img.shape[:2], np.uint8)
+    mask: NDArray[np.uint8] = np.zeros(img.shape[:2], np.uint8)
     for lo, hi in boxes:
-        mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))
+        mask |= cv2.inRange(hsv, np.array(lo, np.uint8), np.array(hi, np.uint8))  # type: ignore[arg-type]
     for size, op in ((open_px, cv2.MORPH_OPEN), (close_px, cv2.MORPH_CLOSE)):
         if size > 0:
             kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-            mask = cv2.morphologyEx(mask, op, kernel)
+            mask = cv2.morphologyEx(mask, op, kernel)  # type: ignore[assignment]
     return mask
 
 

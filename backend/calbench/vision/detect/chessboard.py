@@ -56,7 +56,9 @@ class ChessboardDetection:
 def _reduce(gray: NDArray[np.uint8], factor: int) -> NDArray[np.uint8]:
     if factor <= 1:
         return gray
-    return cv2.resize(gray, None, fx=1.0 / factor, fy=1.0 / factor, interpolation=cv2.INTER_AREA)
+    return cv2.resize(  # type: ignore[return-value]
+        gray, None, fx=1.0 / factor, fy=1.0 / factor, interpolation=cv2.INTER_AREA
+    )
 
 
 def to_gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
@@ -70,7 +72,7 @@ def to_gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
         if img.shape[2] == 1:
             return img[:, :, 0]
         code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        return cv2.cvtColor(img, code)
+        return cv2.cvtColor(img, code)  # type: ignore[return-value]
     raise InvalidInputError(f"image must be (H, W) or (H, W, 3), got shape {img.shape}")
 
 
@@ -98,9 +100,9 @@ def canonical_order(grid: NDArray[np.float64]) -> NDArray[np.float64]:
 def _find_coarse(gray: NDArray[np.uint8], size: tuple[int, int]) -> NDArray[np.float32] | None:
     ok, corners = cv2.findChessboardCorners(gray, size, flags=_FIND_FLAGS)
     if ok:
-        return corners.reshape(-1, 2)
+        return corners.reshape(-1, 2)  # type: ignore[return-value]
     ok, corners = cv2.findChessboardCornersSB(gray, size, flags=_SB_FLAGS)
-    return corners.reshape(-1, 2) if ok else None
+    return corners.reshape(-1, 2) if ok else None  # type: ignore[return-value]
 
 
 def _visible_board_size(gray: NDArray[np.uint8], board: Checkerboard) -> tuple[int, int] | None:
@@ -176,7 +178,7 @@ def extends_beyond(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> bool:
     return False
 
 
-def _corner_spacing(grid: NDArray[np.float64]) -> float:
+def _corner_spacing(grid: NDArray[np.floating]) -> float:
     along_x = np.linalg.norm(np.diff(grid, axis=1), axis=2)
     along_y = np.linalg.norm(np.diff(grid, axis=0), axis=2)
     return float(min(along_x.min(), along_y.min()))
@@ -190,8 +192,8 @@ def refine_corners(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> NDArra
     """
     half = int(np.clip(_corner_spacing(grid) / 3.0, 2, 11))
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
-    pts = grid.reshape(-1, 1, 2).astype(np.float32)
-    pts = cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), criteria)
+    pts: NDArray[np.float32] = grid.reshape(-1, 1, 2).astype(np.float32)
+    pts = cv2.cornerSubPix(gray, pts, (half, half), (-1, -1), criteria)  # type: ignore[assignment]
     return pts.reshape(grid.shape).astype(np.float64)
 
 
@@ -221,7 +223,7 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
         # A board too small to be found in the reduced copy; the classic detector is skipped
         # here as it can take seconds on a large image without the board.
         ok, corners = cv2.findChessboardCornersSB(gray, size, flags=_SB_FLAGS)
-        search, coarse = (gray, corners.reshape(-1, 2)) if ok else (small, None)
+        search, coarse = (gray, corners.reshape(-1, 2)) if ok else (small, None)  # type: ignore[assignment]
     if coarse is None:
         return ChessboardDetection(False, None, _why_not_found(small, board))
     coarse_grid = refine_corners(

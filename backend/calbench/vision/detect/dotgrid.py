@@ -76,7 +76,7 @@ def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim not in (2, 3):
         raise InvalidInputError(f"expected a uint8 image (H, W[, 3]), got {img.dtype} {img.shape}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img  # type: ignore[return-value]
 
 
 def dot_mask(image: NDArray[np.uint8], *, dark_dots: bool = True) -> NDArray[np.uint8]:
@@ -84,7 +84,7 @@ def dot_mask(image: NDArray[np.uint8], *, dark_dots: bool = True) -> NDArray[np.
     gray = cv2.GaussianBlur(_gray(image), (3, 3), 0)
     flag = cv2.THRESH_BINARY_INV if dark_dots else cv2.THRESH_BINARY
     _, mask = cv2.threshold(gray, 0, 255, flag | cv2.THRESH_OTSU)
-    return mask
+    return mask  # type: ignore[return-value]
 
 
 def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.float64]:
@@ -106,7 +106,9 @@ def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.flo
 def _blobs(gray, mask, dark: bool, min_area_px: float):
     n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
     H, W = mask.shape
-    centres, areas, rejected = [], [], []
+    kept: list[NDArray[np.float64]] = []
+    kept_areas: list[float] = []
+    rejected: list[RejectedDot] = []
     for k in range(1, n):
         x, y, w, h, area = (int(v) for v in stats[k])
         c = _weighted_centre(gray, (x, y, w, h), dark)
@@ -120,9 +122,9 @@ def _blobs(gray, mask, dark: bool, min_area_px: float):
         if reason:
             rejected.append(RejectedDot(c, float(area), reason))
         else:
-            centres.append(c)
-            areas.append(float(area))
-    centres, areas = np.array(centres).reshape(-1, 2), np.array(areas)
+            kept.append(c)
+            kept_areas.append(float(area))
+    centres, areas = np.array(kept).reshape(-1, 2), np.array(kept_areas)
     if len(areas):
         med = np.median(areas)
         odd = (areas < 0.25 * med) | (areas > 4.0 * med)
@@ -210,7 +212,7 @@ def _grow(centres: NDArray[np.float64], tree: cKDTree, assigned: dict, span: int
             for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1))
             if (i + di, j + dj) not in assigned
         }
-        added = {}
+        added: dict[int, list[tuple[int, int]]] = {}
         for node in frontier:
             n = np.array(node)
             if np.any(np.maximum(hi, n) - np.minimum(lo, n) >= span):

@@ -1,0 +1,65 @@
+"""SO(3) maps for the pose solvers' inner loops: hat, Exp, Log and the right Jacobians.
+
+Written for small batches called many times (a least-squares residual and Jacobian): plain
+numpy without scipy's per-call overhead. Rotation vectors are axis * angle in rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+_HAT_BASIS = np.array(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],
+    dtype=np.float64,
+)
+
+
+def hat(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """skew(v) (..., 3, 3) of vectors (..., 3) as one matrix product (the inner loop is hot)."""
+    return (v @ _HAT_BASIS).reshape(v.shape[:-1] + (3, 3))
+
+
+def jr_inv(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse right Jacobian of SO(3) at rotation vectors phi (N, 3): (N, 3, 3)."""
+    th = np.sqrt(np.einsum("ni,ni->n", phi, phi))
+    ths = np.maximum(th, 1e-6)
+    c2 = np.where(th < 1e-6, 1 / 12, 1 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
+    S = hat(phi)
+    return np.eye(3) + 0.5 * S + c2[:, None, None] * (S @ S)
+
+
+def jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Right Jacobian of SO(3) at one rotation vector phi (3,): (3, 3)."""
+    th = math.sqrt(float(phi @ phi))
+    S = hat(phi)
+    if th < 1e-6:
+        return np.eye(3) - 0.5 * S
+    return np.eye(3) - (1 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S)
+
+
+def exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation matrix (3, 3) of one rotation vector (3,) by Rodrigues' formula."""
+    th = math.sqrt(float(phi @ phi))
+    S = hat(phi)
+    if th < 1e-8:
+        return np.eye(3) + S
+    return np.eye(3) + math.sin(th) / th * S + (1 - math.cos(th)) / th**2 * (S @ S)
+
+
+def log(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation vectors (N, 3) of rotation matrices (N, 3, 3); scipy near pi."""
+    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    th = np.arccos(c)
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    s = np.sin(th)
+    small = th < 1e-6
+    f = np.where(small, 0.5 + th**2 / 12, th / (2 * np.where(small, 1.0, s)))
+    phi = f[:, None] * v
+    near_pi = th > np.pi - 1e-3
+    if np.any(near_pi):
+        phi[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+    return phi
