@@ -4,7 +4,8 @@
 right-multiplied, translation additive), redrawn 300 times on the same poses. The floor is
 (J^T J)^-1 of the whitened refinement at the truth (`hand_eye_floor`); ratios are the RMS error
 of X over the square root of the floor's trace (rotation, translation). A second scene has a
-nearly exact robot (0.01 deg / 0.02 mm) and a noisy camera.
+nearly exact robot (0.01 deg / 0.02 mm) and a noisy camera. Times: the default seed
+(`park_martin`, numpy) and the whole call against cv2.calibrateHandEye PARK in the same run.
 Run: .venv/bin/python bench/bench_handeye.py
 """
 
@@ -24,6 +25,7 @@ from calbench.solve.handeye import (
     calibrate_robot_world_hand_eye,
     hand_eye_floor,
 )
+from calbench.solve.handeye_closed_form import park_martin
 
 X_TRUE = from_rotvec_t([0.3, -0.5, 1.2], [0.05, -0.03, 0.10])
 Z_TRUE = from_rotvec_t([0.1, 0.2, -0.3], [0.6, 0.1, 0.2])
@@ -63,10 +65,12 @@ def scene(name, sigma, rng):
     for _ in range(DRAWS):
         Hn, Bn = perturb(H, sra, sta, rng), perturb(B, srb, stb, rng)
         res = calibrate_hand_eye(Hn, Bn, **kw)
-        errors.setdefault("refined (PARK seed)", []).append(err(res.X))
+        errors.setdefault("refined (PARK_NUMPY seed)", []).append(err(res.X))
+        errors.setdefault("refined, noise estimated", []).append(
+            err(calibrate_hand_eye(Hn, Bn).X))
+        errors.setdefault("numpy PARK_NUMPY", []).append(err(res.X_closed_form))
         for m in HAND_EYE_METHODS:
-            X0 = res.X_closed_form if m == "PARK" else calibrate_hand_eye(
-                Hn, Bn, method=m, refine=False, **kw).X
+            X0 = calibrate_hand_eye(Hn, Bn, method=m, refine=False, **kw).X
             errors.setdefault(f"cv2 {m}", []).append(err(X0))
         rw = calibrate_robot_world_hand_eye(Hn, Bn, **kw)
         errors.setdefault("refined (SHAH seed)", []).append(err(rw.X))
@@ -76,10 +80,10 @@ def scene(name, sigma, rng):
             errors.setdefault(f"cv2 RW {m}", []).append(err(X0))
     print(f"\n## {name}: floor {np.degrees(f[0]):.3f} deg, {f[1] * 1e3:.3f} mm "
           f"({DRAWS} draws)")
-    print(f"{'method':24s} {'rot/floor':>10s} {'trans/floor':>12s}")
+    print(f"{'method':26s} {'rot/floor':>10s} {'trans/floor':>12s}")
     for k, e in errors.items():
         rms = np.sqrt(np.mean(np.square(e), axis=0))
-        print(f"{k:24s} {rms[0] / f[0]:10.3f} {rms[1] / f[1]:12.3f}")
+        print(f"{k:26s} {rms[0] / f[0]:10.3f} {rms[1] / f[1]:12.3f}")
     return H, B, Hn, Bn, kw
 
 
@@ -89,23 +93,31 @@ def main() -> None:
     H, B, Hn, Bn, kw = scene("both noisy (0.5 deg / 1 mm each)", s, rng)
     scene("camera noisy, robot nearly exact", (np.radians(0.01), 2e-5, s[2], s[3]), rng)
 
+    A, B = Hn, Bn
     t = interleaved_ms({
         "park": lambda: cv2.calibrateHandEye(
-            Hn[:, :3, :3], Hn[:, :3, 3], Bn[:, :3, :3], Bn[:, :3, 3],
+            A[:, :3, :3], A[:, :3, 3], B[:, :3, :3], B[:, :3, 3],
             method=cv2.CALIB_HAND_EYE_PARK),
+        "numpy": lambda: park_martin(A, B),
         "closed": lambda: calibrate_hand_eye(Hn, Bn, refine=False, **kw),
         "full": lambda: calibrate_hand_eye(Hn, Bn, **kw),
+        "cv2 seed": lambda: calibrate_hand_eye(Hn, Bn, method="PARK", **kw),
         "est": lambda: calibrate_hand_eye(Hn, Bn),
     })
-    park, closed, full, est = t["park"], t["closed"], t["full"], t["est"]
-    print("\n## time (median of 300 interleaved calls, 20 pairs)")
-    print(f"cv2.calibrateHandEye PARK alone       {park:7.3f} ms  (1.00x)")
-    print(f"calibrate_hand_eye, closed form only   {closed:7.3f} ms  ({closed / park:.2f}x)")
-    print(f"calibrate_hand_eye, refined            {full:7.3f} ms  ({full / park:.2f}x)")
-    print(f"  of which the refinement              {full - closed:7.3f} ms  "
-          f"({(full - closed) / park:.2f}x PARK)")
-    print(f"calibrate_hand_eye, noise estimated    {est:7.3f} ms  ({est / park:.2f}x)")
-
+    park = t["park"]
+    print("\n## time (median of 300 interleaved calls, 20 pairs; ratio to cv2 PARK alone)")
+    rows = [
+        ("cv2.calibrateHandEye PARK alone", "park"),
+        ("park_martin (numpy) alone", "numpy"),
+        ("calibrate_hand_eye, closed form only", "closed"),
+        ("calibrate_hand_eye, refined", "full"),
+        ("calibrate_hand_eye, refined, cv2 PARK seed", "cv2 seed"),
+        ("calibrate_hand_eye, noise estimated", "est"),
+    ]
+    for label, k in rows:
+        print(f"{label:44s} {t[k]:7.3f} ms  ({t[k] / park:.2f}x)")
+    print(f"{'  of which the refinement':44s} {t['full'] - t['closed']:7.3f} ms  "
+          f"({(t['full'] - t['closed']) / park:.2f}x)")
 
 if __name__ == "__main__":
     main()

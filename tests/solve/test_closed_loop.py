@@ -93,17 +93,13 @@ def test_a_camera_chain_with_a_base_pose_is_refused() -> None:
 
 
 @pytest.mark.parametrize("convention", ["modified", "standard"])
-def test_analytic_jacobian_of_the_closed_loop_matches_finite_differences(convention) -> None:
+def test_analytic_jacobian_of_the_closed_loop_matches_finite_differences(
+    convention, assert_jacobian_matches_finite_differences
+) -> None:
     neck = robonaut_neck_truth()
     neck = DHChain(neck.name, neck.joints, convention, neck.tool)
     data = _closed(robonaut_arm_truth(), robonaut_arm_truth(), neck, neck, 8, seed=4)
     layout = Layout(data, np.eye(4))
     rng = np.random.default_rng(5)
     x = rng.normal(0.0, 0.01, len(layout.candidates))
-    J = layout.jacobian(layout.state(x))
-    h = 1e-6
-    for k in range(len(layout.candidates)):
-        e = np.zeros_like(x)
-        e[k] = h
-        fd = (layout.predict(layout.state(x + e)) - layout.predict(layout.state(x - e))) / (2 * h)
-        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7, err_msg=layout.candidates[k])
+    assert_jacobian_matches_finite_differences(layout, x)

@@ -17,6 +17,7 @@ from calbench.solve.handeye import (
     calibrate_robot_world_hand_eye,
     hand_eye_floor,
 )
+from calbench.solve.handeye_closed_form import closed_form_axxb, park_martin
 
 DATA = Path("/work/shared/data")
 CAMODOCAL = DATA / "camodocal-artag-eye-to-hand"
@@ -164,3 +165,37 @@ def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
     assert np.linalg.norm(T_ee_tag[:3, 3] - published[:3, 3]) < 0.030
     cam_ref = np.array(park36["camera_in_base_m"])
     assert np.linalg.norm(res.X[:3, 3] - cam_ref) < 0.02
+
+
+@pytest.mark.parametrize("setup", ["eye_in_hand", "eye_to_hand"])
+def test_numpy_park_martin_gives_opencv_park(setup):
+    rng = np.random.default_rng(5)
+    H, B = _poses(12, rng, setup)
+    A = H if setup == "eye_in_hand" else invert(H)
+    assert np.abs(park_martin(A, B) - X_TRUE).max() < 1e-9
+    assert np.abs(park_martin(A, B) - closed_form_axxb(A, B, "PARK")).max() < 1e-9
+    Hn, Bn = perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng)
+    ours = calibrate_hand_eye(Hn, Bn, setup=setup, sigma_rot=SR, sigma_trans=ST)
+    cv = calibrate_hand_eye(Hn, Bn, setup=setup, method="PARK", refine=False)
+    assert ours.method == "PARK_NUMPY" and cv.method == "PARK"
+    # the same pairs and formulas: equal to rounding, far inside the predicted std
+    s_rot, s_t = ours.std_X
+    X0, X_cv = ours.X_closed_form, cv.X_closed_form
+    assert rotation_angle(X0[:3, :3] @ X_cv[:3, :3].T) < 1e-6 * s_rot
+    assert np.linalg.norm(X0[:3, 3] - X_cv[:3, 3]) < 1e-6 * s_t
+
+
+def test_estimated_noise_stays_near_the_floor():
+    rng = np.random.default_rng(6)
+    H, B = _poses(20, rng)
+    floor = hand_eye_floor(H, B, X_TRUE, Z_TRUE, (SR, ST, SR, ST))
+    f_rot, f_t = np.sqrt(np.trace(floor[:3, :3])), np.sqrt(np.trace(floor[3:6, 3:6]))
+    errors, sigma_t = [], []
+    for _ in range(40):
+        res = calibrate_hand_eye(perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng))
+        errors.append(_errors(res.X))
+        sigma_t.append(res.sigma[1])
+    rms = np.sqrt(np.mean(np.square(errors), axis=0))
+    # the noise split is estimated from 20 pairs: some efficiency is lost, never the solution
+    assert rms[0] < 1.5 * f_rot and rms[1] < 1.5 * f_t
+    assert np.min(sigma_t) > 0.3 * ST

@@ -298,14 +298,10 @@ def test_joints_where_the_nominal_linkage_does_not_close_are_named() -> None:
         calibrate(spoiled, "full")
 
 
-def test_analytic_jacobian_of_the_open_chain_matches_finite_differences() -> None:
+def test_analytic_jacobian_of_the_open_chain_matches_finite_differences(
+    assert_jacobian_matches_finite_differences,
+) -> None:
     data = _small(6)
     layout = Layout(data, T_MB)
     x = np.random.default_rng(6).normal(0.0, 0.05, len(layout.candidates))  # base turned too
-    J = layout.jacobian(layout.state(x))
-    h = 1e-6
-    for k in range(len(layout.candidates)):
-        e = np.zeros_like(x)
-        e[k] = h
-        fd = (layout.predict(layout.state(x + e)) - layout.predict(layout.state(x - e))) / (2 * h)
-        np.testing.assert_allclose(J[:, :, k], fd, atol=1e-7, err_msg=layout.candidates[k])
+    assert_jacobian_matches_finite_differences(layout, x)

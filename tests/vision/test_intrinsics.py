@@ -14,13 +14,9 @@ from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.detect.chessboard import detect_chessboard
-from calbench.vision.intrinsics import (
-    calibrate_intrinsics,
-    homography_dlt,
-    initial_estimate,
-    zhang_closed_form,
-)
+from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.targets import Checkerboard
+from calbench.vision.zhang import homography_dlt, initial_estimate, zhang_closed_form
 
 DATA = Path("/work/shared/data")
 BOARD = Checkerboard()

@@ -1,16 +1,18 @@
 """Shared by the calibration commands: read image files and find a checkerboard in each.
 
-`detect_chessboard_files(paths, board)` reads every file (an unreadable, truncated or missing
-file is bad input: InvalidInputError naming it), checks that all images have one size, and
-detects the board with a tqdm progress bar on stderr (shown on a terminal only).
+`detect_files(paths, detect)` reads every file (an unreadable, truncated or missing file is bad
+input: InvalidInputError naming it), checks that all images have one size, and runs a detector
+on each with a tqdm progress bar on stderr (shown on a terminal only);
+`detect_chessboard_files(paths, board)` does so with the checkerboard detector.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +22,8 @@ from calbench.errors import InvalidInputError
 from calbench.io.images import read_image
 from calbench.vision.detect.chessboard import ChessboardDetection, detect_chessboard
 from calbench.vision.targets import Checkerboard
+
+D = TypeVar("D")
 
 
 @dataclass(frozen=True)
@@ -55,10 +59,13 @@ class DetectedImages:
         ]
 
 
-def detect_chessboard_files(
-    paths: Sequence[str | Path], board: Checkerboard, *, desc: str = "detecting"
-) -> DetectedImages:
-    """Read each image file and detect `board` in it (see the module docstring).
+def detect_files(
+    paths: Sequence[str | Path],
+    detect: Callable[[NDArray[np.uint8]], D],
+    *,
+    desc: str = "detecting",
+) -> tuple[tuple[Path, ...], tuple[int, int], tuple[D, ...]]:
+    """Read each image file and run `detect` on it: (paths, (width, height), detections).
 
     Raises InvalidInputError when there are no files, a file cannot be read, or the images
     differ in size.
@@ -78,9 +85,17 @@ def detect_chessboard_files(
                 f"image {path} is {w}x{h} but the first image is {size[0]}x{size[1]}; "
                 "all images of one camera must have the same size"
             )
-        detections.append(detect_chessboard(image, board))
+        detections.append(detect(image))
     assert size is not None
-    return DetectedImages(files, size, tuple(detections))
+    return files, size, tuple(detections)
+
+
+def detect_chessboard_files(
+    paths: Sequence[str | Path], board: Checkerboard, *, desc: str = "detecting"
+) -> DetectedImages:
+    """Read each image file and detect `board` in it (see `detect_files`)."""
+    return DetectedImages(*detect_files(paths, lambda image: detect_chessboard(image, board),
+                                        desc=desc))
 
 
 def require_found(detected: DetectedImages, board: Checkerboard) -> None:

@@ -14,24 +14,20 @@ takes the seed's dot grid (`--cols 17 --rows 13 --square 0.05`, square = dot pit
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 from typing import Annotated
 
 import numpy as np
 import typer
-from tqdm import tqdm
 
 from calbench.cli import calibrate_app
-from calbench.cli._detect import detect_chessboard_files
+from calbench.cli._detect import detect_files
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import camera_to_dict
-from calbench.io.images import read_image
 from calbench.io.stereo_format import export_stereo_opencv_yaml, stereo_to_dict, write_stereo
 from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.stereo import StereoResult, calibrate_stereo
 from calbench.vision.stereo_pairs import (
-    TargetPoints,
     stereo_views,
     target_points,
     target_symmetries,
@@ -96,27 +92,9 @@ def pair_files(left: list[Path], right: list[Path]) -> list[tuple[Path, Path]]:
 
 
 def _detect(paths: list[Path], target, desc: str):
-    """(image_size, per file: (object points, pixels) or None) for one camera; checkerboards
-    through the shared `cli._detect` helper, dot grids here."""
-    if isinstance(target, Checkerboard):
-        found = detect_chessboard_files(paths, target, desc=desc)
-        points = [
-            (target.object_points(), d.corners) if d.found else None for d in found.detections
-        ]
-        return found.image_size, points
-    size = None
-    found_dots: list[TargetPoints | None] = []
-    for path in tqdm(paths, desc=desc, unit="image", file=sys.stderr, disable=None, leave=False):
-        image = read_image(path)
-        h, w = image.shape[:2]
-        if size is None:
-            size = (w, h)
-        elif (w, h) != size:
-            raise InvalidInputError(
-                f"image {path} is {w}x{h} but the first {desc} image is {size[0]}x{size[1]}"
-            )
-        found_dots.append(target_points(image, target))
-    return size, found_dots
+    """(image_size, per file: (object points, pixels) or None) for one camera."""
+    _, size, points = detect_files(paths, lambda image: target_points(image, target), desc=desc)
+    return size, list(points)
 
 
 def summary(res: StereoResult, n_pairs: int, rejected: list[tuple[str, str]]) -> str:

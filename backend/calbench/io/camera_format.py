@@ -10,7 +10,6 @@ the IntrinsicsResult that produced it) to and from the JSON document; `write_cam
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import cv2
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.io._document import check_format, numeric_array, read_document, write_document
 from calbench.vision.camera import CameraModel
 from calbench.vision.intrinsics import IntrinsicsResult
 
@@ -63,55 +63,23 @@ def camera_to_dict(
     return doc
 
 
-def _matrix(d: Mapping[str, Any], key: str, shape: tuple[int, ...]) -> np.ndarray:
-    try:
-        arr = np.asarray(d[key], dtype=np.float64)
-    except KeyError as exc:
-        raise InvalidInputError(f"camera document has no {key!r}") from exc
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"camera document: {key!r} is not numeric") from exc
-    if shape and arr.shape != shape:
-        raise InvalidInputError(
-            f"camera document: {key!r} must have shape {shape}, got {arr.shape}"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"camera document: {key!r} contains NaN or infinite values")
-    return arr
-
-
 def camera_from_dict(d: Mapping[str, Any]) -> CameraModel:
     """A CameraModel from a calbench/camera@1 document; InvalidInputError for anything else."""
-    if not isinstance(d, Mapping):
-        raise InvalidInputError("a camera document must be a JSON object")
-    fmt = d.get("format")
-    if fmt != CAMERA_FORMAT:
-        raise InvalidInputError(
-            f"unsupported camera format {fmt!r}; this version of calbench reads {CAMERA_FORMAT!r}"
-        )
-    K = _matrix(d, "K", (3, 3))
-    dist = _matrix(d, "dist", ()).ravel()
-    size = _matrix(d, "image_size", (2,))
+    check_format(d, CAMERA_FORMAT, "camera")
+    K = numeric_array(d, "K", (3, 3), "camera")
+    dist = numeric_array(d, "dist", (), "camera").ravel()
+    size = numeric_array(d, "image_size", (2,), "camera")
     return CameraModel(K, dist, (int(size[0]), int(size[1])))
 
 
 def write_camera(path: str | Path, doc: Mapping[str, Any]) -> None:
     """Write a camera@1 document as indented JSON."""
-    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+    write_document(path, doc)
 
 
 def read_camera(path: str | Path) -> CameraModel:
     """Read a calbench/camera@1 file; InvalidInputError naming the file when it is not one."""
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except OSError as exc:
-        raise InvalidInputError(f"cannot read camera file {p}: {exc.strerror}") from exc
-    except json.JSONDecodeError as exc:
-        raise InvalidInputError(f"camera file {p} is not valid JSON: {exc}") from exc
-    try:
-        return camera_from_dict(doc)
-    except InvalidInputError as exc:
-        raise InvalidInputError(f"{p}: {exc}") from exc
+    return read_document(path, "camera", camera_from_dict)
 
 
 def export_opencv_yaml(

@@ -16,7 +16,6 @@ outputs (camera 1 = left): M1, D1, M2, D2, R, T (= T_r_l), and E, F in OpenCV's 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ import cv2
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.io._document import check_format, numeric_array, read_document, write_document
 from calbench.io.camera_format import camera_from_dict, camera_to_dict
 from calbench.vision.stereo import StereoResult, StereoRig, fundamental_from_rig
 
@@ -78,13 +78,7 @@ def _optional_float(d: Mapping[str, Any], key: str) -> float | None:
 
 def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
     """A StereoRig from a calbench/stereo@1 document; InvalidInputError for anything else."""
-    if not isinstance(d, Mapping):
-        raise InvalidInputError("a stereo document must be a JSON object")
-    fmt = d.get("format")
-    if fmt != STEREO_FORMAT:
-        raise InvalidInputError(
-            f"unsupported stereo format {fmt!r}; this version of calbench reads {STEREO_FORMAT!r}"
-        )
+    check_format(d, STEREO_FORMAT, "stereo")
     cams = []
     for side in ("left", "right"):
         if side not in d:
@@ -93,14 +87,7 @@ def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
             cams.append(camera_from_dict(d[side]))
         except InvalidInputError as exc:
             raise InvalidInputError(f"stereo document, {side} camera: {exc}") from exc
-    try:
-        T = np.asarray(d["T_r_l"], dtype=np.float64)
-    except KeyError as exc:
-        raise InvalidInputError("stereo document has no 'T_r_l'") from exc
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError("stereo document: 'T_r_l' is not a numeric 4x4 matrix") from exc
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidInputError(f"stereo document: 'T_r_l' must be a finite 4x4, got {T.shape}")
+    T = numeric_array(d, "T_r_l", (4, 4), "stereo")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
         raise InvalidInputError("stereo document: the rotation of 'T_r_l' is not a rotation")
@@ -115,22 +102,12 @@ def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
 
 def write_stereo(path: str | Path, doc: Mapping[str, Any]) -> None:
     """Write a stereo@1 document as indented JSON."""
-    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+    write_document(path, doc)
 
 
 def read_stereo(path: str | Path) -> StereoRig:
     """Read a calbench/stereo@1 file; InvalidInputError naming the file when it is not one."""
-    p = Path(path)
-    try:
-        doc = json.loads(p.read_text())
-    except OSError as exc:
-        raise InvalidInputError(f"cannot read stereo file {p}: {exc.strerror}") from exc
-    except json.JSONDecodeError as exc:
-        raise InvalidInputError(f"stereo file {p} is not valid JSON: {exc}") from exc
-    try:
-        return stereo_from_dict(doc)
-    except InvalidInputError as exc:
-        raise InvalidInputError(f"{p}: {exc}") from exc
+    return read_document(path, "stereo", stereo_from_dict)
 
 
 def export_stereo_opencv_yaml(rig: StereoRig | StereoResult, path: str | Path) -> None:

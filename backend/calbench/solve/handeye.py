@@ -18,10 +18,11 @@ Z, 12 parameters; the residual of pair i is r_i = (log R_E, t_E) of E_i = Z^-1 A
 r_i is whitened by the covariance its pose noise induces to first order (rotation noise
 right-multiplied, translation noise additive, std sigma_rot rad and sigma_trans m for robot and
 camera), so that sum |L_i^-1 r_i|^2 is the negative log-likelihood and sigma^2 (J^T J)^-1 at the
-truth is the floor. Solved by `scipy.optimize.least_squares` with the analytic Jacobian; the
-whitening is recomputed once at the first solution. Robust mode down-weights pairs by their
-Mahalanobis distance (Huber), then drops and lists those beyond the chi-square(6) quantile that
-an inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1 % false alarm rate).
+truth is the floor. Solved by MINPACK's Levenberg-Marquardt (`scipy.optimize.leastsq`) with the
+analytic Jacobian; the whitening is recomputed once at the first solution. Robust mode
+down-weights pairs by their Mahalanobis distance (Huber), then drops and lists those beyond the
+chi-square(6) quantile that an inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1
+% false alarm rate).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import least_squares, nnls
+from scipy.optimize import leastsq, nnls
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
@@ -259,7 +260,7 @@ def _solve(A, B, X0, Z0, W, w):
 
     def jac(p):
         e = evaluate(p)
-        if "J" in e:  # least_squares asks at the start, then MINPACK again
+        if "J" in e:
             return e["J"]
         Jx, Jz = _so3.jr(p[:3]), _so3.jr(p[6:9])
         Jinv = _so3.jr_inv(e["r"][:, :3])
@@ -272,11 +273,14 @@ def _solve(A, B, X0, Z0, W, w):
         e["J"] = (Ws @ J).reshape(-1, 12)
         return e["J"]
 
-    sol = least_squares(fun, np.zeros(12), jac=jac, method="lm", xtol=1e-8, ftol=1e-8)
-    if not sol.success:
-        raise SolverError(f"hand-eye refinement did not converge: {sol.message}")
-    X, Z = _apply(X0, sol.x[:6]), _apply(Z0, sol.x[6:])
-    return X, Z, sol.jac
+    # MINPACK's LM as least_squares(method="lm") runs it, without that wrapper's per-call
+    # checks (about a third of a 20-pair solve)
+    p, _, _, message, status = leastsq(
+        fun, np.zeros(12), Dfun=jac, full_output=True, xtol=1e-8, ftol=1e-8
+    )
+    if status not in (1, 2, 3, 4):
+        raise SolverError(f"hand-eye refinement did not converge: {message}")
+    return _apply(X0, p[:6]), _apply(Z0, p[6:]), jac(p)
 
 
 def _estimate_sigma(r, Ka, Kb, w) -> tuple[float, float, float, float]:
@@ -285,7 +289,8 @@ def _estimate_sigma(r, Ka, Kb, w) -> tuple[float, float, float, float]:
     The expected squared residual norms are linear in the variances: rotation
     3 (s_ra^2 + s_rb^2), translation s_ra^2 |Ka_t,rot|^2 + s_t^2 (|Ka_t,t|^2 + |Kb_t,t|^2)
     (translation noise shared by robot and camera; camera rotation does not move the target
-    origin). Non-negative least squares on the pairs whose residuals are within 5x the median.
+    origin). Non-negative least squares on the pairs whose residuals are within 5x the median;
+    the translation variance is kept at >= 0.1 of what would explain the residuals alone.
     """
     rr = np.sum(r[:, :3] ** 2, axis=1)
     rt = np.sum(r[:, 3:] ** 2, axis=1)
@@ -299,6 +304,10 @@ def _estimate_sigma(r, Ka, Kb, w) -> tuple[float, float, float, float]:
     M[n:, 2] = c_t / np.median(rt[keep])
     b = np.concatenate([rr[keep] / np.median(rr[keep]), rt[keep] / np.median(rt[keep])])
     var, _ = nnls(M, b)
+    # translation noise at zero leaves each pair's translation covariance of rank 2 (robot
+    # rotation moves it across the lever arm only) and the whitening blows up along the arm:
+    # keep it at least a tenth of the variance that would explain the residuals on its own
+    var[2] = max(var[2], 0.1 * np.median(rt[keep]) / np.median(c_t))
     s_ra, s_rb, s_t = np.sqrt(np.maximum(var, 1e-10))
     return float(s_ra), float(s_t), float(s_rb), float(s_t)
 
@@ -427,7 +436,8 @@ def hand_eye_floor(
     A, B, G = _check_pairs(T_base_hand, T_cam_target, setup)
     X, Z = check_transform(X, "X"), check_transform(Z, "Z")
     r, E = _residuals(A, B, X, Z)
-    W = _pair_whitening(*_noise_jacobians(A, B, X, Z, G), sigma)
+    Ka, Kb = _noise_jacobians(A, B, X, Z, G)
+    W = _pair_whitening(Ka, Kb, sigma)
     J = W @ _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _so3.hat(B[:, :3, 3]))
     J = J.reshape(-1, 12)
     return np.linalg.inv(J.T @ J)

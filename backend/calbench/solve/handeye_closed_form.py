@@ -71,7 +71,8 @@ def closed_form_axxb(
             f"method must be one of {sorted([PARK_NUMPY, *HAND_EYE_METHODS])}, got {method!r}"
         )
     R, t = cv2.calibrateHandEye(
-        A[:, :3, :3], A[:, :3, 3], B[:, :3, :3], B[:, :3, 3], method=HAND_EYE_METHODS[method]
+        list(A[:, :3, :3]), list(A[:, :3, 3:]), list(B[:, :3, :3]), list(B[:, :3, 3:]),
+        method=HAND_EYE_METHODS[method],
     )
     return from_R_t(R, t.ravel())
 

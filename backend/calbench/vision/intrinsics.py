@@ -5,18 +5,20 @@ in the target frame w, their detected pixels (N_j, 2)), the camera matrix K (fx,
 zero skew), the lens distortion (OpenCV's k1, k2, p1, p2, k3[, k4, k5, k6], a chosen subset
 free) and every view's pose T_c_w.
 
-1. Initial estimate (seed 000 §3.1): per view a normalised-DLT homography (Eq. 3-4); the
-   closed form for D = K^-T K^-1 from 2M linear equations (Eq. 6-7), K by Cholesky (Eq. 8);
-   each view's R, t from K^-1 H (Eq. 9). Pixels are first scaled to about [-1, 1] so that
-   the 2M x 6 system is well conditioned. When the closed form is not positive definite (nearly
-   degenerate view sets) OpenCV's `initCameraMatrix2D` (principal point at the centre) is used.
-2. Refinement: Levenberg-Marquardt on the reprojection residuals r = project(K, dist, T_c_w_j,
-   X_i) - u_ij over the state (fx, fy, cx, cy, free distortion; rvec_j, tvec_j for every view).
-   The Jacobian is block-sparse (each view's rows touch its own 6 pose columns and the shared
-   intrinsics), so each step solves the normal equations through the Schur complement on the
-   intrinsics: S = U - sum_j W_j V_j^-1 W_j^T. Derivatives are `cv2.projectPoints`' analytic
-   ones. Chosen over `cv2.calibrateCamera` seeded from step 1 by measurement (50 views, 0.2 px
-   noise): both reach the same minimum (fx equal to 1e-4 px), this one in 32 ms against 58 ms.
+1. Initial estimate (seed 000 §3.1, `vision.zhang`): per view a normalised-DLT homography
+   (Eq. 3-4); the closed form for D = K^-T K^-1 from 2M linear equations (Eq. 6-7), K by
+   Cholesky (Eq. 8); each view's R, t from K^-1 H (Eq. 9). Pixels are first scaled to about
+   [-1, 1] so that the 2M x 6 system is well conditioned. When the closed form is not positive
+   definite (nearly degenerate view sets) OpenCV's `initCameraMatrix2D` (principal point at
+   the centre) is used.
+2. Refinement (`vision.intrinsics_bundle`): Levenberg-Marquardt on the reprojection residuals
+   r = project(K, dist, T_c_w_j, X_i) - u_ij over the state (fx, fy, cx, cy, free distortion;
+   rvec_j, tvec_j for every view). The Jacobian is block-sparse (each view's rows touch its
+   own 6 pose columns and the shared intrinsics), so each step solves the normal equations
+   through the Schur complement on the intrinsics: S = U - sum_j W_j V_j^-1 W_j^T. Derivatives
+   are `cv2.projectPoints`' analytic ones. Chosen over `cv2.calibrateCamera` seeded from step
+   1 by measurement (50 views, 0.2 px noise): both reach the same minimum (fx equal to 1e-4
+   px), this one in 32 ms against 58 ms.
 3. Evidence: per-view RMS (OpenCV's RMS: sqrt of the mean squared point distance); outlier
    views (RMS > 3x the median and 0.1 px above it) rejected one at a time with the reason; the
    distortion model chosen from AUTO_LADDER by Akaike's criterion on a Wald statistic of the
@@ -39,6 +41,19 @@ from numpy.typing import ArrayLike, NDArray
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
 from calbench.geometry.se3 import from_R_t, rotation_angle
 from calbench.vision.camera import CameraModel
+from calbench.vision.intrinsics_bundle import (
+    BundleState,
+    NormalEquations,
+    intrinsic_vector,
+    levenberg_marquardt,
+    reprojection_residuals,
+    schur_complement,
+    total_cost,
+)
+from calbench.vision.zhang import homography_dlt as homography_dlt
+from calbench.vision.zhang import initial_estimate
+from calbench.vision.zhang import pose_from_homography as pose_from_homography
+from calbench.vision.zhang import zhang_closed_form as zhang_closed_form
 
 DISTORTION_MODELS: dict[str, tuple[int, ...]] = {
     "none": (),
@@ -113,259 +128,18 @@ def _check_views(
     return objs, imgs
 
 
-def homography_dlt(xy: NDArray[np.float64], uv: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The homography H (3, 3), uv ~ H [x, y, 1], by the normalised DLT (seed 000 Eq. 3-4).
-
-    xy: (N, 2) target-plane points; uv: (N, 2) pixels; N >= 4. Both point sets are translated
-    and scaled (Hartley) before solving A_h h = 0 as the eigenvector of A_h^T A_h with the
-    smallest eigenvalue (Eq. 20-22).
-    """
-
-    def normaliser(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        c = p.mean(axis=0)
-        s = np.sqrt(2.0) / max(np.mean(np.linalg.norm(p - c, axis=1)), 1e-300)
-        return np.array([[s, 0, -s * c[0]], [0, s, -s * c[1]], [0, 0, 1.0]])
-
-    Tx, Tu = normaliser(xy), normaliser(uv)
-    x = (Tx[:2, :2] @ xy.T).T + Tx[:2, 2]
-    u = (Tu[:2, :2] @ uv.T).T + Tu[:2, 2]
-    n = len(x)
-    A = np.zeros((2 * n, 9))
-    X = np.column_stack([x, np.ones(n)])
-    A[0::2, 0:3] = X
-    A[0::2, 6:9] = -u[:, :1] * X
-    A[1::2, 3:6] = X
-    A[1::2, 6:9] = -u[:, 1:] * X
-    H = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 3)
-    H = np.linalg.solve(Tu, H @ Tx)
-    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 else H
-
-
-def zhang_closed_form(homographies: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
-    """K (3, 3) from M >= 3 homographies by the closed form of seed 000 Eq. 6-8.
-
-    Each H_j = K [r1 r2 t] gives h1^T D h1 - h2^T D h2 = 0 and h1^T D h2 = 0 in the six entries
-    of D = K^-T K^-1; the 2M x 6 system A_z d = 0 is solved as in Eq. 20-22 and K recovered by
-    Cholesky. Raises DegenerateDataError when D is not positive definite.
-    """
-
-    def v(H: NDArray[np.float64], i: int, j: int) -> NDArray[np.float64]:
-        a, b = H[:, i], H[:, j]
-        return np.array(
-            [a[0] * b[0], a[0] * b[1] + a[1] * b[0], a[1] * b[1],
-             a[2] * b[0] + a[0] * b[2], a[2] * b[1] + a[1] * b[2], a[2] * b[2]]
-        )
-
-    rows = []
-    for H in homographies:
-        H = H / np.linalg.norm(H)
-        rows += [v(H, 0, 0) - v(H, 1, 1), v(H, 0, 1)]
-    A = np.array(rows)
-    d = np.linalg.eigh(A.T @ A)[1][:, 0]
-    D = np.array([[d[0], d[1], d[3]], [d[1], d[2], d[4]], [d[3], d[4], d[5]]])
-    if D[0, 0] < 0:
-        D = -D
-    try:
-        L = np.linalg.cholesky(D)
-    except np.linalg.LinAlgError as exc:
-        raise DegenerateDataError("Zhang's closed form is not positive definite") from exc
-    K = np.linalg.inv(L.T)
-    return K / K[2, 2]
-
-
-def pose_from_homography(
-    K: NDArray[np.float64], H: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """R (3, 3) and t (3,) of T_c_w from K and a view's homography (seed 000 Eq. 9).
-
-    The scale makes r1 a unit vector and puts the target in front of the camera; R is then
-    projected onto the nearest rotation by SVD.
-    """
-    A = np.linalg.solve(K, H)
-    lam = 1.0 / np.linalg.norm(A[:, 0])
-    if A[2, 2] * lam < 0:
-        lam = -lam
-    r1, r2, t = lam * A[:, 0], lam * A[:, 1], lam * A[:, 2]
-    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    return R, t
-
-
-def initial_estimate(
-    objs: Sequence[NDArray[np.float64]],
-    imgs: Sequence[NDArray[np.float64]],
-    image_size: tuple[int, int],
-) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], list[NDArray[np.float64]]]:
-    """K (3, 3) and per-view (rvec, tvec) from Zhang's method, distortion ignored (step 1)."""
-    w, h = image_size
-    s = 2.0 / max(w, h)
-    N = np.array([[s, 0, -s * (w - 1) / 2], [0, s, -s * (h - 1) / 2], [0, 0, 1.0]])
-    Hs = [homography_dlt(o[:, :2], u) for o, u in zip(objs, imgs, strict=True)]
-    try:
-        K = np.linalg.solve(N, zhang_closed_form([N @ H for H in Hs]))
-        K[0, 1] = 0.0
-        if not (K[0, 0] > 0 and K[1, 1] > 0 and 0.2 < K[0, 0] / K[1, 1] < 5):
-            raise DegenerateDataError("implausible closed-form focal lengths")
-    except DegenerateDataError:
-        obj32 = [o.astype(np.float32) for o in objs]
-        img32 = [u.astype(np.float32) for u in imgs]
-        K = cv2.initCameraMatrix2D(obj32, img32, (w, h))
-    rvecs, tvecs = [], []
-    for H in Hs:
-        R, t = pose_from_homography(K, H)
-        rvecs.append(cv2.Rodrigues(R)[0].ravel())
-        tvecs.append(t)
-    return K, rvecs, tvecs
-
-
-@dataclass
-class _State:
-    K: NDArray[np.float64]
-    dist: NDArray[np.float64]
-    rvecs: list[NDArray[np.float64]]
-    tvecs: list[NDArray[np.float64]]
-
-    def copy(self) -> _State:
-        return _State(self.K.copy(), self.dist.copy(), [r.copy() for r in self.rvecs],
-                      [t.copy() for t in self.tvecs])
-
-
-def _intrinsic_vector(st: _State, free: tuple[int, ...]) -> NDArray[np.float64]:
-    K = st.K
-    return np.concatenate([[K[0, 0], K[1, 1], K[0, 2], K[1, 2]], st.dist[list(free)]])
-
-
-@dataclass
-class _Blocks:
-    """The normal equations J^T J, J^T r in Schur form, batched over the M views.
-
-    U (m, m) and g_a (m,) on the intrinsics; V (M, 6, 6), W (M, m, 6) and g_b (M, 6) on the
-    poses. Views with fewer points are zero-padded, which adds nothing to the sums.
-    """
-
-    U: NDArray[np.float64]
-    g_a: NDArray[np.float64]
-    V: NDArray[np.float64]
-    W: NDArray[np.float64]
-    g_b: NDArray[np.float64]
-
-
-def _residuals(objs, imgs, st: _State, free: tuple[int, ...]):
-    """Per-view residuals (2 N_j,) at st and the _Blocks of the normal equations."""
-    cols = [6, 7, 8, 9] + [10 + i for i in free]
-    rows = 2 * max(len(o) for o in objs)
-    M = len(objs)
-    Ja = np.zeros((M, rows, len(cols)))
-    Jb = np.zeros((M, rows, 6))
-    R = np.zeros((M, rows, 1))
-    res = []
-    for j, (o, u, rv, tv) in enumerate(zip(objs, imgs, st.rvecs, st.tvecs, strict=True)):
-        uv, J = cv2.projectPoints(o, rv, tv, st.K, st.dist)
-        r = (uv.reshape(-1, 2) - u).ravel()
-        res.append(r)
-        n = len(r)
-        R[j, :n, 0] = r
-        Ja[j, :n] = J[:, cols]
-        Jb[j, :n] = J[:, :6]
-    JaT, JbT = Ja.transpose(0, 2, 1), Jb.transpose(0, 2, 1)
-    Ja_all = Ja.reshape(-1, len(cols))
-    blocks = _Blocks(
-        U=Ja_all.T @ Ja_all,
-        g_a=Ja_all.T @ R.ravel(),
-        V=JbT @ Jb,
-        W=JaT @ Jb,
-        g_b=(JbT @ R)[:, :, 0],
-    )
-    return res, blocks
-
-
-def _damped(A: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
-    """A + lam diag(A) (Marquardt's scale-invariant damping), batched over leading axes."""
-    idx = np.arange(A.shape[-1])
-    out = A.copy()
-    out[..., idx, idx] *= 1.0 + lam
-    return out
-
-
-def _schur(b: _Blocks, lam: float):
-    """S = U* - sum_j W_j V_j*^-1 W_j^T and the V_j*^-1, with damping lam."""
-    Vinv = np.linalg.inv(_damped(b.V, lam))
-    WV = b.W @ Vinv
-    S = _damped(b.U, lam) - (WV @ b.W.transpose(0, 2, 1)).sum(axis=0)
-    return S, Vinv, WV
-
-
-def _step(b: _Blocks, lam: float):
-    """The damped Gauss-Newton step (d intrinsics (m,), d poses (M, 6)) for J d = -r."""
-    S, Vinv, WV = _schur(b, lam)
-    rhs = b.g_a - (WV @ b.g_b[:, :, None]).sum(axis=0)[:, 0]
-    da = -np.linalg.solve(S, rhs)
-    rhs_b = b.g_b + (b.W.transpose(0, 2, 1) @ da)
-    db = -(Vinv @ rhs_b[:, :, None])[:, :, 0]
-    return da, db
-
-
-def _apply(st: _State, free, da, db) -> _State:
-    new = st.copy()
-    new.K[0, 0] += da[0]
-    new.K[1, 1] += da[1]
-    new.K[0, 2] += da[2]
-    new.K[1, 2] += da[3]
-    new.dist[list(free)] += da[4:]
-    for j, d in enumerate(db):
-        new.rvecs[j] = new.rvecs[j] + d[:3]
-        new.tvecs[j] = new.tvecs[j] + d[3:]
-    return new
-
-
-def _cost(res: Sequence[NDArray[np.float64]]) -> float:
-    return sum(float(r @ r) for r in res)
-
-
-def _levenberg_marquardt(objs, imgs, st: _State, free, max_iterations: int = 100):
-    """Minimise the squared reprojection error over intrinsics and poses (step 2)."""
-    res, blocks = _residuals(objs, imgs, st, free)
-    cost = _cost(res)
-    lam = 1e-3
-    iterations = 0
-    while iterations < max_iterations:
-        iterations += 1
-        accepted = False
-        while lam < 1e12:
-            try:
-                da, db = _step(blocks, lam)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            trial = _apply(st, free, da, db)
-            res_t, blocks_t = _residuals(objs, imgs, trial, free)
-            cost_t = _cost(res_t)
-            if np.isfinite(cost_t) and cost_t < cost:
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted:
-            break
-        decrease = (cost - cost_t) / max(cost, 1e-300)
-        st, res, blocks, cost = trial, res_t, blocks_t, cost_t
-        lam = max(lam / 10.0, 1e-9)
-        if decrease < 1e-10:
-            break
-    return st, res, blocks, iterations
-
-
 @dataclass
 class _Fit:
     model: str
     free: tuple[int, ...]
-    state: _State
+    state: BundleState
     residuals: list[NDArray[np.float64]]
-    blocks: _Blocks
+    blocks: NormalEquations
     iterations: int
 
     @property
     def cost(self) -> float:
-        return _cost(self.residuals)
+        return total_cost(self.residuals)
 
     @property
     def n_obs(self) -> int:
@@ -384,7 +158,7 @@ class _Fit:
 
     def unit_covariance(self) -> NDArray[np.float64]:
         """(J^T J)^-1 on the intrinsics (the covariance per unit pixel variance)."""
-        S = _schur(self.blocks, 0.0)[0]
+        S = schur_complement(self.blocks, 0.0)[0]
         d = 1.0 / np.sqrt(np.maximum(np.diag(S), 1e-300))
         try:
             inv = np.linalg.inv(S * np.outer(d, d))
@@ -393,18 +167,18 @@ class _Fit:
         return inv * np.outer(d, d)
 
 
-def _fit(objs, imgs, st: _State, model: str, max_iterations: int) -> _Fit:
+def _fit(objs, imgs, st: BundleState, model: str, max_iterations: int) -> _Fit:
     free = DISTORTION_MODELS[model]
     st = st.copy()
     fixed = [i for i in range(len(st.dist)) if i not in free]
     st.dist[fixed] = 0.0
-    st, res, blocks, it = _levenberg_marquardt(objs, imgs, st, free, max_iterations)
+    st, res, blocks, it = levenberg_marquardt(objs, imgs, st, free, max_iterations)
     if not (np.all(np.isfinite(st.K)) and np.all(np.isfinite(st.dist))):
         raise SolverError("intrinsics refinement diverged (non-finite parameters)")
     return _Fit(model, free, st, res, blocks, it)
 
 
-def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations: int):
+def _select_model(objs, imgs, st: BundleState, models: Sequence[str], max_iterations: int):
     """Fit the richest model of a nested ladder; keep the simplest model whose left-out
     coefficients are jointly insignificant in that fit, and refit it.
 
@@ -421,7 +195,7 @@ def _select_model(objs, imgs, st: _State, models: Sequence[str], max_iterations:
     if len(models) == 1:
         return richest, richest, ()
     cov = richest.unit_covariance() * richest.sigma2
-    theta = _intrinsic_vector(richest.state, richest.free)
+    theta = intrinsic_vector(richest.state, richest.free)
     table, chosen_model = [], models[-1]
     for model in models:
         left_out = [4 + k for k, i in enumerate(richest.free) if i not in DISTORTION_MODELS[model]]
@@ -541,7 +315,7 @@ def calibrate_intrinsics(
         K0 = initial.K.copy()
         dist0[: min(n_dist, len(initial.dist))] = initial.dist[:n_dist]
         rvecs, tvecs = _poses_for(sel_o, sel_u, K0, dist0)
-    st = _State(K0, dist0, rvecs, tvecs)
+    st = BundleState(K0, dist0, rvecs, tvecs)
     while True:
         sel_o, sel_u = [objs[j] for j in keep], [imgs[j] for j in keep]
         chosen, richest, table = _select_model(sel_o, sel_u, st, models, max_iterations)
@@ -616,9 +390,9 @@ def cramer_rao_covariance(
     dist = np.zeros(n_dist)
     dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
     poses = [np.asarray(T, dtype=np.float64) for T in T_c_w]
-    st = _State(camera.K.copy(), dist, [cv2.Rodrigues(T[:3, :3])[0].ravel() for T in poses],
-                [T[:3, 3].copy() for T in poses])
+    rvecs = [np.asarray(cv2.Rodrigues(T[:3, :3])[0], dtype=np.float64).ravel() for T in poses]
+    st = BundleState(camera.K.copy(), dist, rvecs, [T[:3, 3].copy() for T in poses])
     objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]
     imgs = [np.zeros((len(o), 2)) for o in objs]
-    _, blocks = _residuals(objs, imgs, st, free)
-    return pixel_std**2 * np.linalg.inv(_schur(blocks, 0.0)[0])
+    _, blocks = reprojection_residuals(objs, imgs, st, free)
+    return pixel_std**2 * np.linalg.inv(schur_complement(blocks, 0.0)[0])

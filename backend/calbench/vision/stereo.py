@@ -298,32 +298,18 @@ def calibrate_stereo(
     elif init == "essential":
         raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
     T_start = T_linear if T_linear is not None else _pnp_stereo(views, camera_l, camera_r)
+    def refine(views: _Views, T_r_l, T_r_w):
+        return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_w,
+                             refine_intrinsics=refine_intrinsics)
+
     poses = [board_pose(camera_r, o, b) for o, b in zip(views.obj, views.uv_r, strict=True)]
-    bundle = refine_stereo(
-        views.obj,
-        views.uv_l,
-        views.uv_r,
-        camera_l,
-        camera_r,
-        T_start,
-        poses,
-        refine_intrinsics=refine_intrinsics,
-    )
+    bundle = refine(views, T_start, poses)
     used, rejected = _outlier_views(bundle)
     if rejected:
         views = _Views(
             *(tuple(getattr(views, f)[i] for i in used) for f in ("obj", "uv_l", "uv_r"))
         )
-        bundle = refine_stereo(
-            views.obj,
-            views.uv_l,
-            views.uv_r,
-            camera_l,
-            camera_r,
-            bundle.T_r_l,
-            [bundle.T_r_w[i] for i in used],
-            refine_intrinsics=refine_intrinsics,
-        )
+        bundle = refine(views, bundle.T_r_l, [bundle.T_r_w[i] for i in used])
     cam_l, cam_r, T_r_l = bundle.camera_l, bundle.camera_r, bundle.T_r_l
     F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
     sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
