@@ -11,8 +11,9 @@ import pytest
 
 from calbench.cli import main
 from calbench.io.camera_format import read_camera
+from shared_data import SHARED_DATA
 
-DATA = Path("/work/shared/data/opencv-stereo-chessboard-9x6")
+DATA = SHARED_DATA / "opencv-stereo-chessboard-9x6"
 LEFT = sorted(str(p) for p in DATA.glob("left*.jpg"))
 ARGS = ["calibrate", "intrinsics", "--board", "chessboard", "--cols", "9", "--rows", "6",
         "--square", "0.025"]

@@ -8,8 +8,9 @@ from pathlib import Path
 import pytest
 
 from calbench.cli import main
+from shared_data import SHARED_DATA
 
-ROSI = Path("/work/shared/data/rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json")
+ROSI = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json"
 
 
 def _run(argv: list[str]) -> int:

@@ -16,8 +16,9 @@ from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
 from calbench.vision.camera import CameraModel
 from calbench.vision.targets import DotGrid
+from shared_data import SHARED_DATA
 
-DATA = Path("/work/shared/data/opencv-stereo-chessboard-9x6")
+DATA = SHARED_DATA / "opencv-stereo-chessboard-9x6"
 
 
 def _run(args: list[str]) -> int:

@@ -10,8 +10,9 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.io.images import read_image
+from shared_data import SHARED_DATA
 
-REAL_JPEG = Path("/work/shared/data/opencv-stereo-chessboard-9x6/left01.jpg")
+REAL_JPEG = SHARED_DATA / "opencv-stereo-chessboard-9x6/left01.jpg"
 
 
 def test_reads_jpeg_and_png_as_bgr(tmp_path: Path) -> None:

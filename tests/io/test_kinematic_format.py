@@ -27,8 +27,9 @@ from calbench.robot.presets import (
 )
 from calbench.solve.kinematic import calibrate, evaluate
 from calbench.solve.kinematic_model import synthetic_dataset
+from shared_data import SHARED_DATA
 
-ROSI = Path("/work/shared/data/rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json")
+ROSI = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json"
 
 
 @pytest.fixture(scope="module")

@@ -13,8 +13,9 @@ from calbench.errors import InvalidInputError
 from calbench.io.robot_format import read_robot, robot_from_dict, robot_to_dict, write_robot
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.presets import kiwifruit_arm_nominal, robonaut_arm_truth, rvm1_nominal
+from shared_data import SHARED_DATA
 
-DATASET = Path("/work/shared/data/rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json")
+DATASET = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json"
 
 
 @pytest.mark.parametrize("make", [robonaut_arm_truth, kiwifruit_arm_nominal, rvm1_nominal])

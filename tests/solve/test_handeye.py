@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -18,8 +17,9 @@ from calbench.solve.handeye import (
     hand_eye_floor,
 )
 from calbench.solve.handeye_closed_form import closed_form_axxb, park_martin
+from shared_data import SHARED_DATA
 
-DATA = Path("/work/shared/data")
+DATA = SHARED_DATA
 CAMODOCAL = DATA / "camodocal-artag-eye-to-hand"
 
 

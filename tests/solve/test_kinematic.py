@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,10 +23,11 @@ from calbench.solve.kinematic import (
     evaluate,
 )
 from calbench.solve.kinematic_model import Layout, synthetic_dataset
+from shared_data import SHARED_DATA
 
 SIGMA = 0.005  # m per axis, ANCHORS.md's set-up
 T_MB = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.2, 1.0])
-ROSI = Path("/work/shared/data/rosi-kinematic-2axis-positioner")
+ROSI = SHARED_DATA / "rosi-kinematic-2axis-positioner"
 
 
 def _joints(arm, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -13,8 +13,9 @@ from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
 from calbench.solve.handeye import calibrate_hand_eye, pose_scatter
 from calbench.solve.pose_streams import estimate_time_offset, interpolate_poses
+from shared_data import SHARED_DATA
 
-ETHZ = Path("/work/shared/data/ethz-robot-arm-sr300-eye-in-hand")
+ETHZ = SHARED_DATA / "ethz-robot-arm-sr300-eye-in-hand"
 
 
 def read_pose_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:

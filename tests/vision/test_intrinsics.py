@@ -4,7 +4,6 @@ model selection, outliers and degenerate inputs."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -17,8 +16,9 @@ from calbench.vision.detect.chessboard import detect_chessboard
 from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.targets import Checkerboard
 from calbench.vision.zhang import homography_dlt, initial_estimate, zhang_closed_form
+from shared_data import SHARED_DATA
 
-DATA = Path("/work/shared/data")
+DATA = SHARED_DATA
 BOARD = Checkerboard()
 K_TRUE = np.array([[1400.0, 0, 960.0], [0, 1405.0, 600.0], [0, 0, 1]])
 CAMERA = CameraModel(K_TRUE, [-0.25, 0.1, 0.001, -0.0005, 0.0], (1920, 1200))

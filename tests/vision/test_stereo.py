@@ -24,8 +24,9 @@ from calbench.vision.stereo import (
 )
 from calbench.vision.targets import DotGrid
 from calbench.vision.triangulation import normalised_points
+from shared_data import SHARED_DATA
 
-DATA = Path("/work/shared/data/opencv-stereo-chessboard-9x6")
+DATA = SHARED_DATA / "opencv-stereo-chessboard-9x6"
 
 CAM_L = CameraModel(
     K=np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]),
