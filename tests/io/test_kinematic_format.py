@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +85,7 @@ def test_result_round_trip_predicts_the_same_points(tmp_path: Path) -> None:
 def test_unknown_format_or_version_is_named(doc, fmt) -> None:
     d = copy.deepcopy(doc)
     d["format"] = fmt
-    with pytest.raises(InvalidInputError, match=f"unknown format {fmt!r}"):
+    with pytest.raises(InvalidInputError, match=re.escape(repr(fmt))):
         dataset_from_dict(d)
 
 

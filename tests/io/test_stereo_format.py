@@ -77,7 +77,7 @@ def test_round_trip_keeps_the_rig_and_writes_the_seed_epipolar_constraint(tmp_pa
 
 def test_other_documents_are_refused_with_the_reason(tmp_path: Path) -> None:
     good = stereo_to_dict(StereoRig(CAM_L, CAM_R, T_R_L))
-    with pytest.raises(InvalidInputError, match="unsupported stereo format 'calbench/stereo@2'"):
+    with pytest.raises(InvalidInputError, match="unsupported stereo format version 'calbench/st"):
         stereo_from_dict({**good, "format": "calbench/stereo@2"})
     with pytest.raises(InvalidInputError, match="no 'right' camera"):
         stereo_from_dict({k: v for k, v in good.items() if k != "right"})

@@ -20,15 +20,25 @@ from calbench.errors import InvalidInputError
 T = TypeVar("T")
 
 
-def check_format(d: Any, expected: str, kind: str) -> None:
-    """InvalidInputError unless d is a mapping whose "format" is `expected`."""
+def check_format(d: Any, expected: str, kind: str, source: str | None = None) -> None:
+    """InvalidInputError unless d is a mapping whose "format" is `expected`.
+
+    Another version of the same format ("calbench/robot@2") and another document altogether
+    get different messages, prefixed by `source` (a file name) when given.
+    """
+    where = f"{source}: " if source else ""
     if not isinstance(d, Mapping):
-        raise InvalidInputError(f"a {kind} document must be a JSON object")
+        raise InvalidInputError(f"{where}a {expected} document must be a JSON object")
     fmt = d.get("format")
-    if fmt != expected:
+    if fmt == expected:
+        return
+    family = expected.split("@")[0] + "@"
+    if isinstance(fmt, str) and fmt.startswith(family):
         raise InvalidInputError(
-            f"unsupported {kind} format {fmt!r}; this version of calbench reads {expected!r}"
+            f"{where}unsupported {kind} format version {fmt!r}; "
+            f"this version of calbench reads {expected!r}"
         )
+    raise InvalidInputError(f"{where}not a {expected} document (format is {fmt!r})")
 
 
 def numeric_array(

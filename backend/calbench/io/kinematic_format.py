@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.io._document import check_format
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.solve.kinematic import (
     Evaluation,
@@ -28,16 +29,6 @@ from calbench.solve.kinematic import (
 
 DATASET_FORMAT = "calbench/kinematic-dataset@1"
 RESULT_FORMAT = "calbench/kinematic-result@1"
-
-
-def _check_format(d: Any, expected: str, source: str) -> None:
-    if not isinstance(d, Mapping):
-        raise InvalidInputError(f"{source}: expected a JSON object of format {expected}")
-    fmt = d.get("format")
-    if fmt != expected:
-        raise InvalidInputError(
-            f"{source}: unknown format {fmt!r}; this reader knows {expected!r}"
-        )
 
 
 def _numbers(value: Any, n: int, what: str, sample: str) -> list[float]:
@@ -67,7 +58,7 @@ def _matrix(value: Any, what: str) -> np.ndarray:
 
 def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDataset:
     """Read a calbench/kinematic-dataset@1 document (a dict parsed from JSON)."""
-    _check_format(d, DATASET_FORMAT, source)
+    check_format(d, DATASET_FORMAT, "kinematic dataset", source)
     if "robot" not in d or "samples" not in d:
         raise InvalidInputError(f"{source}: needs 'robot' and 'samples'")
     robot = robot_from_dict(d["robot"])
@@ -158,7 +149,7 @@ def result_to_dict(result: KinematicResult) -> dict[str, Any]:
 
 def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResult:
     """Read a calbench/kinematic-result@1 document."""
-    _check_format(d, RESULT_FORMAT, source)
+    check_format(d, RESULT_FORMAT, "kinematic result", source)
     try:
         fit = FitSummary(float(d["fit"]["rms"]), float(d["fit"]["mean"]),
                          float(d["fit"]["max"]), int(d["fit"]["n"]))

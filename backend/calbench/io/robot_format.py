@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.io._document import check_format
 from calbench.robot import kiwifruit, rvm1
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.kiwifruit import KiwifruitArm
@@ -59,15 +60,7 @@ def robot_to_dict(model: ArmModel) -> dict[str, Any]:
 
 def robot_from_dict(doc: Mapping[str, Any]) -> ArmModel:
     """The arm model of a calbench/robot@1 document; InvalidInputError naming what is wrong."""
-    if not isinstance(doc, Mapping):
-        raise InvalidInputError(f"a {FORMAT} document must be a JSON object")
-    fmt = doc.get("format")
-    if fmt != FORMAT:
-        if isinstance(fmt, str) and fmt.startswith("calbench/robot@"):
-            raise InvalidInputError(
-                f"unsupported robot format version {fmt!r}; this reads {FORMAT}"
-            )
-        raise InvalidInputError(f"not a {FORMAT} document (format is {fmt!r})")
+    check_format(doc, FORMAT, "robot")
     name = doc.get("name", "robot")
     if not isinstance(name, str):
         raise InvalidInputError("robot 'name' must be a string")
