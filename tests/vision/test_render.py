@@ -9,11 +9,10 @@ import pytest
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.render import Lighting, ray_grid, render_stereo_pair, render_target
+from calbench.vision.render import Lighting, render_stereo_pair, render_target
 from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid
 
 STRONG = np.array([-0.35, 0.15, 0.001, -0.0005, -0.02])
-RATIONAL = np.array([0.2, -0.05, 0.0008, 0.0004, 0.01, 0.3, 0.02, 0.01])
 
 
 def vga(dist=STRONG) -> CameraModel:
@@ -84,11 +83,18 @@ def _brute_force_levels(camera, target, T, n=16) -> np.ndarray:
 
 
 @pytest.mark.parametrize(
-    "target", [Checkerboard(5, 4, 0.05), DotGrid(5, 4, 0.05, 0.015)], ids=["checker", "dots"]
+    "target, distance",
+    [
+        (Checkerboard(5, 4, 0.05), 0.6),
+        (DotGrid(5, 4, 0.05, 0.015), 0.6),
+        (DotGrid(5, 4, 0.05, 0.015), 0.12),
+    ],
+    ids=["checker", "dots", "dots-close-up"],
 )
-def test_grey_levels_equal_the_exact_pixel_coverage(target) -> None:
+def test_grey_levels_equal_the_exact_pixel_coverage(target, distance) -> None:
+    # Close up, a texel of the dot label texture (1 / 16 dot radius) spans over a pixel.
     camera = CameraModel(np.array([[180.0, 0, 81], [0, 180, 59], [0, 0, 1]]), STRONG, (160, 120))
-    T = from_rotvec_t(np.array([0.35, -0.3, 0.3]), np.array([0.01, 0.02, 0.6]))
+    T = from_rotvec_t(np.array([0.35, -0.3, 0.3]), np.array([0.01, 0.02, distance]))
     rendered = render_target(camera, target, T)[..., 0].astype(float)
     reference = _brute_force_levels(camera, target, T)
     diff = np.abs(rendered - reference)
@@ -135,17 +141,6 @@ def test_dot_ink_centroids_equal_the_projected_circles_centroids(target) -> None
         assert patch.sum() == pytest.approx(abs(area), rel=1e-3)
 
 
-@pytest.mark.parametrize("dist", [STRONG, RATIONAL], ids=["strong-barrel", "rational"])
-def test_ray_grid_reprojects_to_the_pixel_centres(dist) -> None:
-    camera = vga(dist)
-    grid = ray_grid(camera)
-    rays = np.concatenate([grid.xy.reshape(-1, 2), np.ones((grid.valid.size, 1))], axis=1)
-    uv = project_points(camera, rays[grid.valid.ravel()])
-    v, u = np.nonzero(grid.valid)
-    assert grid.valid.mean() > 0.99
-    assert np.abs(uv - np.column_stack([u, v])).max() < 1e-4
-
-
 def test_noise_is_seeded_and_has_the_requested_std() -> None:
     camera, board = vga(), Checkerboard(9, 6, 0.04)
     clean = render_target(camera, board, POSES[0]).astype(float)
@@ -183,6 +178,18 @@ def test_a_target_behind_the_camera_leaves_only_background() -> None:
     img = render_target(vga(), Checkerboard(), T)
     assert img.shape == (480, 640, 3) and img.dtype == np.uint8
     assert np.all(img == round(Lighting().background))
+
+
+def test_a_noisy_stereo_pair_equals_two_renders_drawing_from_one_rng() -> None:
+    left, right = vga(), vga(np.zeros(5))
+    T_r_l = from_rotvec_t(np.array([0.0, -0.05, 0.0]), np.array([-0.08, 0.0, 0.0]))
+    target, opts = DotGrid(9, 7, 0.05, 0.01), {"noise_std": 2.0, "blur_sigma_px": 0.7}
+    img_l, img_r = render_stereo_pair(
+        left, right, POSES[0], T_r_l @ POSES[0], target, rng=np.random.default_rng(3), **opts
+    )
+    rng = np.random.default_rng(3)
+    assert np.array_equal(img_l, render_target(left, target, POSES[0], rng=rng, **opts))
+    assert np.array_equal(img_r, render_target(right, target, T_r_l @ POSES[0], rng=rng, **opts))
 
 
 def test_stereo_pair_renders_each_camera_at_its_pose() -> None:

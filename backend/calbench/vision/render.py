@@ -1,19 +1,18 @@
 """Render planar calibration targets through a distorted camera, by casting one ray per sample.
 
-Every pixel centre (u, v) is undistorted once per camera to a normalised ray (x, y, 1) by a
-Newton inverse of OpenCV's distortion model (accurate to far below 1e-4 px), together with the
-ray's Jacobian d(x, y)/d(u, v); the grid is cached, since it does not depend on the pose. For a
-pose T_c_w the ray meets the target plane z = 0 at (X, Y) = dehomog(H^-1 (x, y, 1)) with
-H = [r1 r2 t] of T_c_w. The pattern is point-sampled at every pixel centre (for speed by
-cv2.remap's nearest neighbour in a texture of one texel per square, or per half pitch plus one
-wrapped dot cell whose texels near the dot's edge say "unsure"); pixels whose 3x3
-neighbourhood holds more than one label (background, paper, ink) lie on an edge and are
-re-evaluated with `supersample` x `supersample` sub-samples, each carrying the exact coverage of
-its sub-pixel box by the locally linearised edge (the box distribution of the edge function over
-the box has a trapezoid CDF), and averaged: a box filter over the pixel. A straight edge is thus
-rendered with its exact pixel coverage, so corners and dot centres agree with `project_points`
-(see tests/vision/test_render.py). Then the lighting gain, a Gaussian blur and seeded noise.
-Only the target's bounding box (from a coarse grid of rays) is evaluated.
+Every pixel centre has a cached normalised ray (x, y, 1) and ray Jacobian d(x, y)/d(u, v)
+(vision/rays.py). For a pose T_c_w the ray meets the target plane z = 0 at
+(X, Y) = dehomog(H^-1 (x, y, 1)) with H = [r1 r2 t] of T_c_w. The pattern is point-sampled at
+every pixel centre by cv2.remap's nearest neighbour in a label texture: one texel per square for
+a checkerboard (exact), a fine texture of the whole target for dot targets whose texels near an
+edge say "unsure". Pixels whose 3x3 neighbourhood holds more than one label (background, paper,
+ink) or an unsure one lie on an edge and are re-evaluated: the exact coverage of the pixel's box
+by the locally linearised edge (the box distribution of the edge function over the box has a
+trapezoid CDF), and where the box holds a corner or a dot's curved edge, `supersample` x
+`supersample` such sub-pixel boxes averaged: a box filter over the pixel. A straight edge is
+thus rendered with its exact pixel coverage, so corners and dot centres agree with
+`project_points` (see tests/vision/test_render.py). Then the lighting gain, a Gaussian blur and
+seeded noise. Only the target's bounding box (from a coarse grid of rays) is evaluated.
 
 Decisions: the checkerboard's top-left square is dark, the board carries a white margin of one
 square; dot targets are dark dots on white paper of the target's `extent`; outside the paper,
@@ -24,21 +23,25 @@ top-left pixel.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import RectBivariateSpline
 
 from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel
+from calbench.vision.rays import RayGrid, ray_grid
 from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
 
-_BACKGROUND, _PAPER, _INK, _UNSURE = 0, 1, 2, 3
-_DOT_CELL = 255  # a dot grid cell whose label the fine dot texture decides
-_DOT_TEXELS = 256  # texels per pitch of the dot texture (small enough to stay in cache)
+__all__ = ["Lighting", "RayGrid", "ray_grid", "render_stereo_pair", "render_target"]
+
+# Labels of the point samples; the two unsure ones mark texels near a dot's / the paper's edge.
+_BACKGROUND, _PAPER, _INK, _UNSURE, _PAPER_UNSURE = 0, 1, 2, 3, 4
+_TEXELS_MAX = 4_000_000  # texels of a dot target's label texture (a few MB, built once)
+_CHUNK_SAMPLES = 32768  # sub-samples evaluated at once (a few 100 kB per temporary array)
 _COARSE = 8  # stride of the coarse grid that finds the target's bounding box
 
 
@@ -58,129 +61,6 @@ class Lighting:
     gradient: tuple[float, float] = (0.0, 0.0)
 
 
-@dataclass(frozen=True)
-class RayGrid:
-    """The rays of every pixel centre of one camera (see `ray_grid`); arrays (H, W, ...)."""
-
-    xy: NDArray[np.float64]  # (H, W, 2) normalised ray of every pixel centre
-    xy32: NDArray[np.float32]  # the same in float32, for the fast point labels
-    jac: NDArray[np.float32]  # (H, W, 4) dx/du, dx/dv, dy/du, dy/dv
-    valid: NDArray[np.bool_]  # (H, W) the distortion is invertible there
-    all_valid: bool
-
-
-def _distort(dist: NDArray[np.float64], x: NDArray, y: NDArray):
-    """OpenCV's distortion of normalised (x, y) and its Jacobian (4 arrays)."""
-    k1, k2, p1, p2, k3 = dist[:5]
-    k4, k5, k6 = dist[5:8] if dist.size == 8 else (0.0, 0.0, 0.0)
-    r2 = x * x + y * y
-    num = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    den = 1 + r2 * (k4 + r2 * (k5 + r2 * k6))
-    radial = num / den
-    d_radial = (k1 + r2 * (2 * k2 + 3 * k3 * r2)) * den - num * (k4 + r2 * (2 * k5 + 3 * k6 * r2))
-    d_radial /= den * den
-    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
-    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
-    j00 = radial + 2 * x * x * d_radial + 2 * p1 * y + 6 * p2 * x
-    j01 = 2 * x * y * d_radial + 2 * p1 * x + 2 * p2 * y
-    j10 = 2 * x * y * d_radial + 2 * p1 * x + 2 * p2 * y
-    j11 = radial + 2 * y * y * d_radial + 6 * p1 * y + 2 * p2 * x
-    return xd, yd, (j00, j01, j10, j11)
-
-
-def _newton_undistort(dist, xt, yt, x, y, tol: float):
-    """Solve distort(x, y) = (xt, yt) by Newton from (x, y) (flat arrays, updated in place).
-
-    Returns the Jacobian (4 arrays) of the distortion at each point's last evaluation and the
-    last step's size: converged where it is below `tol` (the error after it is ~ its square)."""
-    jac = np.zeros((4, x.size))
-    last = np.full(x.size, np.inf)
-    active: slice | NDArray[np.intp] = slice(None)  # a slice while all points iterate: no copies
-    for _ in range(30):
-        xa, ya = x[active], y[active]
-        xd, yd, (j00, j01, j10, j11) = _distort(dist, xa, ya)
-        ex, ey = xd - xt[active], yd - yt[active]
-        det = j00 * j11 - j01 * j10
-        det = np.where(np.abs(det) < 1e-12, 1e-12, det)
-        # Damping keeps Newton inside the invertible zone where barrel distortion folds over.
-        step_x = np.clip((j11 * ex - j01 * ey) / det, -0.5, 0.5)
-        step_y = np.clip((j00 * ey - j10 * ex) / det, -0.5, 0.5)
-        x[active], y[active] = xa - step_x, ya - step_y
-        for k, j in enumerate((j00, j01, j10, j11)):
-            jac[k, active] = j
-        last[active] = np.maximum(np.abs(step_x), np.abs(step_y))
-        pending = np.nonzero(~(last < tol))[0]
-        if pending.size == 0:
-            break
-        active = pending
-    return jac, last
-
-
-@lru_cache(maxsize=8)
-def _ray_grid_cached(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> RayGrid:
-    K = np.frombuffer(K_bytes).reshape(3, 3)
-    dist = np.frombuffer(dist_bytes)
-    A_inv = np.linalg.inv(K[:2, :2])
-
-    def targets(u, v):
-        du, dv = u - K[0, 2], v - K[1, 2]
-        return (A_inv[0, 0] * du + A_inv[0, 1] * dv).ravel(), (A_inv[1, 1] * dv).ravel()
-
-    # Solve a coarse grid fully (OpenCV's fixed-point undistortion as its start); its cubic
-    # spline starts every pixel so close that one Newton step converges (error ~ step^2).
-    step = _COARSE
-    cu, cv = np.meshgrid(
-        np.arange(0, width + step, step, dtype=np.float64),
-        np.arange(0, height + step, step, dtype=np.float64),
-    )
-    start = cv2.undistortPoints(
-        np.stack([cu, cv], axis=-1).reshape(-1, 1, 2), K, dist,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 1e-12),
-    ).reshape(-1, 2)  # fmt: skip
-    x, y = start[:, 0].copy(), start[:, 1].copy()
-    _newton_undistort(dist, *targets(cu, cv), x, y, 1e-12)
-    ax_u, ax_v = np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64)
-    x, y = (
-        RectBivariateSpline(cv[:, 0], cu[0], c.reshape(cu.shape))(ax_v, ax_u).ravel()
-        for c in (x, y)
-    )
-    u, v = np.meshgrid(ax_u, ax_v)
-    (j00, j01, j10, j11), last = _newton_undistort(dist, *targets(u, v), x, y, 1e-6)
-    det = j00 * j11 - j01 * j10
-    valid = ((last < 1e-6) & (det > 0) & np.isfinite(x) & np.isfinite(y)).reshape(height, width)
-    # d(x, y)/d(u, v) = inverse(d(xd, yd)/d(x, y)) @ A_inv
-    safe = np.where(valid.ravel(), det, 1.0)
-    i00, i01, i10, i11 = j11 / safe, -j01 / safe, -j10 / safe, j00 / safe
-    jac = (
-        np.stack(
-            [
-                i00 * A_inv[0, 0],
-                i00 * A_inv[0, 1] + i01 * A_inv[1, 1],
-                i10 * A_inv[0, 0],
-                i10 * A_inv[0, 1] + i11 * A_inv[1, 1],
-            ],
-            axis=-1,
-        )
-        .astype(np.float32)
-        .reshape(height, width, 4)
-    )
-    xy = np.stack([x, y], axis=-1).reshape(height, width, 2)
-    xy[~valid] = 0.0
-    return RayGrid(
-        xy=xy, xy32=xy.astype(np.float32), jac=jac, valid=valid, all_valid=bool(valid.all())
-    )
-
-
-def ray_grid(camera: CameraModel) -> RayGrid:
-    """The cached ray grid of a camera: for every pixel centre the normalised ray (x, y) with
-    z = 1 in the camera frame through the lens distortion, its Jacobian d(x, y)/d(u, v) and
-    whether the distortion is invertible there (reprojects to the pixel within 1e-6 px)."""
-    w, h = camera.image_size
-    if w <= 0 or h <= 0:
-        raise InvalidInputError(f"camera image_size must be positive, got {camera.image_size}")
-    return _ray_grid_cached(camera.K.tobytes(), camera.dist.tobytes(), w, h)
-
-
 def _paper_extent(target: PlanarTarget) -> tuple[float, float]:
     w, h = target.extent
     if isinstance(target, Checkerboard):
@@ -198,76 +78,61 @@ def _to_target(Hinv: NDArray[np.float64], x: NDArray, y: NDArray):
     return X, Y, w_safe, hit
 
 
-def _label_frame(target: PlanarTarget) -> NDArray[np.float64]:
-    """Affine (3, 3) from target-plane (X, Y, 1) to the texel coordinates of the target's cell
-    texture (`_cells`; texel c spans c -+ 0.5, as cv2.remap's nearest neighbour rounds):
-    squares plus a margin cell for a checkerboard, half-pitch cells for a dot grid; metres for
-    other targets."""
-    if isinstance(target, Checkerboard):
-        cell, (ew, eh) = target.square, target.extent
-        ox, oy = ew / (2 * cell) + 0.5, eh / (2 * cell) + 0.5  # one margin cell, half a texel
-    elif isinstance(target, DotGrid):
-        cell, (ew, eh) = target.pitch / 2, target.extent
-        ox, oy = ew / (2 * cell) - 0.5, eh / (2 * cell) - 0.5
-    else:
-        return np.eye(3)
+def _checker_frame(target: Checkerboard) -> NDArray[np.float64]:
+    """Affine (3, 3) from target-plane (X, Y, 1) to the texel coordinates of `_cells` (texel c
+    spans c -+ 0.5, as cv2.remap's nearest neighbour rounds): one square, one margin cell."""
+    cell, (ew, eh) = target.square, target.extent
+    ox, oy = ew / (2 * cell) + 0.5, eh / (2 * cell) + 0.5  # one margin cell, half a texel
     return np.array([[1 / cell, 0, ox], [0, 1 / cell, oy], [0, 0, 1]])
 
 
 @lru_cache(maxsize=16)
-def _cells(target: Checkerboard | DotGrid, front: bool) -> NDArray[np.uint8]:
-    """Label of every cell: checkerboard squares (top-left dark) with a margin cell around;
-    dot grid half-pitch cells, `_DOT_CELL` where a dot may be (the margin is plain paper)."""
-    if isinstance(target, Checkerboard):
-        cells = np.full((target.rows + 3, target.cols + 3), _PAPER, dtype=np.uint8)
-        if front:
-            j, i = np.mgrid[0 : target.rows + 1, 0 : target.cols + 1]
-            cells[1:-1, 1:-1][(i + j) % 2 == 0] = _INK
-        return cells
-    cells = np.full((2 * target.rows + 2, 2 * target.cols + 2), _PAPER, dtype=np.uint8)
+def _cells(target: Checkerboard, front: bool) -> NDArray[np.uint8]:
+    """Label of every checkerboard square (top-left dark), with a paper margin cell around."""
+    cells = np.full((target.rows + 3, target.cols + 3), _PAPER, dtype=np.uint8)
     if front:
-        cells[1:-1, 1:-1] = _DOT_CELL
+        j, i = np.mgrid[0 : target.rows + 1, 0 : target.cols + 1]
+        cells[1:-1, 1:-1][(i + j) % 2 == 0] = _INK
     return cells
 
 
 @lru_cache(maxsize=8)
-def _dot_texture(radius_over_pitch: float) -> NDArray[np.uint8]:
-    """One pitch cell, dot in the middle, `_DOT_TEXELS` texels a side; texels within a texel
-    of the dot's edge are `_UNSURE` (nearest-neighbour lookup may pick the wrong side)."""
-    c = (np.arange(_DOT_TEXELS) + 0.5) / _DOT_TEXELS - 0.5
-    dist = np.hypot(*np.meshgrid(c, c))
-    tex = np.where(dist < radius_over_pitch, _INK, _PAPER).astype(np.uint8)
-    tex[np.abs(dist - radius_over_pitch) < 1.0 / _DOT_TEXELS] = _UNSURE
-    return tex
+def _dot_texture(
+    target: DotGrid | CircularDotArray, front: bool
+) -> tuple[NDArray[np.uint8], NDArray[np.float64]]:
+    """Label texture (uint8) of a dot target and the affine (3, 3) from the target plane to its
+    texel coordinates. A texel holds the label of its centre, or `_UNSURE` / `_PAPER_UNSURE`
+    within a texel of a dot's / the paper's edge: a nearest-neighbour lookup lands within
+    sqrt(2) / 2 texel of the centre, so every sure label it returns is exact."""
+    pw, ph = target.extent
+    t = max(target.dot_radius / 16, float(np.sqrt(pw * ph / _TEXELS_MAX)))
+    nx, ny = int(np.ceil(pw / t)) + 3, int(np.ceil(ph / t)) + 3  # a rim of background texels
+    X = ((np.arange(nx) - (nx - 1) / 2) * t).astype(np.float32)[None, :]
+    Y = ((np.arange(ny) - (ny - 1) / 2) * t).astype(np.float32)[:, None]
+    paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
+    tex = paper.astype(np.uint8)
+    if front:
+        cx, cy = _nearest_dot(target, X, Y)
+        r = np.hypot(X - cx, Y - cy)
+        tex[paper & (r < target.dot_radius)] = _INK
+        tex[np.abs(r - target.dot_radius) < t] = _UNSURE
+    # Not the distance to the paper's outline near its corners, but never more than it.
+    tex[np.minimum(np.abs(pw / 2 - np.abs(X)), np.abs(ph / 2 - np.abs(Y))) < t] = _PAPER_UNSURE
+    frame = np.array([[1 / t, 0, (nx - 1) / 2], [0, 1 / t, (ny - 1) / 2], [0, 0, 1]])
+    return tex, frame
 
 
 def _point_labels(target: PlanarTarget, xy32, Hinv, front: bool) -> NDArray[np.uint8]:
     """Label (background, paper, ink, or unsure) of the pattern at the exact points where the
     rays xy32 (h, w, 2) meet the target plane (Hinv: normalised ray to target plane)."""
-    if isinstance(target, Checkerboard | DotGrid):
-        P = cv2.perspectiveTransform(xy32, _label_frame(target) @ Hinv)
-        labels = cv2.remap(_cells(target, front), P, None, cv2.INTER_NEAREST,
-                           borderMode=cv2.BORDER_CONSTANT, borderValue=_BACKGROUND)  # fmt: skip
-        if isinstance(target, Checkerboard) or not front:
-            return labels
-        # Dots repeat every pitch: a wrapped texture of one cell, the dot at pitch (0, 0).
-        # Cell coordinates c (half pitches) to texels: dot i at u = (c - ox) / 2 + (cols - 1) / 2
-        # = i, texel (u + 1/2) n - 1/2.
-        n, frame = _DOT_TEXELS, _label_frame(target)
-        ox = n * ((target.cols - 1) / 2 - frame[0, 2] / 2) + n / 2 - 0.5
-        oy = n * ((target.rows - 1) / 2 - frame[1, 2] / 2) + n / 2 - 0.5
-        P = cv2.transform(P, np.array([[n / 2, 0, ox], [0, n / 2, oy]]))
-        dots = cv2.remap(_dot_texture(target.dot_radius / target.pitch), P, None,
-                         cv2.INTER_NEAREST, borderMode=cv2.BORDER_WRAP)  # fmt: skip
-        return cv2.min(labels, dots)
-    P = cv2.perspectiveTransform(xy32, Hinv)
-    X, Y = P[..., 0], P[..., 1]
-    pw, ph = _paper_extent(target)
-    paper = (np.abs(X) < pw / 2) & (np.abs(Y) < ph / 2)
-    labels = paper.astype(np.uint8)
-    if front:
-        cx, cy = _nearest_dot(target, X, Y)
-        labels[paper & ((X - cx) ** 2 + (Y - cy) ** 2 < target.dot_radius**2)] = _INK
+    if isinstance(target, Checkerboard):
+        tex, frame = _cells(target, front), _checker_frame(target)
+    else:
+        tex, frame = _dot_texture(target, front)
+    P = cv2.perspectiveTransform(xy32, frame @ Hinv)
+    labels: NDArray[np.uint8] = cv2.remap(  # type: ignore[assignment]  # uint8 in, uint8 out
+        tex, P, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=_BACKGROUND
+    )
     return labels
 
 
@@ -305,8 +170,8 @@ def _box_cdf(d, a, b):
 def _nearest_step(x, a, b, first: float, pitch: float, n: int):
     """Index m of the nearest of the n + 1 edges first + k pitch, and the box fraction beyond
     it (the box is smaller than a step, so only the nearest edge is seen)."""
-    m = np.clip(np.rint((x - first) / pitch), 0, n).astype(np.intp)
-    return m, _box_cdf(x - (first + m * pitch), a, b)
+    k = np.clip(np.rint((x - first) / pitch), 0, n)
+    return k.astype(np.intp), _box_cdf(x - (first + k * pitch), a, b)
 
 
 def _fractional(c):
@@ -320,26 +185,34 @@ def _coverage(target: PlanarTarget, X, Y, jX, jY, need_paper: bool, need_ink: bo
     need_paper / need_ink False: the boxes are known to lie on paper / to hold no ink."""
     if need_paper:
         pw, ph = _paper_extent(target)
-        step = np.array([0.0, 1.0, 0.0])
-        mx, cx = _nearest_step(X, *jX, -pw / 2, pw, 1)
-        my, cy = _nearest_step(Y, *jY, -ph / 2, ph, 1)
+        step = np.array([0.0, 1.0, 0.0], dtype=X.dtype)
+        mx, cx = _nearest_step(X, jX[0], jX[1], -pw / 2, pw, 1)
+        my, cy = _nearest_step(Y, jY[0], jY[1], -ph / 2, ph, 1)
         paper = (step[mx] + (step[mx + 1] - step[mx]) * cx) * (
             step[my] + (step[my + 1] - step[my]) * cy
         )
         corner = _fractional(cx) & _fractional(cy)
     else:
-        paper, corner = np.ones_like(X), np.zeros(X.shape, dtype=bool)
+        paper, corner = 1.0, np.zeros(X.shape, dtype=bool)
     if not need_ink:
-        return paper, np.zeros_like(paper), corner
+        return paper, 0.0, corner
     if isinstance(target, Checkerboard):
         ink, ink_corner = _checker_ink(target, X, Y, jX, jY)
-        return paper, np.minimum(ink, paper), corner | ink_corner
+        return paper, np.minimum(ink, paper) if need_paper else ink, corner | ink_corner
     dx, dy = _nearest_dot(target, X, Y)
     ex, ey = X - dx, Y - dy
     r = np.maximum(np.hypot(ex, ey), 1e-12)
     nx, ny = ex / r, ey / r
-    ink = _box_cdf(target.dot_radius - r, nx * jX[0] + ny * jY[0], nx * jX[1] + ny * jY[1])
-    return paper, np.minimum(ink, paper), corner | _fractional(ink)
+    R = target.dot_radius
+    ink = _box_cdf(R - r, nx * jX[0] + ny * jY[0], nx * jX[1] + ny * jY[1])
+    # Sub-boxes see the dot's edge at other normals. All of them are wholly inked where the box
+    # lies in the disc (r + reach <= R), and all are blank where it lies beyond R + h^2 / (2 R)
+    # (h: a sub-box's reach), the most a sub-box's tangent line can cut into the disc; 2 %
+    # more reach covers the projective bend across the box.
+    reach = 1.02 * np.maximum(np.hypot(jX[0] + jX[1], jY[0] + jY[1]),
+                              np.hypot(jX[0] - jX[1], jY[0] - jY[1]))  # fmt: skip
+    curved = (r + reach > R) & (r - reach < R + reach * reach / (2 * R))
+    return paper, np.minimum(ink, paper) if need_paper else ink, corner | curved
 
 
 def _checker_ink(target: Checkerboard, X, Y, jX, jY):
@@ -350,9 +223,9 @@ def _checker_ink(target: Checkerboard, X, Y, jX, jY):
         (X, jX, target.cols + 1, target.extent[0]),
         (Y, jY, target.rows + 1, target.extent[1]),
     ):
-        m, c = _nearest_step(coord, *jac, -e / 2, target.square, n)
-        box = np.concatenate([[0.0], np.ones(n), [0.0]])
-        sign = np.concatenate([[0.0], (-1.0) ** np.arange(n), [0.0]])
+        m, c = _nearest_step(coord, jac[0], jac[1], -e / 2, target.square, n)
+        box = np.concatenate([[0.0], np.ones(n), [0.0]]).astype(X.dtype)
+        sign = np.concatenate([[0.0], (-1.0) ** np.arange(n), [0.0]]).astype(X.dtype)
         inside.append(box[m] + (box[m + 1] - box[m]) * c)
         signed.append(sign[m] + (sign[m + 1] - sign[m]) * c)
         fractional.append(_fractional(c))
@@ -395,14 +268,15 @@ def _target_bbox(rays: RayGrid, Hinv, target: PlanarTarget):
 
 
 def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
-    """Grey levels (H, W) float32 of the sharp, evenly lit image."""
+    """Grey levels (H, W) float32 of the sharp, evenly lit image, and the box (x0, y0, x1, y1)
+    outside which it is uniform background."""
     rays = ray_grid(camera)
     h, w = rays.valid.shape
     levels = np.array([lighting.background, lighting.paper, lighting.ink], dtype=np.float32)
     out = np.full((h, w), lighting.background, dtype=np.float32)
     Hinv, front = _pose_homography(T_c_w)
     if Hinv is None:
-        return out
+        return out, (0, 0, 0, 0)
     (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
     xy = rays.xy[y0:y1, x0:x1]
     labels = _point_labels(target, rays.xy32[y0:y1, x0:x1], Hinv, front)
@@ -413,83 +287,87 @@ def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
     kernel = np.ones((3, 3), np.uint8)
     lo, hi = cv2.erode(labels, kernel), cv2.dilate(labels, kernel)
     # An edge may cross the outer half of an image border pixel without reaching a centre.
-    for edge, at_border in (
+    for border, at_border in (
         (np.s_[0, :], y0 == 0), (np.s_[-1, :], y1 == h), (np.s_[:, 0], x0 == 0),
         (np.s_[:, -1], x1 == w),
     ):  # fmt: skip
         if at_border:
-            lo[edge], hi[edge] = _BACKGROUND, _INK
+            lo[border], hi[border] = _BACKGROUND, _INK
     region = cv2.LUT(labels, np.resize(levels, 256).astype(np.float32)).reshape(labels.shape)
     # A straight edge through a pixel's box leaves some of the 3x3 centres (whose hull holds
     # the box) on either side (a 4-neighbourhood would do for edges, not for corners). A pixel
     # whose 3x3 labels agree is covered by its label; the others are on an edge, and their
     # neighbours' labels say which coverage (paper, ink) can be fractional.
-    rows, cols = np.nonzero((lo != hi) | (hi == _UNSURE))
-    lo_e, hi_e = lo[rows, cols], hi[rows, cols]
+    edge = np.flatnonzero((lo != hi) | (hi >= _UNSURE))  # flat indices into the box
+    lo_e, hi_e = lo.reshape(-1)[edge], hi.reshape(-1)[edge]
+    ink_only = (lo_e >= _PAPER) & (hi_e <= _UNSURE)
+    paper_only = hi_e == _PAPER
+    pixel = (edge // (x1 - x0) + y0) * w + edge % (x1 - x0) + x0  # flat indices into the image
+    flat_region = region.reshape(-1)
     for need_paper, need_ink, mask in (
-        (False, True, lo_e >= _PAPER),
-        (True, False, hi_e == _PAPER),
-        (True, True, (lo_e == _BACKGROUND) & (hi_e >= _INK)),
+        (False, True, ink_only),
+        (True, False, paper_only),
+        (True, True, ~(ink_only | paper_only)),
     ):
         if mask.any():
-            r, c = rows[mask], cols[mask]
-            region[r, c] = _edge_levels(
-                rays, Hinv, target, r + y0, c + x0, supersample, lighting,
+            flat_region[edge[mask]] = _edge_levels(
+                rays, Hinv, target, pixel[mask], supersample, lighting,
                 need_paper, need_ink and front,
             )  # fmt: skip
     out[y0:y1, x0:x1] = region
-    return out
+    return out, (x0, y0, x1, y1)
 
 
-def _edge_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *needs: bool):
-    """Box-filtered grey level of the listed pixels: exact coverage of the whole pixel by a
-    straight edge, and s x s analytically covered sub-pixels where the pixel holds a corner or
-    a curved edge."""
-    if s > 1 and needs[1] and not isinstance(target, Checkerboard):  # dot edges are all curved
-        return _box_levels(rays, Hinv, target, rows, cols, s, lighting, *needs)[0]
-    levels, complex_ = _box_levels(rays, Hinv, target, rows, cols, 1, lighting, *needs)
+def _edge_levels(rays, Hinv, target, pixel, s: int, lighting: Lighting, *needs: bool):
+    """Box-filtered grey level of the listed pixels (flat indices): exact coverage of the whole
+    pixel by a straight edge, and s x s analytically covered sub-pixels where the pixel holds a
+    corner or a curved edge."""
+    levels, complex_ = _chunked_box_levels(rays, Hinv, target, pixel, 1, lighting, *needs)
     if s > 1 and complex_.any():
-        levels[complex_], _ = _box_levels(
-            rays, Hinv, target, rows[complex_], cols[complex_], s, lighting, *needs
+        levels[complex_], _ = _chunked_box_levels(
+            rays, Hinv, target, pixel[complex_], s, lighting, *needs
         )
     return levels
 
 
-def _box_levels(rays, Hinv, target, rows, cols, s: int, lighting: Lighting, *needs: bool):
-    xy = rays.xy[rows, cols]
-    jac = rays.jac[rows, cols].astype(np.float64)
-    valid = rays.valid[rows, cols]
-    # The box of a sub-pixel in the target plane: d(X, Y)/d(u, v) at the pixel centre (the
-    # homography's Jacobian chained with the ray's), a fraction of a pixel wide.
-    X, Y, wh, _ = _to_target(Hinv, xy[:, 0], xy[:, 1])
-    half = 0.5 / s
+def _chunked_box_levels(rays, Hinv, target, pixel, s: int, *args):
+    """`_box_levels` in chunks of pixels whose (s * s, chunk) temporaries stay in the cache."""
+    n = max(1, _CHUNK_SAMPLES // (s * s))
+    parts = [_box_levels(rays, Hinv, target, pixel[i : i + n], s, *args)
+             for i in range(0, pixel.size, n)]  # fmt: skip
+    if not parts:
+        return np.zeros(0, np.float32), np.zeros(0, bool)
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+def _box_levels(rays, Hinv, target, pixel, s: int, lighting: Lighting, *needs: bool):
+    """Mean grey level of the s x s sub-boxes of the listed pixels (all sub-boxes at once,
+    arrays (s * s, N)), and where a sub-box holds a corner or a curved edge."""
+    xy = np.take(rays.xy.reshape(-1, 2), pixel, axis=0)
+    jac = np.take(rays.jac.reshape(-1, 4), pixel, axis=0).astype(np.float64)
+    # The pixel in the target plane: d(X, Y)/d(u, v) at its centre (the homography's Jacobian
+    # chained with the ray's) spans its sub-boxes, each a fraction 1 / s of it wide.
+    X, Y, wh, hit = _to_target(Hinv, xy[:, 0], xy[:, 1])
     dXx, dXy = (Hinv[0, 0] - X * Hinv[2, 0]) / wh, (Hinv[0, 1] - X * Hinv[2, 1]) / wh
     dYx, dYy = (Hinv[1, 0] - Y * Hinv[2, 0]) / wh, (Hinv[1, 1] - Y * Hinv[2, 1]) / wh
-    jX = (
-        half * (dXx * jac[:, 0] + dXy * jac[:, 2]),
-        half * (dXx * jac[:, 1] + dXy * jac[:, 3]),
+    # Coverage needs no more than float32: it resolves 1e-7 of the target (~1e-4 px).
+    dX = [(dXx * jac[:, k] + dXy * jac[:, k + 2]).astype(np.float32) for k in (0, 1)]
+    dY = [(dYx * jac[:, k] + dYy * jac[:, k + 2]).astype(np.float32) for k in (0, 1)]
+    X, Y = X.astype(np.float32), Y.astype(np.float32)
+    offsets = ((np.arange(s) + 0.5) / s - 0.5).astype(np.float32)
+    ou, ov = np.tile(offsets, s)[:, None], np.repeat(offsets, s)[:, None]
+    if s > 1:
+        X, Y = X + dX[0] * ou + dX[1] * ov, Y + dY[0] * ou + dY[1] * ov
+    half = np.float32(0.5 / s)
+    paper, ink, corner = _coverage(
+        target, X, Y, (half * dX[0], half * dX[1]), (half * dY[0], half * dY[1]), *needs
     )
-    jY = (
-        half * (dYx * jac[:, 0] + dYy * jac[:, 2]),
-        half * (dYx * jac[:, 1] + dYy * jac[:, 3]),
-    )
-    offsets = (np.arange(s) + 0.5) / s - 0.5
-    total = np.zeros(rows.size)
-    complex_ = np.zeros(rows.size, dtype=bool)
-    for ov in offsets:
-        for ou in offsets:
-            x = xy[:, 0] + jac[:, 0] * ou + jac[:, 1] * ov
-            y = xy[:, 1] + jac[:, 2] * ou + jac[:, 3] * ov
-            X, Y, _, hit = _to_target(Hinv, x, y)
-            paper, ink, corner = _coverage(target, X, Y, jX, jY, *needs)
-            total += np.where(
-                hit & valid,
-                (lighting.paper - lighting.background) * paper
-                - (lighting.paper - lighting.ink) * ink,
-                0.0,
-            )
-            complex_ |= corner
-    return (lighting.background + total / (s * s)).astype(np.float32), complex_
+    level = (lighting.paper - lighting.background) * paper - (lighting.paper - lighting.ink) * ink
+    level = np.broadcast_to(level, X.shape)
+    if s > 1:
+        level, corner = level.mean(axis=0), corner.any(axis=0)
+    total = np.where(hit & np.take(rays.valid.reshape(-1), pixel), level, 0.0)
+    return (lighting.background + total).astype(np.float32), corner
 
 
 @lru_cache(maxsize=8)
@@ -519,26 +397,10 @@ def render_target(
     grey levels of additive Gaussian pixel noise drawn from `rng` (default: seeded with 0), and
     `lighting` the grey levels and gain field (default `Lighting()`, even lighting).
     """
-    if supersample < 1:
-        raise InvalidInputError(f"supersample must be >= 1, got {supersample}")
-    if blur_sigma_px < 0 or noise_std < 0:
-        raise InvalidInputError("blur_sigma_px and noise_std must be >= 0")
-    lighting = lighting or Lighting()
-    img = _render_levels(camera, target, T_c_w, int(supersample), lighting)
-    if lighting.vignetting or any(lighting.gradient):
-        h, w = img.shape
-        img *= _gain_field(w, h, float(lighting.vignetting), *map(float, lighting.gradient))
-    if blur_sigma_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
-    if noise_std > 0:
-        rng = rng if rng is not None else np.random.default_rng(0)
-        # OpenCV's generator, seeded from rng, is four times faster than numpy's normals.
-        noise = np.empty_like(img)
-        cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
-        cv2.randn(noise, 0.0, float(noise_std))
-        img += noise
-    grey = np.clip(img + 0.5, 0, 255).astype(np.uint8)
-    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+    _check_options(supersample, blur_sigma_px, noise_std)
+    seed = _noise_seed(noise_std, rng if rng is not None else np.random.default_rng(0))
+    return _render(camera, target, T_c_w, int(supersample), blur_sigma_px, noise_std,
+                   lighting or Lighting(), seed)  # fmt: skip
 
 
 def render_stereo_pair(
@@ -547,15 +409,60 @@ def render_stereo_pair(
     T_l_w: ArrayLike,
     T_r_w: ArrayLike,
     target: PlanarTarget,
-    **options,
+    *,
+    supersample: int = 3,
+    blur_sigma_px: float = 0.0,
+    noise_std: float = 0.0,
+    lighting: Lighting | None = None,
+    rng: np.random.Generator | None = None,
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-    """Render the left and right images of one target pose; `options` as `render_target`.
+    """Render the left and right images of one target pose; options as `render_target`.
 
     T_l_w, T_r_w: (4, 4) target frame to each camera. With one `rng` the left image's noise is
-    drawn first, so a seeded pair is reproducible.
+    drawn first, so a seeded pair is reproducible (and equals two `render_target` calls). The
+    right image renders in a second thread (numpy and OpenCV release the GIL).
     """
-    if options.get("noise_std", 0) > 0 and options.get("rng") is None:
-        options["rng"] = np.random.default_rng(0)
-    left = render_target(camera_l, target, T_l_w, **options)
-    right = render_target(camera_r, target, T_r_w, **options)
-    return left, right
+    _check_options(supersample, blur_sigma_px, noise_std)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    seeds = [_noise_seed(noise_std, rng) for _ in range(2)]
+    common = (int(supersample), blur_sigma_px, noise_std, lighting or Lighting())
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        right = pool.submit(_render, camera_r, target, T_r_w, *common, seeds[1])
+        left = _render(camera_l, target, T_l_w, *common, seeds[0])
+        return left, right.result()
+
+
+def _check_options(supersample: int, blur_sigma_px: float, noise_std: float) -> None:
+    if supersample < 1:
+        raise InvalidInputError(f"supersample must be >= 1, got {supersample}")
+    if blur_sigma_px < 0 or noise_std < 0:
+        raise InvalidInputError("blur_sigma_px and noise_std must be >= 0")
+
+
+def _noise_seed(noise_std: float, rng: np.random.Generator) -> int | None:
+    return int(rng.integers(2**31 - 1)) if noise_std > 0 else None
+
+
+def _render(camera, target, T_c_w, supersample: int, blur_sigma_px: float, noise_std: float,
+            lighting: Lighting, seed: int | None) -> NDArray[np.uint8]:  # fmt: skip
+    img, (x0, y0, x1, y1) = _render_levels(camera, target, T_c_w, supersample, lighting)
+    h, w = img.shape
+    if lighting.vignetting or any(lighting.gradient):
+        img *= _gain_field(w, h, float(lighting.vignetting), *map(float, lighting.gradient))
+        x0, y0, x1, y1 = 0, 0, w, h
+    if blur_sigma_px > 0:
+        # Outside the target's box the image is uniform, which the blur keeps: blur the box and
+        # a rim wider than the kernel (OpenCV's reaches 4 sigma for float images).
+        r = int(np.ceil(4 * blur_sigma_px)) + 2
+        box = np.s_[max(0, y0 - r) : y1 + r, max(0, x0 - r) : x1 + r]
+        img[box] = cv2.GaussianBlur(img[box], (0, 0), blur_sigma_px,
+                                    borderType=cv2.BORDER_REPLICATE)  # fmt: skip
+    if seed is not None:
+        # OpenCV's generator (per thread), seeded from rng, is four times faster than numpy's.
+        noise = np.empty_like(img)
+        cv2.setRNGSeed(seed)
+        cv2.randn(noise, 0.0, float(noise_std))  # type: ignore[call-overload]  # stubs want arrays
+        img += noise
+    np.add(img, 0.5, out=img)
+    grey = np.clip(img, 0, 255, out=img).astype(np.uint8)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
