@@ -5,7 +5,8 @@ The 13x17 dot grid at 50 mm (seed 000), 0.5 mm isotropic noise on the base-frame
 is the rigid fit's sigma^2 (J^T J)^-1 at the truth (rotation: trace of its 3x3 block; the
 translation is compared at the points' centroid, where the fits agree best). Ratios are RMS
 errors over the floor; cv2.estimateAffine3D's 3x4 matrix and the linear fit's are projected
-to the nearest rotation. Run: .venv/bin/python bench/bench_rigid.py
+to the nearest rotation. fit_rigid forms its covariance on first access to `.cov`: timed
+alone and with that access. Run: .venv/bin/python bench/bench_rigid.py
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ def cv2_affine(P, Q):
     return out[:, :3], out[:, 3]
 
 
-def median_us(f, n=300):
+def median_us(f, n=2000):
     ts = []
     for _ in range(n):
         t0 = time.perf_counter()
@@ -79,8 +80,10 @@ def scene(name, heights, rng):
         rms = np.sqrt(np.mean(np.square(e), axis=0))
         print(f"{k:22s} rot {rms[0] / f_rot:6.2f}x  centroid {rms[1] / f_t:6.2f}x")
     t_r = median_us(lambda: fit_rigid(P, Q))
+    t_rc = median_us(lambda: fit_rigid(P, Q).cov)
     t_cv = median_us(lambda: cv2_affine(P, Q))
-    line = f"time: fit_rigid {t_r:.0f} us, cv2.estimateAffine3D {t_cv:.0f} us ({t_cv / t_r:.2f}x)"
+    line = (f"time: fit_rigid {t_r:.0f} us (with .cov {t_rc:.0f} us), "
+            f"cv2.estimateAffine3D {t_cv:.0f} us ({t_cv / t_r:.2f}x)")
     if linear_note is None:
         t_l = median_us(lambda: fit_affine_linear(P, Q))
         line += f", linear {t_l:.0f} us ({t_l / t_r:.2f}x)"

@@ -47,7 +47,9 @@ def test_similarity_fit_recovers_scale_and_weights_silence_a_bad_point():
     P = _grid_with_heights()
     Q = 1.02 * transform_points(T_TRUE, P) + rng.normal(0, SIGMA, P.shape)
     fit = fit_rigid(P, Q, with_scale=True)
-    assert fit.scale == pytest.approx(1.02, abs=5 * SIGMA / 0.25)
+    # d residual / d scale = R (p - mean p): std(scale) = SIGMA / sqrt(sum |p - mean p|^2)
+    std_scale = SIGMA / np.sqrt(np.sum((P - P.mean(axis=0)) ** 2))
+    assert fit.scale == pytest.approx(1.02, abs=4 * std_scale)
     Q = transform_points(T_TRUE, P)
     Q[0] += 0.5
     w = np.ones(len(P))
@@ -94,12 +96,51 @@ def test_linear_fit_with_height_spread_is_exact_without_noise_and_worse_than_rig
     assert exact.rank == 12
     assert exact.orthogonality_error < 1e-9 and exact.det == pytest.approx(1.0)
     rng = np.random.default_rng(3)
-    rigid_err, linear_err = [], []
+    rigid_err, linear_err, orthogonality = [], [], []
     for _ in range(100):
         Q = transform_points(T_TRUE, P) + rng.normal(0, SIGMA, P.shape)
         rigid_err.append(_errors(fit_rigid(P, Q).T_dst_src)[0])
         lin = fit_affine_linear(P, Q)
         U, _, Vt = np.linalg.svd(lin.T_dst_src[:3, :3])
         linear_err.append(rotation_angle(U @ Vt @ T_TRUE[:3, :3].T))
-    assert np.sqrt(np.mean(np.square(linear_err))) > np.sqrt(np.mean(np.square(rigid_err)))
-    assert lin.orthogonality_error > 0
+        orthogonality.append(lin.orthogonality_error)
+    # ANCHORS: 1.39x the floor in rotation; 100 draws pin each RMS to ~4 %
+    rms = np.sqrt(np.mean(np.square([linear_err, rigid_err, orthogonality]), axis=1))
+    assert rms[0] > 1.15 * rms[1]
+    # M = R + E with column j of E of variance v_j = sigma^2 (A^T A)^-1_jj per entry: to first
+    # order |M^T M - I|_F^2 = |R^T E + E^T R|_F^2, whose expectation is 8 sum_j v_j
+    A = np.column_stack([P, np.ones(len(P))])
+    predicted = np.sqrt(8 * SIGMA**2 * np.trace(np.linalg.inv(A.T @ A)[:3, :3]))
+    assert rms[2] == pytest.approx(predicted, rel=0.2)
+
+
+def test_covariance_equals_the_inverse_of_the_stacked_per_point_jacobians():
+    rng = np.random.default_rng(4)
+    P = _grid_with_heights((0.0, 0.1))
+    Q = 1.01 * transform_points(T_TRUE, P) + rng.normal(0, SIGMA, P.shape)
+    w = rng.uniform(0.5, 2.0, len(P))
+    fit = fit_rigid(P, Q, w, with_scale=True)
+    R, t = fit.T_dst_src[:3, :3], fit.T_dst_src[:3, 3]
+    x = fit.scale * P @ R.T
+    # residual p_dst - exp([dphi]) x - t - dt: d/dphi = skew(x), d/dt = -I, per point
+    J = np.zeros((3 * len(P), 6))
+    J[:, 3:] = np.tile(-np.eye(3), (len(P), 1))
+    J[0::3, 1], J[0::3, 2] = -x[:, 2], x[:, 1]
+    J[1::3, 0], J[1::3, 2] = x[:, 2], -x[:, 0]
+    J[2::3, 0], J[2::3, 1] = -x[:, 1], x[:, 0]
+    W = np.repeat(w, 3)
+    r = (Q - x - t).ravel()
+    sigma2 = float(W @ r**2) / (3 * len(P) - 7)
+    expected = sigma2 * np.linalg.inv(J.T @ (J * W[:, None]))
+    np.testing.assert_allclose(fit.cov, expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
+    assert fit.rms == pytest.approx(np.sqrt(float(w @ np.sum((Q - x - t) ** 2, axis=1)) / w.sum()))
+
+
+def test_nan_is_refused_even_on_a_point_with_zero_weight():
+    P = _grid_with_heights()
+    Q = transform_points(T_TRUE, P)
+    Q[5, 2] = np.inf
+    w = np.ones(len(P))
+    w[5] = 0.0
+    with pytest.raises(InvalidInputError, match="points_dst contains NaN or inf"):
+        fit_rigid(P, Q, w)

@@ -74,8 +74,9 @@ def test_cramer_rao_floor_matches_the_monte_carlo_error_of_the_offsets_variant()
     q = rng.uniform(arm.lower, arm.upper, (40, 7))
     held = synthetic_dataset(arm, arm, rng.uniform(arm.lower, arm.upper, (100, 7)))
     floor = cramer_rao_floor(synthetic_dataset(arm, arm, q), held, sigma, "offsets")
-    # 7 offsets from 120 equations: about sigma * sqrt(3 * 7 / 120) = 2.1 mm
-    assert 0.5 * sigma * np.sqrt(21 / 120) < floor < 2 * sigma * np.sqrt(21 / 120)
+    # 7 offsets from 120 equations: the hat matrix has trace 7, so a held-out set drawn like
+    # the training set sees about sigma * sqrt(3 * 7 / 120) = 2.1 mm (within ~10 % on 5 seeds)
+    assert floor == pytest.approx(sigma * np.sqrt(21 / 120), rel=0.25)
     squared = [evaluate(calibrate(synthetic_dataset(arm, arm, q, sigma=sigma, rng=rng),
                                   "offsets"), held).fit.rms ** 2 for _ in range(40)]
     # each draw's squared error is about chi-square with 7 dof (relative std sqrt(2 / 7)):

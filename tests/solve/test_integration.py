@@ -41,9 +41,14 @@ def test_three_plate_heights_compare_both_fits():
     res = calibrate_integration(P_w, P_b)
     assert res.linear is not None and res.linear.rank == 12
     c = res.comparison
-    assert c.rotation_diff_rad < 10 * res.rigid.std_rotation
+    # the linear fit is ~1.4x the floor (ANCHORS), so the difference of the two is about one
+    # rigid std per axis: the single-plate bound holds for it too
+    assert c.rotation_diff_rad < 4 * np.sqrt(3) * res.rigid.std_rotation
     assert c.rms_ratio <= 1.0  # six more free parameters fit the same data a little closer
-    assert c.orthogonality_error > 0
+    # |M^T M - I|_F of a noisy linear fit: expectation 8 sigma^2 tr((A^T A)^-1)[:3, :3]
+    A = np.column_stack([P_w, np.ones(len(P_w))])
+    predicted = np.sqrt(8 * SIGMA**2 * np.trace(np.linalg.inv(A.T @ A)[:3, :3]))
+    assert 0.05 * predicted < c.orthogonality_error < 4 * predicted
     assert set(res.to_dict()["comparison"]) >= {"rotation_diff_rad", "translation_diff_m"}
 
 

@@ -53,11 +53,14 @@ def test_rig_triangulation_recovers_fruit_centres() -> None:
     assert len(loc.fruits) == 4 and not loc.unmatched_left and not loc.unmatched_right
     order = np.argsort(loc.points_r[:, 0])
     truth = FRUIT[np.argsort(FRUIT[:, 0])]
-    err = np.linalg.norm(loc.points_r[order] - truth, axis=1)
-    # drawn ellipses stand for ellipsoids: centroids are within ~0.1 px, i.e. about 1 mm
-    assert np.all(err < 0.002)
-    for f in loc.fruits:
-        assert f.std is not None and 1e-5 < f.std[2] < 2e-3 and f.epipolar_px < 0.5
+    err = loc.points_r[order] - truth
+    # drawn ellipses stand for ellipsoids: centroids are within ~0.1 px (the pixel_std given)
+    std = np.array([loc.fruits[i].std for i in order])
+    assert np.all(np.abs(err) < 4 * std), err / std
+    for f, (_, _, z) in zip(loc.fruits, loc.points_r, strict=True):
+        # Z = f B / d with disparity std sqrt(2) pixel_std: std(Z) = Z^2 sqrt(2) 0.1 / (f B)
+        assert f.std[2] == pytest.approx(z**2 * np.sqrt(2) * 0.1 / (822.0 * 0.08), rel=0.1)
+        assert f.epipolar_px < 0.5
 
 
 def test_simple_model_on_a_parallel_rig_matches_the_truth() -> None:

@@ -54,7 +54,9 @@ def test_finds_the_fixture_through_clutter_and_occlusion():
     err = det.centre - CENTRE
     assert np.all(np.abs(err) < 4 * det.std + 1e-4)
     assert np.linalg.norm(det.std) < 1e-3
-    assert det.rms == pytest.approx(SIGMA, rel=0.5)
+    # depth noise along the rays: the distance to the surface is SIGMA cos(incidence), and
+    # cos^2 averages 1/2 over a sphere sampled uniformly in the image
+    assert det.rms == pytest.approx(SIGMA / np.sqrt(2), rel=0.2)
     assert det.n_inliers > 500
 
 
@@ -89,7 +91,7 @@ def test_point_cloud_input_and_a_seed_far_from_everything():
     rng = np.random.default_rng(4)
     points = depth_to_points(_scene(rng), CAMERA)
     det = find_sphere(points, CENTRE + 0.01, RADIUS)
-    assert det.found and np.linalg.norm(det.centre - CENTRE) < 2e-3
+    assert det.found and np.linalg.norm(det.centre - CENTRE) < 4 * np.linalg.norm(det.std)
     far = find_sphere(points, [1.0, 1.0, 3.0], RADIUS)
     assert not far.found and "within" in far.reason
     with pytest.raises(InvalidInputError, match=r"\(N, 3\)"):

@@ -15,13 +15,19 @@ points to `fit_rigid`. It is kept to compare with the seed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import cast
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import from_R_t
+
+_I3 = np.eye(3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,16 +35,44 @@ class RigidFit:
     """A fitted similarity/rigid transform p_dst = scale * R @ p_src + t.
 
     T_dst_src: (4, 4) with the rotation R (scale not included) and t in metres; scale: 1.0
-    unless fitted; residuals: (N,) metres, |p_dst - fitted|; rms: metres;
+    unless fitted; residuals: (N,) metres, |p_dst - fitted|; rms: metres (weighted);
     cov: (6, 6) covariance of (rotation vector of a left perturbation of R in rad, t in m)
-    from the residual variance (seed-free evidence of how well the data determine the fit).
+    from the residual variance (seed-free evidence of how well the data determine the fit),
+    formed on first access from the fit's 3x3 moments (the private fields).
     """
 
     T_dst_src: NDArray[np.float64]
     scale: float
     residuals: NDArray[np.float64]
     rms: float
-    cov: NDArray[np.float64]
+    _mean_src: NDArray[np.float64] = field(repr=False)
+    _cov_src: NDArray[np.float64] = field(repr=False)
+    _weight_sum: float = field(repr=False)
+    _sigma2: float = field(repr=False)
+
+    @cached_property
+    def cov(self) -> NDArray[np.float64]:
+        """sigma^2 (J^T W J)^-1 of the residual p_dst - exp([dphi]) R p_src - t - dt, (6, 6).
+
+        Per point J = [skew(x), -I] with x = s R p_src. With m the weighted mean of x, the
+        Schur complement of the translation block is W (tr(Cx) I - Cx), Cx = s^2 R C R^T the
+        weighted covariance of x, so the inverse is in closed form from 3x3 blocks:
+        [[P, -P K], [K P, I / W - K P K]] with P its inverse and K = skew(m).
+        """
+        R, s, W = self.T_dst_src[:3, :3], self.scale, self._weight_sum
+        C = self._cov_src
+        # a 3x3 inverse through OpenCV: numpy's call overhead is 5x the arithmetic here
+        _, P_src = cv2.invert((W * s * s) * (C.trace() * _I3 - C))
+        P = R @ P_src @ R.T
+        mx, my, mz = (s * R @ self._mean_src).tolist()
+        K = np.array([[0.0, -mz, my], [mz, 0.0, -mx], [-my, mx, 0.0]])
+        PK = P @ K
+        cov = np.empty((6, 6))
+        cov[:3, :3] = P
+        cov[:3, 3:] = -PK
+        cov[3:, :3] = -PK.T
+        cov[3:, 3:] = np.eye(3) / W - K @ PK
+        return self._sigma2 * cov
 
     @property
     def std_rotation(self) -> float:
@@ -71,13 +105,12 @@ class LinearFit:
 def _check_pairs(
     points_src: ArrayLike, points_dst: ArrayLike
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Both arrays as (N, 3) float64 of the same shape; finiteness is `_check_finite`'s."""
     src = np.asarray(points_src, dtype=np.float64)
     dst = np.asarray(points_dst, dtype=np.float64)
     for name, arr in (("points_src", src), ("points_dst", dst)):
         if arr.ndim != 2 or arr.shape[1] != 3:
             raise InvalidInputError(f"{name} must have shape (N, 3) metres, got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise InvalidInputError(f"{name} contains NaN or inf")
     if src.shape != dst.shape:
         raise InvalidInputError(
             f"points_src and points_dst must pair up, got {src.shape} and {dst.shape}"
@@ -85,9 +118,13 @@ def _check_pairs(
     return src, dst
 
 
-def _check_weights(weights: ArrayLike | None, n: int) -> NDArray[np.float64]:
-    if weights is None:
-        return np.ones(n)
+def _check_finite(src: NDArray[np.float64], dst: NDArray[np.float64]) -> None:
+    for name, arr in (("points_src", src), ("points_dst", dst)):
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"{name} contains NaN or inf")
+
+
+def _check_weights(weights: ArrayLike, n: int) -> NDArray[np.float64]:
     w = np.asarray(weights, dtype=np.float64)
     if w.shape != (n,):
         raise InvalidInputError(f"weights must have shape ({n},), got {w.shape}")
@@ -119,58 +156,75 @@ def fit_rigid(
     points.
     """
     src, dst = _check_pairs(points_src, points_dst)
-    w = _check_weights(weights, len(src))
-    if np.count_nonzero(w) < 3:
+    n = len(src)
+    w = None if weights is None else _check_weights(weights, n)
+    n_used = n if w is None else int(np.count_nonzero(w))
+    if n_used < 3:
         raise DegenerateDataError(
-            f"a rigid fit needs at least 3 points with positive weight, got {np.count_nonzero(w)}"
+            f"a rigid fit needs at least 3 points with positive weight, got {n_used}"
         )
-    wn = w / w.sum()
-    mu_src, mu_dst = wn @ src, wn @ dst
-    cs, cd = src - mu_src, dst - mu_dst
-    C = (cs * wn[:, None]).T @ cs
-    # collinear <=> the second eigenvalue of C vanishes: lambda1 lambda2 ~ the sum of the
-    # principal 2x2 minors, lambda1 ~ trace (no eigen-solver in this hot path)
-    tr = float(np.trace(C))
-    minors = 0.5 * (tr**2 - float(np.sum(C * C)))
+    w_sum = float(n) if w is None else float(w.sum())
+    wn = np.full(n, 1.0 / n) if w is None else w / w_sum
+    # src and dst side by side: one mean, one centring, and one (6, 6) product that holds
+    # both the source covariance C and the cross-covariance H
+    X = np.concatenate((src, dst), axis=1)
+    if not np.isfinite(X).all():
+        _check_finite(src, dst)
+    mu = wn @ X
+    Xc = X - mu
+    M = (Xc.T * wn) @ Xc
+    C = M[:3, :3]
+    trace_C = _require_not_collinear(C)
+    R, trace_DS = _nearest_rotation(M[3:, :3])
+    scale = trace_DS / trace_C if with_scale else 1.0
+    t = mu[3:] - scale * R @ mu[:3]
+    # residual = (dst - mu_dst) - s R (src - mu_src), as one product of the centred pairs
+    r = Xc @ np.concatenate((R.T * -scale, _I3))
+    r2 = np.einsum("ni,ni->n", r, r)
+    mse = float(wn @ r2)
+    dof = max(3 * n_used - 6 - int(with_scale), 1)
+    return RigidFit(from_R_t(R, t), scale, np.sqrt(r2), math.sqrt(mse),
+                    mu[:3], C, w_sum, w_sum * mse / dof)
+
+
+def _nearest_rotation(H: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    """The rotation R maximising tr(R^T H) for a (3, 3) H, and that maximum tr(D S).
+
+    Umeyama (1991): H = U S V^T, R = U D V^T with D = diag(1, 1, det(U V^T)), which
+    reflects the weakest axis rather than return a mirror. OpenCV's SVD is used because
+    numpy's costs five times more for one 3x3 (call overhead, not arithmetic).
+    """
+    S, U, Vt = cv2.SVDecomp(H)
+    R = cast(NDArray[np.float64], U @ Vt)
+    (s1,), (s2,), (s3,) = S.tolist()
+    if _det3(R) < 0:
+        U[:, 2] = -U[:, 2]
+        R = cast(NDArray[np.float64], U @ Vt)
+        s3 = -s3
+    return R, s1 + s2 + s3
+
+
+def _require_not_collinear(C: NDArray[np.float64]) -> float:
+    """tr C, or raise unless the second eigenvalue of the (3, 3) point covariance C is clear of 0.
+
+    lambda1 lambda2 ~ the sum of the principal 2x2 minors and lambda1 ~ the trace, so no
+    eigen-solver is needed in this hot path.
+    """
+    (a, b, c), (_, d, e), (_, _, f) = C.tolist()
+    tr = a + d + f
+    minors = a * d + a * f + d * f - b * b - c * c - e * e
     if minors <= (1e-6 * tr) ** 2 or tr <= 0:
         raise DegenerateDataError(
             "the source points are collinear (or coincident): a rotation about their line is "
             "undetermined; use at least 3 points not on one line"
         )
-    H = (cd * wn[:, None]).T @ cs
-    U, S, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(U @ Vt)) or 1.0
-    D = np.diag([1.0, 1.0, d])
-    R = U @ D @ Vt
-    scale = float(np.trace(np.diag(S) @ D) / (wn @ np.sum(cs**2, axis=1))) if with_scale else 1.0
-    t = mu_dst - scale * R @ mu_src
-    fitted = scale * src @ R.T + t
-    residuals = np.linalg.norm(dst - fitted, axis=1)
-    dof = max(3 * int(np.count_nonzero(w)) - 6 - int(with_scale), 1)
-    sigma2 = float(w @ residuals**2) / dof
-    cov = _rigid_covariance(scale * src @ R.T, w, sigma2)
-    rms = float(np.sqrt(wn @ residuals**2))
-    return RigidFit(from_R_t(R, t), scale, residuals, rms, cov)
+    return tr
 
 
-def _rigid_covariance(
-    rotated_src: NDArray[np.float64], w: NDArray[np.float64], sigma2: float
-) -> NDArray[np.float64]:
-    """sigma^2 (J^T W J)^-1 of the residual p_dst - exp([dphi]) R p_src - t - dt, (6, 6).
-
-    Per point J = [skew(x), -I] with x = R p_src, so J^T J = [[|x|^2 I - x x^T, skew(x)],
-    [skew(x)^T, I]]; the sums are formed directly.
-    """
-    x = rotated_src
-    wx = w @ x
-    S = np.array([[0.0, -wx[2], wx[1]], [wx[2], 0.0, -wx[0]], [-wx[1], wx[0], 0.0]])
-    JtWJ = np.empty((6, 6))
-    JtWJ[:3, :3] = -(x * w[:, None]).T @ x
-    JtWJ[:3, :3].flat[::4] += float(w @ np.einsum("ni,ni->n", x, x))
-    JtWJ[:3, 3:] = S
-    JtWJ[3:, :3] = S.T
-    JtWJ[3:, 3:] = np.eye(3) * float(w.sum())
-    return sigma2 * np.linalg.inv(JtWJ)  # type: ignore[return-value]
+def _det3(M: NDArray[np.float64]) -> float:
+    """det of a 3x3 in plain floats (np.linalg.det costs more than the whole rest here)."""
+    (a, b, c), (d, e, f), (g, h, i) = M.tolist()
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def fit_affine_linear(
@@ -186,6 +240,7 @@ def fit_affine_linear(
     which is well determined by planar points).
     """
     src, dst = _check_pairs(points_src, points_dst)
+    _check_finite(src, dst)
     if len(src) < 4:
         raise DegenerateDataError(
             f"the 12-parameter linear fit needs at least 4 non-coplanar points, got {len(src)}"
