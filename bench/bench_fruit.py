@@ -7,7 +7,9 @@
 2. Stereo calibration on synthetic dot-grid views (17 x 13 at 50 mm, 0.7-0.9 m, 0.3 px noise,
    known intrinsics): our stereo bundle and the seed's linear estimate (8-point F, E, SVD,
    scale) against `cv2.stereoCalibrate(CALIB_FIX_INTRINSIC)` on the same points: RMS errors of
-   the baseline and the rotation over seeds, and their ratio.
+   the baseline and the rotation over seeds, and their ratio; the median time per calibration
+   of ours (linear start, SQPnP board poses, Schur-complement Levenberg-Marquardt, covariance
+   and evidence) and of OpenCV's, and their ratio.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_fruit.py (on a shared 2-core machine
 OpenBLAS threads make numpy's dense products up to 10x slower and the timings erratic).

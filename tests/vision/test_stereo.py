@@ -121,6 +121,27 @@ def test_stereo_bundle_recovers_the_rig_within_its_predicted_std() -> None:
     assert rotation_angle(res.T_r_l_linear[:3, :3].T @ T_R_L[:3, :3]) < 0.01
 
 
+def test_bundle_reaches_the_opencv_stereo_calibrate_optimum() -> None:
+    """Both minimise the same two-image reprojection error: they must meet far inside the
+    noise (cv2 takes float32 pixels, which alone moves its optimum by ~1e-4 std)."""
+    obj, L, R, _ = synthetic_views(np.random.default_rng(11), n_views=6, noise_px=0.3)
+    res = calibrate_stereo(obj, L, R, CAM_L, CAM_R)
+    out = cv2.stereoCalibrate(
+        [o.astype(np.float32) for o in obj],
+        [u.astype(np.float32) for u in L],
+        [u.astype(np.float32) for u in R],
+        CAM_L.K,
+        CAM_L.dist,
+        CAM_R.K,
+        CAM_R.dist,
+        CAM_L.image_size,
+        flags=cv2.CALIB_FIX_INTRINSIC,
+        criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12),
+    )
+    assert np.all(np.abs(res.T_r_l[:3, 3] - out[6].ravel()) < 0.01 * res.std["t"])
+    assert rotation_angle(res.T_r_l[:3, :3].T @ out[5]) < 0.01 * res.std["rotation"]
+
+
 def test_predicted_std_matches_the_spread_over_seeds() -> None:
     baselines, rotvecs, predicted_b, predicted_rv = [], [], [], []
     for seed in range(24):

@@ -117,13 +117,15 @@ def decompose_essential(
     W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     best: tuple[int, NDArray[np.float64]] | None = None
     for R in (U @ W @ Vt, U @ W.T @ Vt):
-        for t in (U[:, 2], -U[:, 2]):
-            P_l = np.column_stack([R, t])
-            X_r = triangulate_linear(P_l, np.eye(3, 4), x_l, x_r)
-            n_front = int(np.sum((X_r[:, 2] > 0) & ((X_r @ R.T + t)[:, 2] > 0)))
+        t = U[:, 2]
+        X_r = triangulate_linear(np.column_stack([R, t]), np.eye(3, 4), x_l, x_r)
+        z_r, z_l = X_r[:, 2], (X_r @ R.T + t)[:, 2]
+        # the DLT under [R | -t] is exactly -X_r (its system is the same with b negated)
+        for sign in (1.0, -1.0):
+            n_front = int(np.sum((sign * z_r > 0) & (sign * z_l > 0)))
             if best is None or n_front > best[0]:
                 T_l_r = np.eye(4)
-                T_l_r[:3, :3], T_l_r[:3, 3] = R, t
+                T_l_r[:3, :3], T_l_r[:3, 3] = R, sign * t
                 best = (n_front, invert(T_l_r))
     assert best is not None
     return best[1], best[0]

@@ -102,7 +102,7 @@ def schur_complement(b: NormalEquations, lam: float):
     return S, Vinv, WV
 
 
-def _step(b: NormalEquations, lam: float):
+def damped_step(b: NormalEquations, lam: float):
     """The damped Gauss-Newton step (d intrinsics (m,), d poses (M, 6)) for J d = -r."""
     S, Vinv, WV = schur_complement(b, lam)
     rhs = b.g_a - (WV @ b.g_b[:, :, None]).sum(axis=0)[:, 0]
@@ -144,7 +144,7 @@ def levenberg_marquardt(objs, imgs, st: BundleState, free, max_iterations: int =
         accepted = False
         while lam < 1e12:
             try:
-                da, db = _step(blocks, lam)
+                da, db = damped_step(blocks, lam)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue

@@ -42,7 +42,7 @@ from calbench.vision.epipolar import (
     ideal_pixels,
 )
 from calbench.vision.stereo_bundle import refine_stereo
-from calbench.vision.triangulation import check_points_2d, normalised_points, triangulate_points
+from calbench.vision.triangulation import check_points_2d, normalised_points, triangulate_ideal
 
 __all__ = [
     "FundamentalFit",
@@ -168,19 +168,31 @@ def _check_views(object_points, image_points_l, image_points_r) -> _Views:
 
 def board_pose(camera: CameraModel, obj: ArrayLike, uv: ArrayLike) -> NDArray[np.float64]:
     """T_c_w (4, 4) of a target view by PnP: obj (N, 3) metres, uv (N, 2) distorted pixels."""
+    return _solve_pnp(camera, obj, uv, cv2.SOLVEPNP_ITERATIVE)
+
+
+def _solve_pnp(camera: CameraModel, obj: ArrayLike, uv: ArrayLike, flags: int):
     obj = np.asarray(obj, dtype=np.float64)
     uv = np.asarray(uv, dtype=np.float64)
-    ok, rvec, tvec = cv2.solvePnP(obj, uv, camera.K, camera.dist)
+    ok, rvec, tvec = cv2.solvePnP(obj, uv, camera.K, camera.dist, flags=flags)
     if not ok:
         raise DegenerateDataError("could not place a board view by PnP")
     return from_rotvec_t(rvec.ravel(), tvec.ravel())
 
 
-def _target_scale(views: _Views, camera_l: CameraModel, camera_r: CameraModel, T_r_l) -> float:
+def _ideal(camera: CameraModel, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ideal pixels (N, 2) of normalised coordinates x (N, 2), as `ideal_pixels` gives them."""
+    return x @ camera.K[:2, :2].T + camera.K[:2, 2]
+
+
+def _normalised(camera: CameraModel, uv: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """Normalised coordinates (sum N_v, 2) of every view's pixels, undistorted in one call."""
+    return normalised_points(camera, np.vstack(uv))
+
+
+def _target_scale(views: _Views, q_l, q_r, K_l, K_r, T_r_l) -> float:
     """Metric scale of a unit-baseline rig: known target size over the triangulated size."""
-    X_all = triangulate_points(
-        camera_l, camera_r, T_r_l, np.vstack(views.uv_l), np.vstack(views.uv_r), method="linear"
-    ).points_r
+    X_all = triangulate_ideal(K_l, K_r, invert(T_r_l), q_l, q_r, iterations=0)
     ends = np.cumsum([len(o) for o in views.obj])
     scales = []
     for o, X in zip(views.obj, np.split(X_all, ends[:-1]), strict=True):
@@ -190,22 +202,28 @@ def _target_scale(views: _Views, camera_l: CameraModel, camera_r: CameraModel, T
 
 
 def _linear_stereo(
-    views: _Views, camera_l: CameraModel, camera_r: CameraModel, *, ransac: bool = False
+    views: _Views,
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    x_l: NDArray[np.float64],
+    x_r: NDArray[np.float64],
+    *,
+    ransac: bool = False,
 ) -> NDArray[np.float64]:
-    """The seed's linear estimate of T_r_l: 8-point F, E, SVD with cheirality, metric scale."""
-    q_l = np.vstack([ideal_pixels(camera_l, a) for a in views.uv_l])
-    q_r = np.vstack([ideal_pixels(camera_r, b) for b in views.uv_r])
+    """The seed's linear estimate of T_r_l: 8-point F, E, SVD with cheirality, metric scale.
+
+    x_l, x_r: the normalised coordinates of all views' pixels, stacked (`_normalised`)."""
+    q_l, q_r = _ideal(camera_l, x_l), _ideal(camera_r, x_r)
     fit = fundamental_8point(q_l, q_r, ransac=ransac)
     E = essential_from_fundamental(fit.F, camera_l.K, camera_r.K)
-    x_l = np.vstack([normalised_points(camera_l, a) for a in views.uv_l])[fit.inliers]
-    x_r = np.vstack([normalised_points(camera_r, b) for b in views.uv_r])[fit.inliers]
-    T_r_l, n_front = decompose_essential(E, x_l, x_r)
-    if n_front < 0.9 * len(x_l):
+    T_r_l, n_front = decompose_essential(E, x_l[fit.inliers], x_r[fit.inliers])
+    n_in = int(np.sum(fit.inliers))
+    if n_front < 0.9 * n_in:
         raise DegenerateDataError(
-            f"only {n_front} of {len(x_l)} matches lie in front of both cameras: the views do "
+            f"only {n_front} of {n_in} matches lie in front of both cameras: the views do "
             "not determine the rig (check that left and right images are not swapped)"
         )
-    T_r_l[:3, 3] *= _target_scale(views, camera_l, camera_r, T_r_l)
+    T_r_l[:3, 3] *= _target_scale(views, q_l, q_r, camera_l.K, camera_r.K, T_r_l)
     return T_r_l
 
 
@@ -288,10 +306,11 @@ def calibrate_stereo(
     if init not in ("auto", "essential", "pnp"):
         raise InvalidInputError(f"init must be 'auto', 'essential' or 'pnp', got {init!r}")
     views = _check_views(object_points, image_points_l, image_points_r)
+    x_l, x_r = _normalised(camera_l, views.uv_l), _normalised(camera_r, views.uv_r)
     T_linear = None
     if init != "pnp" and len(views.obj) >= 2:
         try:
-            T_linear = _linear_stereo(views, camera_l, camera_r, ransac=ransac)
+            T_linear = _linear_stereo(views, camera_l, camera_r, x_l, x_r, ransac=ransac)
         except DegenerateDataError:
             if init == "essential":
                 raise
@@ -302,7 +321,12 @@ def calibrate_stereo(
         return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_w,
                              refine_intrinsics=refine_intrinsics)
 
-    poses = [board_pose(camera_r, o, b) for o, b in zip(views.obj, views.uv_r, strict=True)]
+    # SQPnP (globally optimal, non-iterative) is a start as good as the iterative PnP for the
+    # bundle and three times faster
+    poses = [
+        _solve_pnp(camera_r, o, b, cv2.SOLVEPNP_SQPNP)
+        for o, b in zip(views.obj, views.uv_r, strict=True)
+    ]
     bundle = refine(views, T_start, poses)
     used, rejected = _outlier_views(bundle)
     if rejected:
@@ -314,17 +338,18 @@ def calibrate_stereo(
     F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
     sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
     per_view = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
-    q_l = np.vstack([ideal_pixels(cam_l, a) for a in views.uv_l])
-    q_r = np.vstack([ideal_pixels(cam_r, b) for b in views.uv_r])
+    if rejected or refine_intrinsics:  # other views or other cameras than the start's
+        x_l, x_r = _normalised(cam_l, views.uv_l), _normalised(cam_r, views.uv_r)
+    q_l, q_r = _ideal(cam_l, x_l), _ideal(cam_r, x_r)
     epi = epipolar_errors(F, q_l, q_r)
-    X = triangulate_points(cam_l, cam_r, T_r_l, np.vstack(views.uv_l), np.vstack(views.uv_r))
+    X = triangulate_ideal(cam_l.K, cam_r.K, invert(T_r_l), q_l, q_r)
     on_board = np.vstack(
         [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_w, strict=True)]
     )
-    tri_sq = np.sum((X.points_r - on_board) ** 2, axis=1)
+    tri_sq = np.sum((X - on_board) ** 2, axis=1)
     std = _rig_std(bundle.cov, T_r_l)
     if bundle.n_intrinsics:
-        base = 6 + 6 * len(views.obj)
+        base = 6
         n_i, n_d = bundle.n_intrinsics, len(cam_l.dist)
         std["left"] = _std_of_camera(bundle.cov[base : base + n_i, base : base + n_i], n_d)
         std["right"] = _std_of_camera(bundle.cov[base + n_i :, base + n_i :], n_d)

@@ -1,14 +1,15 @@
 """The stereo bundle: joint refinement of T_r_l, the board poses and optionally the intrinsics.
 
-State x = [rotvec_l_r (3), t_l_r (3), (rotvec, t) of T_r_w for each view (6 V), then, when the
-intrinsics are free, (fx, fy, cx, cy, dist...) of the left and then the right camera]. The
-residual of view v is the projected minus the observed pixels of its target points, first in
-the right image (through T_r_w), then in the left (through T_l_r T_r_w), in pixels. The cost is
-half the sum of squares, minimised by scipy's trust-region least squares (trf with LSMR) with
-the analytic Jacobian (`cv2.projectPoints` derivatives chained through `cv2.composeRT`), held
-sparse: each view's rows touch only the rig, its own pose and the intrinsics. The covariance of
-x is sigma^2 (J^T J)^-1 with sigma^2 = 2 cost / (m - n); its rig block is then carried over to
-(rotvec, t) of T_r_l.
+State: the rig block a = [rotvec_l_r (3), t_l_r (3), and, when the intrinsics are free,
+(fx, fy, cx, cy, dist...) of the left and then the right camera], and per view the pose block
+b_v = (rotvec, t) of T_r_w. The residual of view v is the projected minus the observed pixels
+of its target points, first in the right image (through T_r_w), then in the left (through
+T_l_r T_r_w), in pixels; derivatives are `cv2.projectPoints`' analytic ones chained through
+`cv2.composeRT`. Each view's rows touch only a and its own b_v, so Levenberg-Marquardt solves
+the normal equations through the Schur complement on a (the pose blocks are eliminated view by
+view, `intrinsics_bundle.schur_complement`), as in `vision.intrinsics_bundle`. The covariance
+of a is sigma^2 S^-1 (S the undamped Schur complement, i.e. the a block of (J^T J)^-1) with
+sigma^2 = |r|^2 / (m - n); its rig part is then carried over to (rotvec, t) of T_r_l.
 """
 
 from __future__ import annotations
@@ -19,20 +20,19 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
-from scipy.sparse import coo_matrix
 
 from calbench.errors import DegenerateDataError, SolverError
-from calbench.geometry.se3 import from_rotvec_t, invert, to_rotvec_t
+from calbench.geometry.se3 import from_rotvec_t, invert
 from calbench.vision.camera import CameraModel
+from calbench.vision.intrinsics_bundle import NormalEquations, damped_step, schur_complement
 
 
 @dataclass(frozen=True)
 class BundleResult:
     """Refined rig: cameras, T_r_l (4, 4), T_r_w per view; residuals per view (N_v, 2, 2) as
-    [point, camera (0 right, 1 left), xy] in pixels; cov (n, n) of the state; sigma_px the
-    per-axis noise estimate; n_intrinsics per camera (0 when held fixed). The first six
-    rows and columns of cov are those of (rotvec, t) of T_r_l."""
+    [point, camera (0 right, 1 left), xy] in pixels; cov (6 + 2 n_intrinsics, square) of the
+    rig block: (rotvec, t) of T_r_l, then the left and the right intrinsics when refined;
+    sigma_px the per-axis noise estimate; n_intrinsics per camera (0 when held fixed)."""
 
     camera_l: CameraModel
     camera_r: CameraModel
@@ -55,56 +55,127 @@ def camera_from_vector(camera: CameraModel, p: NDArray[np.float64]) -> CameraMod
     return replace(camera, K=K, dist=np.asarray(p[4:], dtype=np.float64).copy())
 
 
-def _view_rows(obj, rv_w, t_w, rv_lr, t_lr, cam_l, cam_r):
-    """Predicted pixels (4N,) of one view, right then left, and their analytic Jacobian blocks.
+@dataclass(frozen=True)
+class _Problem:
+    """The fixed data: per view target points; observed pixels (V, 4 max N_v), per view right
+    then left, zero-padded; the cameras the intrinsics start from; the number of intrinsics per
+    camera (or 0)."""
 
-    Returns (pred, J_rig (4N, 6), J_pose (4N, 6), J_intr_l (2N, k), J_intr_r (2N, k)).
+    obj: tuple[NDArray[np.float64], ...]
+    observed: NDArray[np.float64]
+    camera_l: CameraModel
+    camera_r: CameraModel
+    n_intr: int
+
+    def cameras(self, a: NDArray[np.float64]) -> tuple[CameraModel, CameraModel]:
+        k = self.n_intr
+        if not k:
+            return self.camera_l, self.camera_r
+        return (
+            camera_from_vector(self.camera_l, a[6 : 6 + k]),
+            camera_from_vector(self.camera_r, a[6 + k :]),
+        )
+
+
+def _padded_observations(uv_l, uv_r) -> NDArray[np.float64]:
+    rows = 4 * max(len(a) for a in uv_l)
+    out = np.zeros((len(uv_l), rows))
+    for v, (a, b) in enumerate(zip(uv_l, uv_r, strict=True)):
+        out[v, : 4 * len(a)] = np.concatenate([np.ravel(b), np.ravel(a)])
+    return out
+
+
+def _linearise(pb: _Problem, a: NDArray[np.float64], b: NDArray[np.float64]):
+    """Per-view residuals (4N_v,) at (a, b (V, 6)) and the NormalEquations there."""
+    cam_l, cam_r = pb.cameras(a)
+    k = pb.n_intr
+    na = 6 + 2 * k
+    V, rows = len(pb.obj), 4 * max(len(o) for o in pb.obj)
+    # per view one Jacobian [rig and intrinsics | pose], zero-padded to the same rows
+    J = np.zeros((V, rows, na + 6))
+    R = np.zeros((V, rows))
+    d = np.empty((6, 12))  # d(rv_lw, t_lw) / d(rv_w, t_w, rv_lr, t_lr)
+    for v, o in enumerate(pb.obj):
+        n = 2 * len(o)
+        uv_r, jr = cv2.projectPoints(o, b[v, :3], b[v, 3:], cam_r.K, cam_r.dist)
+        c = cv2.composeRT(b[v, :3], b[v, 3:], a[:3], a[3:6])
+        uv_l, jl = cv2.projectPoints(o, c[0], c[1], cam_l.K, cam_l.dist)
+        d[:3, :3], d[:3, 3:6], d[:3, 6:9], d[:3, 9:] = c[2], c[3], c[4], c[5]
+        d[3:, :3], d[3:, 3:6], d[3:, 6:9], d[3:, 9:] = c[6], c[7], c[8], c[9]
+        R[v, :n] = uv_r.ravel()
+        R[v, n : 2 * n] = uv_l.ravel()
+        J[v, :n, na:] = jr[:, :6]
+        chained = jl[:, :6] @ d
+        J[v, n : 2 * n, na:] = chained[:, :6]
+        J[v, n : 2 * n, :6] = chained[:, 6:]
+        if k:
+            J[v, n : 2 * n, 6 : 6 + k] = jl[:, 6:]
+            J[v, :n, 6 + k : na] = jr[:, 6:]
+    R -= pb.observed
+    JT = J.transpose(0, 2, 1)
+    G = JT @ J  # per view [[U_v, W_v], [W_v^T, V_v]]
+    g = (JT @ R[:, :, None])[:, :, 0]
+    ne = NormalEquations(
+        U=G[:, :na, :na].sum(axis=0),
+        g_a=g[:, :na].sum(axis=0),
+        V=G[:, na:, na:],
+        W=G[:, :na, na:],
+        g_b=g[:, na:],
+    )
+    return [R[v, : 4 * len(o)] for v, o in enumerate(pb.obj)], ne
+
+
+def _cost(res: Sequence[NDArray[np.float64]]) -> float:
+    return sum(float(r @ r) for r in res)
+
+
+def _levenberg_marquardt(pb: _Problem, a, b, max_iterations: int = 100):
+    """Minimise the squared residuals from (a, b); returns (a, b, residuals, NormalEquations).
+
+    Stops when the step would lower the cost by less than 1e-12 of it (predicted from the
+    linearisation, -g^T d, so the converged state is not evaluated twice) or cannot lower it.
     """
-    uv_r, jr = cv2.projectPoints(obj, rv_w, t_w, cam_r.K, cam_r.dist)
-    c = cv2.composeRT(rv_w, t_w, rv_lr, t_lr)
-    rv_lw, t_lw = c[0], c[1]
-    uv_l, jl = cv2.projectPoints(obj, rv_lw, t_lw, cam_l.K, cam_l.dist)
-    d_lw_d_w = np.block([[c[2], c[3]], [c[6], c[7]]])  # d(rv_lw, t_lw) / d(rv_w, t_w)
-    d_lw_d_lr = np.block([[c[4], c[5]], [c[8], c[9]]])  # d(rv_lw, t_lw) / d(rv_lr, t_lr)
-    N = len(obj)
-    J_rig = np.zeros((4 * N, 6))
-    J_rig[2 * N :] = jl[:, :6] @ d_lw_d_lr
-    J_pose = np.vstack([jr[:, :6], jl[:, :6] @ d_lw_d_w])
-    pred = np.concatenate([uv_r.ravel(), uv_l.ravel()])
-    return pred, J_rig, J_pose, jl[:, 6:], jr[:, 6:]
+    res, ne = _linearise(pb, a, b)
+    # Marquardt damping from almost Gauss-Newton: the linear start is close enough that
+    # undamped steps converge in two or three; a failing step raises it tenfold
+    cost, lam = _cost(res), 1e-6
+    for _ in range(max_iterations):
+        while lam < 1e12:
+            try:
+                da, db = damped_step(ne, lam)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            if -(ne.g_a @ da + np.sum(ne.g_b * db)) < 1e-12 * cost:
+                return a, b, res, ne
+            a_t, b_t = a + da, b + db
+            res_t, ne_t = _linearise(pb, a_t, b_t)
+            cost_t = _cost(res_t)
+            if np.isfinite(cost_t) and cost_t < cost:
+                break
+            lam *= 10.0
+        else:
+            break
+        a, b, res, ne, cost = a_t, b_t, res_t, ne_t, cost_t
+        lam = max(lam / 10.0, 1e-9)
+    return a, b, res, ne
 
 
-def _pattern(sizes: Sequence[int], n_intr: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Row and column indices of the Jacobian's nonzero blocks, in the order `evaluate` fills
-    them: per view the left rows of the rig block, the pose block, then the intrinsics."""
-    V = len(sizes)
-    base = 6 + 6 * V
-    rows, cols = [], []
-
-    def block(r0: int, nr: int, c0: int, nc: int) -> None:
-        r, c = np.meshgrid(np.arange(r0, r0 + nr), np.arange(c0, c0 + nc), indexing="ij")
-        rows.append(r.ravel())
-        cols.append(c.ravel())
-
-    row = 0
-    for v, N in enumerate(sizes):
-        block(row + 2 * N, 2 * N, 0, 6)
-        block(row, 4 * N, 6 + 6 * v, 6)
-        if n_intr:
-            block(row + 2 * N, 2 * N, base, n_intr)
-            block(row, 2 * N, base + n_intr, n_intr)
-        row += 4 * N
-    return np.concatenate(rows), np.concatenate(cols)
+def _rotvec_t(T: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(rotvec, t) (6,) of T (4, 4) by `cv2.Rodrigues`: the same as se3.to_rotvec_t at a
+    fraction of scipy's per-call cost."""
+    return np.concatenate([cv2.Rodrigues(np.ascontiguousarray(T[:3, :3]))[0].ravel(), T[:3, 3]])
 
 
 def _inversion_jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
-    """d(rotvec, t of inv(T)) / d(rotvec, t of T) at p (6,), by central differences."""
-
-    def inv(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.concatenate(to_rotvec_t(invert(from_rotvec_t(q[:3], q[3:]))))
-
-    h = 1e-7
-    return np.column_stack([(inv(p + h * e) - inv(p - h * e)) / (2 * h) for e in np.eye(6)])
+    """d(rotvec, t of inv(T)) / d(rotvec, t of T) at p (6,): inv(T) has rotvec -r and
+    translation -R(r)^T t, differentiated through `cv2.Rodrigues`' Jacobian."""
+    R, dR = cv2.Rodrigues(p[:3])  # dR (3, 9): row k is dR/dr_k, row-major
+    G = np.zeros((6, 6))
+    G[:3, :3] = -np.eye(3)
+    G[3:, :3] = -(dR.reshape(3, 3, 3).transpose(0, 2, 1) @ p[3:]).T
+    G[3:, 3:] = -R.T
+    return G
 
 
 def refine_stereo(
@@ -123,92 +194,42 @@ def refine_stereo(
     obj: per view (N_v, 3) target points, metres; uv_l, uv_r: per view (N_v, 2) distorted
     pixels; T_r_l, T_r_w: starting transforms (4, 4). Raises SolverError if the solver fails.
     """
-    V = len(obj)
     n_intr = len(intrinsics_vector(camera_l)) if refine_intrinsics else 0
     if refine_intrinsics and len(intrinsics_vector(camera_r)) != n_intr:
         raise DegenerateDataError("both cameras need the same distortion model to refine them")
-    # the state holds T_l_r, which enters the left projections directly
-    rv, t = to_rotvec_t(invert(T_r_l))
-    blocks = [rv, t] + [np.concatenate(to_rotvec_t(T)) for T in T_r_w]
-    if n_intr:
-        blocks += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
-    x0 = np.concatenate(blocks)
-    observed = np.concatenate(
-        [np.concatenate([b.ravel(), a.ravel()]) for a, b in zip(uv_l, uv_r, strict=True)]
+    pb = _Problem(
+        obj=tuple(np.ascontiguousarray(o, dtype=np.float64) for o in obj),
+        observed=_padded_observations(uv_l, uv_r),
+        camera_l=camera_l,
+        camera_r=camera_r,
+        n_intr=n_intr,
     )
-    m, n = len(observed), len(x0)
-    base = 6 + 6 * V
-
-    def cameras(x: NDArray[np.float64]) -> tuple[CameraModel, CameraModel]:
-        if not n_intr:
-            return camera_l, camera_r
-        return (
-            camera_from_vector(camera_l, x[base : base + n_intr]),
-            camera_from_vector(camera_r, x[base + n_intr :]),
-        )
-
-    rows, cols = _pattern([len(o) for o in obj], n_intr)
-
-    def evaluate(x: NDArray[np.float64]):
-        cam_l, cam_r = cameras(x)
-        pred, blocks = [], []
-        for v, o in enumerate(obj):
-            p = x[6 + 6 * v : 12 + 6 * v]
-            out = _view_rows(o, p[:3], p[3:], x[:3], x[3:6], cam_l, cam_r)
-            pred.append(out[0])
-            blocks += [out[1][2 * len(o) :].ravel(), out[2].ravel()]
-            if n_intr:
-                blocks += [out[3].ravel(), out[4].ravel()]
-        J = coo_matrix((np.concatenate(blocks), (rows, cols)), shape=(m, n)).tocsr()
-        return np.concatenate(pred) - observed, J
-
-    cache: dict[bytes, tuple] = {}
-
-    def cached(x: NDArray[np.float64]):
-        key = x.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = evaluate(x)
-        return cache[key]
-
+    # the state holds T_l_r, which enters the left projections directly
+    a0 = [_rotvec_t(invert(T_r_l))]
+    if n_intr:
+        a0 += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
+    b0 = np.array([_rotvec_t(T) for T in T_r_w])
     try:
-        res = least_squares(
-            lambda x: cached(x)[0],
-            x0,
-            jac=lambda x: cached(x)[1],
-            method="trf",
-            tr_solver="lsmr",
-            x_scale="jac",
-            xtol=1e-10,
-            ftol=1e-10,
-            gtol=1e-10,
-            max_nfev=400,
-        )
+        a, b, res, ne = _levenberg_marquardt(pb, np.concatenate(a0), b0)
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise SolverError("the stereo bundle diverged (non-finite parameters)")
+        m, n = sum(len(r) for r in res), len(a) + b.size
+        sigma2 = _cost(res) / max(m - n, 1)
+        cov = sigma2 * np.linalg.pinv(schur_complement(ne, 0.0)[0])
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise SolverError(f"the stereo bundle failed: {exc}") from exc
-    if not np.all(np.isfinite(res.x)):
-        raise SolverError("the stereo bundle diverged (non-finite parameters)")
-    J = res.jac.toarray()
-    sigma2 = float(2.0 * res.cost / max(m - n, 1))
-    cov = sigma2 * np.linalg.pinv(J.T @ J)
-    T_lr = from_rotvec_t(res.x[:3], res.x[3:6])
     # report the rig as T_r_l: propagate the covariance through the inversion
-    G = _inversion_jacobian(res.x[:6])
+    G = _inversion_jacobian(a[:6])
     cov[:, :6] = cov[:, :6] @ G.T
     cov[:6, :] = G @ cov[:6, :]
-    cam_l, cam_r = cameras(res.x)
-    poses = from_rotvec_t(res.x[6:base].reshape(V, 6)[:, :3], res.x[6:base].reshape(V, 6)[:, 3:])
-    residuals, row = [], 0
-    for o in obj:
-        N = len(o)
-        residuals.append(res.fun[row : row + 4 * N].reshape(2, N, 2).transpose(1, 0, 2))
-        row += 4 * N
+    cam_l, cam_r = pb.cameras(a)
+    residuals = tuple(r.reshape(2, -1, 2).transpose(1, 0, 2) for r in res)
     return BundleResult(
         camera_l=cam_l,
         camera_r=cam_r,
-        T_r_l=invert(T_lr),
-        T_r_w=tuple(poses),
-        residuals=tuple(residuals),
+        T_r_l=invert(from_rotvec_t(a[:3], a[3:6])),
+        T_r_w=tuple(from_rotvec_t(b[:, :3], b[:, 3:])),
+        residuals=residuals,
         cov=cov,
         sigma_px=float(np.sqrt(sigma2)),
         n_intrinsics=n_intr,

@@ -68,6 +68,33 @@ def _ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float
     return xy @ camera.K[:2, :2].T + camera.K[:2, 2]
 
 
+def _solve_normal(Jt: NDArray[np.float64], rt: NDArray[np.float64], eps: float):
+    """x (N, 3) solving (J^T J + eps I) x = J^T r for each of N stacks J (k, 3), r (k,),
+    given transposed as Jt (3, k, N) and rt (k, N).
+
+    The 3x3 systems are solved in closed form (adjugate over determinant), entry by entry
+    over all points at once (the sums run over the short axis k): several times faster than
+    numpy's batched einsum and solve.
+    """
+    c0, c1, c2 = Jt
+    a00, a11, a22 = (c0 * c0).sum(0) + eps, (c1 * c1).sum(0) + eps, (c2 * c2).sum(0) + eps
+    a01, a02, a12 = (c0 * c1).sum(0), (c0 * c2).sum(0), (c1 * c2).sum(0)
+    g0, g1, g2 = (c0 * rt).sum(0), (c1 * rt).sum(0), (c2 * rt).sum(0)
+    m00, m11, m22 = a11 * a22 - a12 * a12, a00 * a22 - a02 * a02, a00 * a11 - a01 * a01
+    m01, m02, m12 = a02 * a12 - a01 * a22, a01 * a12 - a02 * a11, a02 * a01 - a00 * a12
+    det = a00 * m00 + a01 * m01 + a02 * m02
+    # an exactly singular system (a point at infinity) gives very large coordinates, not NaN
+    det = np.where(np.abs(det) > 1e-300, det, 1e-300)
+    x = np.column_stack(
+        [
+            m00 * g0 + m01 * g1 + m02 * g2,
+            m01 * g0 + m11 * g1 + m12 * g2,
+            m02 * g0 + m12 * g1 + m22 * g2,
+        ]
+    )
+    return x / det[:, None]
+
+
 def triangulate_linear(
     P_a: NDArray[np.float64], P_b: NDArray[np.float64], x_a: ArrayLike, x_b: ArrayLike
 ) -> NDArray[np.float64]:
@@ -78,37 +105,59 @@ def triangulate_linear(
     """
     x_a = np.asarray(x_a, dtype=np.float64)
     x_b = np.asarray(x_b, dtype=np.float64)
-    A = np.stack(
-        [
-            x_a[:, :1] * P_a[2] - P_a[0],
-            x_a[:, 1:] * P_a[2] - P_a[1],
-            x_b[:, :1] * P_b[2] - P_b[0],
-            x_b[:, 1:] * P_b[2] - P_b[1],
-        ],
-        axis=1,
-    )
-    # the homogeneous system with X_h = (X, 1): rows A[:, :3] X = -A[:, 3], by its normal
-    # equations (a batched 3x3 solve; much faster than a batched SVD and equal for finite points)
-    M, b = A[:, :, :3], -A[:, :, 3]
-    MtM = np.einsum("nki,nkj->nij", M, M) + 1e-18 * np.eye(3)
-    return np.linalg.solve(MtM, np.einsum("nki,nk->ni", M, b)[..., None])[..., 0]
+    # the DLT rows x P_3 - P_1, y P_3 - P_2 of both views, laid out (column of P, row, point)
+    xs = np.stack([x_a[:, 0], x_a[:, 1], x_b[:, 0], x_b[:, 1]])
+    P3 = np.column_stack([P_a[2], P_a[2], P_b[2], P_b[2]])
+    P12 = np.column_stack([P_a[0], P_a[1], P_b[0], P_b[1]])
+    A = P3[:, :, None] * xs[None] - P12[:, :, None]
+    # the homogeneous system with X_h = (X, 1): rows A[:3] X = -A[3], by its normal
+    # equations (batched 3x3 solves; much faster than a batched SVD and equal for finite points)
+    return _solve_normal(A[:3], -A[3], 1e-18)
 
 
 def _pinhole_residuals(
     K: NDArray[np.float64], R: NDArray[np.float64], t: NDArray[np.float64], X: NDArray, u: NDArray
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Residuals (N, 2), Jacobians (N, 2, 3) w.r.t. X and depths (N,) of K [R | t] at X."""
-    Xc = X @ R.T + t
-    z = Xc[:, 2]
+    """Residuals (2, N), Jacobians (3, 2, N) w.r.t. X and depths (N,) of K [R | t] at X.
+
+    Laid out (coordinate of X, image axis, point), the order `_solve_normal` sums in.
+    """
+    x, y, z = (X @ R.T + t).T
     zs = np.where(np.abs(z) < 1e-12, 1e-12, z)
     fx, fy = K[0, 0], K[1, 1]
-    r = np.column_stack([fx * Xc[:, 0] / zs + K[0, 2], fy * Xc[:, 1] / zs + K[1, 2]]) - u
-    J = np.zeros((len(X), 2, 3))
-    J[:, 0, 0] = fx / zs
-    J[:, 0, 2] = -fx * Xc[:, 0] / zs**2
-    J[:, 1, 1] = fy / zs
-    J[:, 1, 2] = -fy * Xc[:, 1] / zs**2
-    return r, J @ R, z
+    r = np.stack([fx * x / zs + K[0, 2] - u[:, 0], fy * y / zs + K[1, 2] - u[:, 1]])
+    # d(u, v)/dX_c is [[fx/z, 0, -fx x/z^2], [0, fy/z, -fy y/z^2]]; times R for dX
+    du_dz, dv_dz = -fx * x / zs**2, -fy * y / zs**2
+    J = np.empty((3, 2, len(X)))
+    J[:, 0] = R[0][:, None] * (fx / zs) + R[2][:, None] * du_dz
+    J[:, 1] = R[1][:, None] * (fy / zs) + R[2][:, None] * dv_dz
+    return r, J, z
+
+
+def triangulate_ideal(
+    K_l: NDArray[np.float64],
+    K_r: NDArray[np.float64],
+    T_l_r: NDArray[np.float64],
+    u_l: NDArray[np.float64],
+    u_r: NDArray[np.float64],
+    iterations: int = 8,
+) -> NDArray[np.float64]:
+    """Points (N, 3) m in the right frame from ideal (undistorted) pixels u_l, u_r (N, 2).
+
+    The DLT, then up to `iterations` Gauss-Newton steps on the reprojection error in both
+    pinholes K_l [R_l_r | t_l_r] and K_r [I | 0] (0: the DLT alone); no covariances.
+    """
+    R_l, t_l = T_l_r[:3, :3], T_l_r[:3, 3]
+    I3, z3 = np.eye(3), np.zeros(3)
+    X = triangulate_linear(K_l @ np.column_stack([R_l, t_l]), K_r @ np.eye(3, 4), u_l, u_r)
+    for _ in range(iterations):
+        r_l, J_l, _ = _pinhole_residuals(K_l, R_l, t_l, X, u_l)
+        r_r, J_r, _ = _pinhole_residuals(K_r, I3, z3, X, u_r)
+        step = _solve_normal(np.concatenate([J_l, J_r], axis=1), -np.vstack([r_l, r_r]), 1e-12)
+        X = X + step
+        if np.max(np.abs(step), initial=0.0) < 1e-10:  # metres: far below any noise
+            break
+    return X
 
 
 def triangulate_points(
@@ -139,32 +188,22 @@ def triangulate_points(
         raise InvalidInputError(
             f"points_l and points_r must pair up row by row, got {len(u_l)} and {len(u_r)}"
         )
+    X = triangulate_ideal(
+        camera_l.K, camera_r.K, T_l_r, u_l, u_r, iterations if method == "optimal" else 0
+    )
     R_l, t_l = T_l_r[:3, :3], T_l_r[:3, 3]
     I3, z3 = np.eye(3), np.zeros(3)
-    P_l = camera_l.K @ np.column_stack([R_l, t_l])
-    P_r = camera_r.K @ np.column_stack([I3, z3])
-    X = triangulate_linear(P_l, P_r, u_l, u_r)
-    for _ in range(iterations if method == "optimal" else 0):
-        r_l, J_l, _ = _pinhole_residuals(camera_l.K, R_l, t_l, X, u_l)
-        r_r, J_r, _ = _pinhole_residuals(camera_r.K, I3, z3, X, u_r)
-        J = np.concatenate([J_l, J_r], axis=1)
-        r = np.concatenate([r_l, r_r], axis=1)
-        JtJ = np.einsum("nki,nkj->nij", J, J) + 1e-12 * np.eye(3)
-        step = np.linalg.solve(JtJ, -np.einsum("nki,nk->ni", J, r)[..., None])[..., 0]
-        X = X + step
-        if np.max(np.abs(step), initial=0.0) < 1e-10:  # metres: far below any noise
-            break
     r_l, J_l, z_l = _pinhole_residuals(camera_l.K, R_l, t_l, X, u_l)
     r_r, J_r, z_r = _pinhole_residuals(camera_r.K, I3, z3, X, u_r)
-    J = np.concatenate([J_l, J_r], axis=1)
-    JtJ = np.einsum("nki,nkj->nij", J, J)
+    J = np.concatenate([J_l, J_r], axis=1)  # (3, 4, N)
+    JtJ = np.einsum("ikn,jkn->nij", J, J)
     try:
         cov = pixel_std**2 * np.linalg.inv(JtJ)
     except np.linalg.LinAlgError as exc:
         raise DegenerateDataError(
             "a point lies on the baseline and cannot be triangulated"
         ) from exc
-    reproj = np.sqrt(np.mean(np.concatenate([r_l, r_r], axis=1) ** 2, axis=1))
+    reproj = np.sqrt(np.mean(np.vstack([r_l, r_r]) ** 2, axis=0))
     return Triangulation(
         points_r=X, cov=cov, reprojection_px=reproj, in_front=(z_l > 0) & (z_r > 0)
     )
