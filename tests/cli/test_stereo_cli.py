@@ -66,27 +66,34 @@ def test_real_set_calibrates_within_the_reference_tolerances(tmp_path: Path, cap
     assert "baseline 8" in text and "mm" in text and "epipolar RMS" in text
 
 
-def test_rendered_dot_grid_pairs_recover_the_rig(tmp_path: Path, capsys) -> None:
-    render = pytest.importorskip("calbench.vision.render")
-    cam_l = CameraModel(
+DOT_CAMERAS = (
+    CameraModel(
         np.array([[560.0, 0, 320], [0, 560.0, 240], [0, 0, 1]]),
         np.array([-0.1, 0.02, 0, 0, 0]),
         (640, 480),
-    )
-    cam_r = CameraModel(
+    ),
+    CameraModel(
         np.array([[565.0, 0, 324], [0, 564.0, 238], [0, 0, 1]]),
         np.array([-0.09, 0.015, 0, 0, 0]),
         (640, 480),
-    )
-    T_r_l = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
-    rng = np.random.default_rng(0)
+    ),
+)
+DOT_RIG = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
+
+
+def _calibrate_rendered_dot_grid(tmp_path: Path, seed: int, *extra: str) -> dict:
+    """Render 6 noisy pairs of the seed's dot grid seen by DOT_CAMERAS on DOT_RIG, run the
+    command on them and return the written document."""
+    render = pytest.importorskip("calbench.vision.render")
+    cam_l, cam_r = DOT_CAMERAS
+    rng = np.random.default_rng(seed)
     for side in ("left", "right"):
         (tmp_path / side).mkdir()
     for k in range(6):
         rv = [rng.uniform(-0.35, 0.35), rng.uniform(-0.35, 0.35), rng.uniform(-0.2, 0.2)]
         T = from_rotvec_t(rv, [0.05, 0.0, rng.uniform(1.3, 1.6)])
         left, right = render.render_stereo_pair(
-            cam_l, cam_r, invert(T_r_l) @ T, T, DotGrid(), noise_std=2.0, rng=rng
+            cam_l, cam_r, invert(DOT_RIG) @ T, T, DotGrid(), noise_std=2.0, rng=rng
         )
         cv2.imwrite(str(tmp_path / "left" / f"v{k:02d}.png"), left)
         cv2.imwrite(str(tmp_path / "right" / f"v{k:02d}.png"), right)
@@ -109,14 +116,35 @@ def test_rendered_dot_grid_pairs_recover_the_rig(tmp_path: Path, capsys) -> None
             *sorted(map(str, (tmp_path / "right").iterdir())),
             "--out",
             str(out),
+            *extra,
         ]
     )
     assert code == 0
-    doc = json.loads(out.read_text())
+    return json.loads(out.read_text())
+
+
+def test_rendered_dot_grid_pairs_recover_the_rig(tmp_path: Path, capsys) -> None:
+    doc = _calibrate_rendered_dot_grid(tmp_path, 0, "--fix-intrinsics")
     T = np.array(doc["T_r_l"])
-    assert np.linalg.norm(T[:3, 3] - T_r_l[:3, 3]) < 5 * np.linalg.norm(doc["std"]["t"]) + 1e-4
-    assert np.degrees(rotation_angle(T[:3, :3].T @ T_r_l[:3, :3])) < 0.02
+    # With each camera's intrinsics held fixed the std leave out their uncertainty: the error
+    # is 3-19x the std given (seeds 0-7), hence the absolute slack; see the refined test.
+    assert np.linalg.norm(T[:3, 3] - DOT_RIG[:3, 3]) < 5 * np.linalg.norm(doc["std"]["t"]) + 1e-4
+    assert np.degrees(rotation_angle(T[:3, :3].T @ DOT_RIG[:3, :3])) < 0.02
     assert "pairs used 6 of 6" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_refining_the_intrinsics_with_the_rig_gives_std_that_bound_the_error(
+    tmp_path: Path, seed: int
+) -> None:
+    doc = _calibrate_rendered_dot_grid(tmp_path, seed)
+    T = np.array(doc["T_r_l"])
+    # measured 0.35-1.95 std in translation, 0.36-1.54 in rotation (seeds 0-7)
+    assert np.linalg.norm(T[:3, 3] - DOT_RIG[:3, 3]) < 4 * np.linalg.norm(doc["std"]["t"])
+    assert rotation_angle(T[:3, :3].T @ DOT_RIG[:3, :3]) < 4 * doc["std"]["rotation"]
+    for side, camera in zip(("left", "right"), DOT_CAMERAS, strict=True):
+        K, std = np.array(doc[side]["K"]), doc[side]["std"]
+        assert abs(K[0, 0] - camera.fx) < 4 * std["fx"] and abs(K[0, 2] - camera.cx) < 4 * std["cx"]
 
 
 @pytest.mark.skipif(not DATA.exists(), reason="the OpenCV stereo set is not installed")
@@ -188,3 +216,9 @@ def test_files_follow_their_flag_and_strays_are_refused() -> None:
         stereo_cli.split_sides(["a.png", "--left", "b.png"])
     with pytest.raises(InvalidInputError, match="unknown option '--lft'"):
         stereo_cli.split_sides(["--left", "a.png", "--lft", "b.png"])
+
+
+def test_a_dot_radius_of_half_the_pitch_or_more_exits_2(capsys) -> None:
+    args = ["calibrate", "stereo", "--board", "dotgrid", "--square", "0.05", "--dot-radius"]
+    assert _run(args + ["0.03", "--left", "a.png", "--right", "b.png", "--out", "s.json"]) == 2
+    assert "--dot-radius must be >= 0 and below half the pitch" in capsys.readouterr().err
