@@ -61,13 +61,15 @@ def scene(name, sigma, rng):
     floor = hand_eye_floor(H, B, X_TRUE, Z_TRUE, sigma)
     f = np.sqrt([np.trace(floor[:3, :3]), np.trace(floor[3:6, 3:6])])
     errors: dict[str, list] = {}
+    reported: list = []
     kw = {"sigma_rot": (sra, srb), "sigma_trans": (sta, stb)}
     for _ in range(DRAWS):
         Hn, Bn = perturb(H, sra, sta, rng), perturb(B, srb, stb, rng)
         res = calibrate_hand_eye(Hn, Bn, **kw)
         errors.setdefault("refined (PARK_NUMPY seed)", []).append(err(res.X))
-        errors.setdefault("refined, noise estimated", []).append(
-            err(calibrate_hand_eye(Hn, Bn).X))
+        est = calibrate_hand_eye(Hn, Bn)
+        errors.setdefault("refined, noise estimated", []).append(err(est.X))
+        reported.append(np.sqrt(3) * np.array(est.std_X))
         errors.setdefault("numpy PARK_NUMPY", []).append(err(res.X_closed_form))
         for m in HAND_EYE_METHODS:
             X0 = calibrate_hand_eye(Hn, Bn, method=m, refine=False, **kw).X
@@ -84,6 +86,10 @@ def scene(name, sigma, rng):
     for k, e in errors.items():
         rms = np.sqrt(np.mean(np.square(e), axis=0))
         print(f"{k:26s} {rms[0] / f[0]:10.3f} {rms[1] / f[1]:12.3f}")
+    rms = np.sqrt(np.mean(np.square(errors["refined, noise estimated"]), axis=0))
+    spread = rms / np.sqrt(np.mean(np.square(reported), axis=0))
+    print(f"noise estimated: RMS error / RMS reported std {spread[0]:.3f} (rot), "
+          f"{spread[1]:.3f} (trans)")
     return H, B, Hn, Bn, kw
 
 

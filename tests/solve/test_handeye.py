@@ -185,17 +185,26 @@ def test_numpy_park_martin_gives_opencv_park(setup):
     assert np.linalg.norm(X0[:3, 3] - X_cv[:3, 3]) < 1e-6 * s_t
 
 
-def test_estimated_noise_stays_near_the_floor():
+def test_estimated_noise_is_unbiased_and_the_reported_std_matches_the_spread():
     rng = np.random.default_rng(6)
     H, B = _poses(20, rng)
     floor = hand_eye_floor(H, B, X_TRUE, Z_TRUE, (SR, ST, SR, ST))
     f_rot, f_t = np.sqrt(np.trace(floor[:3, :3])), np.sqrt(np.trace(floor[3:6, 3:6]))
-    errors, sigma_t = [], []
-    for _ in range(40):
+    errors, reported, sigma = [], [], []
+    for _ in range(100):
         res = calibrate_hand_eye(perturb_poses(H, SR, ST, rng), perturb_poses(B, SR, ST, rng))
         errors.append(_errors(res.X))
-        sigma_t.append(res.sigma[1])
+        reported.append(np.sqrt(3) * np.array(res.std_X))
+        sigma.append(np.array(res.sigma) / [SR, ST, SR, ST])
     rms = np.sqrt(np.mean(np.square(errors), axis=0))
-    # the noise split is estimated from 20 pairs: some efficiency is lost, never the solution
-    assert rms[0] < 1.5 * f_rot and rms[1] < 1.5 * f_t
-    assert np.min(sigma_t) > 0.3 * ST
+    # 100 draws: the RMS of a chi(3)-like error is within ~12 % (3 std) of its expectation
+    assert rms[0] < 1.2 * f_rot and rms[1] < 1.2 * f_t
+    # the reported std is the spread: the moment estimate gave 1.16-1.33 in rotation
+    ratio = rms / np.sqrt(np.mean(np.square(reported), axis=0))
+    assert np.all((ratio > 0.85) & (ratio < 1.2))
+    # each noise std, estimated from 20 pairs, has a relative std of 0.12-0.24, so its mean
+    # over 100 draws one of 0.01-0.02; REML leaves the robot rotation about 10 % low (the
+    # moment estimate: 0.57-0.67, 1.26-1.55 in translation, and exactly 0 in some draws)
+    mean = np.mean(sigma, axis=0)
+    assert np.all(np.abs(mean[:3] - 1) < 0.15)
+    assert np.min(sigma, axis=0)[0] > 0.1

@@ -52,28 +52,33 @@ def test_finds_the_fixture_through_clutter_and_occlusion():
     det = find_sphere_in_depth(_scene(rng), CAMERA, seed, RADIUS)
     assert det.found, det.reason
     err = det.centre - CENTRE
-    assert np.all(np.abs(err) < 4 * det.std + 1e-4)
-    assert np.linalg.norm(det.std) < 1e-3
-    # depth noise along the rays: the distance to the surface is SIGMA cos(incidence), and
-    # cos^2 averages 1/2 over a sphere sampled uniformly in the image
-    assert det.rms == pytest.approx(SIGMA / np.sqrt(2), rel=0.2)
+    assert np.all(np.abs(err) < 4 * det.std)
+    assert np.linalg.norm(det.std) < 1e-4
+    # the residual is the range noise along the rays: SIGMA in z-depth times |ray| (<= 1.01
+    # here), a few % less for the inliers cut at 3 RMS (0.956-1.005 SIGMA over 8 seeds)
+    assert det.rms == pytest.approx(SIGMA, rel=0.07)
     assert det.n_inliers > 500
 
 
-def test_error_is_consistent_with_the_predicted_std_over_draws():
+def test_error_is_unbiased_and_consistent_with_the_predicted_std_over_draws():
     rng = np.random.default_rng(1)
     z = []
-    for _ in range(4):
+    for _ in range(10):
         det = find_sphere_in_depth(_scene(rng, occlude=False), CAMERA, CENTRE + 0.01, RADIUS)
         z.append((det.centre - CENTRE) / det.std)
-    assert np.sqrt(np.mean(np.square(z))) < 3.0
+    # the mean of 10 unit-variance z-scores has std 0.32: a bias of 1 std (the distance
+    # residual gave -1.2 in depth) fails
+    assert np.all(np.abs(np.mean(z, axis=0)) < 3 / np.sqrt(len(z)))
+    # the RMS of 30 unit-variance z-scores is within ~25 % of 1
+    assert np.sqrt(np.mean(np.square(z))) < 1.4
 
 
 def test_free_radius_fit_recovers_the_radius():
     rng = np.random.default_rng(2)
     det = find_sphere_in_depth(_scene(rng), CAMERA, CENTRE, RADIUS * 1.1, fit_radius=True)
     assert det.found, det.reason
-    assert det.radius == pytest.approx(RADIUS, abs=1e-3)
+    assert det.radius_std is not None and det.radius_std < 1e-4
+    assert abs(det.radius - RADIUS) < 4 * det.radius_std
 
 
 def test_small_isolated_blob_is_rejected_by_the_contiguity_test():

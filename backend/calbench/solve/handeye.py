@@ -33,7 +33,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import leastsq, nnls
+from scipy.optimize import leastsq, minimize, nnls
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
@@ -283,32 +283,63 @@ def _solve(A, B, X0, Z0, W, w):
     return _apply(X0, p[:6]), _apply(Z0, p[6:]), jac(p)
 
 
-def _estimate_sigma(r, Ka, Kb, w) -> tuple[float, float, float, float]:
-    """Pose noise std (robot rot, trans, camera rot, trans) from residuals r (N, 6).
+def _moment_variances(rr, rt, c_ar, c_t) -> NDArray[np.float64]:
+    """Starting variances (robot rot, camera rot, translation) by moments: the expected squared
+    norms, rotation 3 (s_ra^2 + s_rb^2) and translation s_ra^2 c_ar + s_t^2 c_t, fitted by
+    non-negative least squares (camera rotation does not move the target origin)."""
+    n, mr, mt = len(rr), np.median(rr), np.median(rt)
+    M = np.zeros((2 * n, 3))
+    M[:n, :2] = 3.0 / mr
+    M[n:, 0] = c_ar / mt
+    M[n:, 2] = c_t / mt
+    var, _ = nnls(M, np.concatenate([rr / mr, rt / mt]))
+    return var
 
-    The expected squared residual norms are linear in the variances: rotation
-    3 (s_ra^2 + s_rb^2), translation s_ra^2 |Ka_t,rot|^2 + s_t^2 (|Ka_t,t|^2 + |Kb_t,t|^2)
-    (translation noise shared by robot and camera; camera rotation does not move the target
-    origin). Non-negative least squares on the pairs whose residuals are within 5x the median;
-    the translation variance is kept at >= 0.1 of what would explain the residuals alone.
+
+def _estimate_sigma(r, Ka, Kb, J, w) -> tuple[float, float, float, float]:
+    """Pose noise std (robot rot, trans, camera rot, trans) from residuals r (N, 6) at the fit.
+
+    Restricted maximum likelihood (REML) of the three variances (robot rotation, camera
+    rotation, translation shared by robot and camera) over the pairs within 5x the median
+    residual: the Gaussian likelihood of the r_i under the first-order covariances
+    Sigma_i = s_ra^2 Ka Ka^T + ... (with their rotation-translation cross terms, which split the
+    rotation noise between robot and camera), plus log det(J^T Sigma^-1 J) for the 12
+    parameters the fit took from the residuals: the degrees-of-freedom correction (6N - 12)
+    that plain moments or ML lack, without which the noise and the reported std come out low.
+    Started from the moment fit; the translation variance kept >= 1e-3 of what explains the
+    translation residuals alone (at zero a pair's covariance is of rank 2).
     """
     rr = np.sum(r[:, :3] ** 2, axis=1)
     rt = np.sum(r[:, 3:] ** 2, axis=1)
     keep = (w > 0) & (rr <= 5 * np.median(rr[w > 0])) & (rt <= 5 * np.median(rt[w > 0]))
-    c_ar = np.sum(Ka[keep, 3:, :3] ** 2, axis=(1, 2))
-    c_t = np.sum(Ka[keep, 3:, 3:] ** 2, axis=(1, 2)) + np.sum(Kb[keep, 3:, 3:] ** 2, axis=(1, 2))
-    n = int(np.count_nonzero(keep))
-    M = np.zeros((2 * n, 3))
-    M[:n, :2] = 3.0 / np.median(rr[keep])
-    M[n:, 0] = c_ar / np.median(rt[keep])
-    M[n:, 2] = c_t / np.median(rt[keep])
-    b = np.concatenate([rr[keep] / np.median(rr[keep]), rt[keep] / np.median(rt[keep])])
-    var, _ = nnls(M, b)
-    # translation noise at zero leaves each pair's translation covariance of rank 2 (robot
-    # rotation moves it across the lever arm only) and the whitening blows up along the arm:
-    # keep it at least a tenth of the variance that would explain the residuals on its own
-    var[2] = max(var[2], 0.1 * np.median(rt[keep]) / np.median(c_t))
-    s_ra, s_rb, s_t = np.sqrt(np.maximum(var, 1e-10))
+    r, Ka, Kb, J = r[keep], Ka[keep], Kb[keep], J[keep]
+    c_ar = np.sum(Ka[:, 3:, :3] ** 2, axis=(1, 2))
+    c_t = np.sum(Ka[:, 3:, 3:] ** 2, axis=(1, 2)) + np.sum(Kb[:, 3:, 3:] ** 2, axis=(1, 2))
+    scale = np.array([np.median(rr[keep]) / 3, np.median(rr[keep]) / 3,
+                      np.median(rt[keep]) / np.median(c_t)])
+    start = np.maximum(_moment_variances(rr[keep], rt[keep], c_ar, c_t), 1e-3 * scale)
+    # covariance of r_i per unit variance: robot rotation, camera rotation, translation
+    basis = np.stack([
+        Ka[:, :, :3] @ np.swapaxes(Ka[:, :, :3], -1, -2),
+        Kb[:, :, :3] @ np.swapaxes(Kb[:, :, :3], -1, -2),
+        Ka[:, :, 3:] @ np.swapaxes(Ka[:, :, 3:], -1, -2)
+        + Kb[:, :, 3:] @ np.swapaxes(Kb[:, :, 3:], -1, -2),
+    ])
+
+    def neg_log_restricted_likelihood(log_v):
+        cov = np.einsum("k,knij->nij", scale * np.exp(log_v), basis)
+        L = np.linalg.cholesky(cov)
+        Linv = np.linalg.inv(L)
+        wr = np.einsum("nij,nj->ni", Linv, r)
+        wJ = (Linv @ J).reshape(-1, 12)
+        logdet_info = np.linalg.slogdet(wJ.T @ wJ)[1]
+        return 2 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2))) + np.sum(wr**2) + logdet_info
+
+    lo = np.log([1e-8, 1e-8, 1e-3])
+    x0 = np.clip(np.log(start / scale), lo + 1e-9, None)
+    sol = minimize(neg_log_restricted_likelihood, x0, method="L-BFGS-B",
+                   bounds=[(a, np.log(1e3)) for a in lo])
+    s_ra, s_rb, s_t = np.sqrt(scale * np.exp(sol.x))
     return float(s_ra), float(s_t), float(s_rb), float(s_t)
 
 
@@ -324,9 +355,11 @@ def _sigma_tuple(sigma_rot, sigma_trans):
 
 def _whitened_norms(A, B, X, Z, G, sigma, w):
     """(sigma used, whitening (N, 6, 6), Mahalanobis norms (N,)) at X, Z."""
-    r, _ = _residuals(A, B, X, Z)
+    r, E = _residuals(A, B, X, Z)
     Ka, Kb = _noise_jacobians(A, B, X, Z, G)
-    sigma = sigma if sigma is not None else _estimate_sigma(r, Ka, Kb, w)
+    if sigma is None:
+        J = _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _so3.hat(B[:, :3, 3]))
+        sigma = _estimate_sigma(r, Ka, Kb, J, w)
     W = _pair_whitening(Ka, Kb, sigma)
     return sigma, W, np.linalg.norm(np.einsum("nij,nj->ni", W, r), axis=1)
 
@@ -388,7 +421,8 @@ def calibrate_hand_eye(
     in the camera; setup: 'eye_in_hand' (X = T_hand_cam, Z = T_base_target) or 'eye_to_hand' (X
     = T_base_cam, Z = T_hand_target); method: the closed form, PARK_NUMPY or an OpenCV one
     (HAND_EYE_METHODS); sigma_rot (rad) / sigma_trans (m): pose noise std, one value or (robot,
-    camera); estimated from the residuals when None (only their ratio matters for the estimate).
+    camera); estimated from the residuals when None (restricted maximum likelihood; only their
+    ratio matters for X and Z).
     Raises DegenerateDataError for fewer than 3 pairs or rotations about one axis.
     """
     pairs = _check_pairs(T_base_hand, T_cam_target, setup)

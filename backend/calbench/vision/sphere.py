@@ -14,8 +14,13 @@ Sphere in a depth dataset':
    since a visible surface point lies in front of its centre), into a Cartesian voxel
    accumulator; the accumulator is smoothed by one voxel and its peak located to sub-voxel
    precision by a parabola through the neighbours on each axis;
-5. fit: least squares on |p - c| - R over the points near the voted shell (known radius, or
-   the radius free as an option), inliers re-selected at 3x the residual RMS.
+5. fit: least squares over the points near the voted shell (known radius, or the radius free
+   as an option), inliers re-selected at 3x the residual RMS. The residual is the measured
+   range along each point's ray minus the range at which that ray meets the sphere (depth
+   noise lies along the rays, so this residual is the noise), not |p - c| - R, which biased
+   the centre toward the camera (-1.2 std over 20 draws) and the free radius (-83 um at 1 mm
+   noise). Inliers are chosen on that residual and on rays meeting the sphere at an incidence
+   cosine above 0.3: nearer the limb the range is too nonlinear in the centre.
 
 Points and centres are metres in the camera frame (or the point cloud's frame).
 """
@@ -33,6 +38,9 @@ from scipy.spatial import cKDTree
 from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel, project_points, unproject_points
 
+# rays meeting the sphere more obliquely than this carry a range ill-conditioned in the centre
+_MIN_COS_INCIDENCE = 0.3
+
 
 @dataclass(frozen=True, eq=False)
 class SphereDetection:
@@ -40,8 +48,9 @@ class SphereDetection:
 
     found: whether a sphere was accepted; centre: (3,) metres or None; radius: metres (the
     known one unless fitted) or None; std: (3,) centre std from the fit, metres, or None;
-    n_inliers: points on the fitted surface; rms: their RMS distance to it, metres (NaN when
-    not found); peak_votes: votes at the accumulator peak; reason: why not found, else None.
+    n_inliers: points on the fitted surface; rms: RMS of their range residual along the rays,
+    metres (the depth noise; NaN when not found); peak_votes: votes at the accumulator peak;
+    reason: why not found, else None; radius_std: std of a fitted radius, metres, else None.
     """
 
     found: bool
@@ -52,6 +61,7 @@ class SphereDetection:
     rms: float
     peak_votes: float
     reason: str | None
+    radius_std: float | None = None
 
 
 def _not_found(reason: str, votes: float = 0.0) -> SphereDetection:
@@ -145,19 +155,30 @@ def _vote(points, viewpoint, seed, radius, extent, voxel, n_directions):
     return origin + (peak + 0.5 + offset) * voxel, float(acc[tuple(peak)])
 
 
-def _fit(points, centre, radius, fit_radius: bool):
+def _ray_geometry(u, c, radius):
+    """Unit rays u (N, 3) from the eye, centre c (3,) from the eye: the range of each ray to
+    the sphere's near surface (N,) and the cosine of incidence there (0 for a miss)."""
+    b = u @ c
+    disc = radius**2 - (c @ c - b**2)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    return b - root, root / radius
+
+
+def _fit(rho, u, centre, radius, fit_radius: bool):
+    """Least squares of measured ranges rho (N,) along unit rays u (N, 3) against the ranges
+    at which the rays meet the sphere: the residual is the depth noise itself."""
     x0 = np.append(centre, radius) if fit_radius else centre
 
     def residual(x):
-        r = x[3] if fit_radius else radius
-        return np.linalg.norm(points - x[:3], axis=1) - r
+        return rho - _ray_geometry(u, x[:3], x[3] if fit_radius else radius)[0]
 
     sol = least_squares(residual, x0, method="lm")
     r = sol.fun
-    dof = max(len(points) - len(x0), 1)
+    dof = max(len(rho) - len(x0), 1)
     cov = (r @ r / dof) * np.linalg.pinv(sol.jac.T @ sol.jac)
+    std = np.sqrt(np.diag(cov))
     fitted_r = float(sol.x[3]) if fit_radius else float(radius)
-    return sol.x[:3], fitted_r, np.sqrt(np.diag(cov)[:3]), r
+    return sol.x[:3], fitted_r, std, r
 
 
 def find_sphere(
@@ -209,19 +230,26 @@ def find_sphere(
     pts = pts[keep]
     voters = pts if len(pts) <= max_voters else pts[rng.choice(len(pts), max_voters, False)]
     centre, votes = _vote(voters, eye, seed, radius, search + radius, cell, n_directions)
-    tol, radius_fit = 2.0 * cell, float(radius)
-    for _ in range(3):
-        near = np.abs(np.linalg.norm(pts - centre, axis=1) - radius_fit) < tol
+    view = pts - eye
+    rho = np.linalg.norm(view, axis=1)
+    u = view / rho[:, None]
+    tol, radius_fit, c_eye = 2.0 * cell, float(radius), centre - eye
+    for _ in range(4):
+        # inliers by the range residual (the noise, symmetric) on rays that meet the sphere
+        # away from its limb (a geometric choice, independent of the noise)
+        t, cos_inc = _ray_geometry(u, c_eye, radius_fit)
+        near = (np.abs(rho - t) < tol) & (cos_inc > _MIN_COS_INCIDENCE)
         if np.count_nonzero(near) < max(10, min_region_fraction * expected):
             return _not_found(
                 f"only {np.count_nonzero(near)} points on the voted sphere; expected about "
                 f"{expected:.0f}", votes,
             )
-        centre, radius_fit, std, r = _fit(pts[near], centre, radius_fit, fit_radius)
+        c_eye, radius_fit, std, r = _fit(rho[near], u[near], c_eye, radius_fit, fit_radius)
         rms = float(np.sqrt(np.mean(r**2)))
         tol = max(3.0 * rms, 0.5 * spacing)
-    return SphereDetection(True, centre, radius_fit, std, int(np.count_nonzero(near)), rms,
-                           votes, None)
+    centre = c_eye + eye
+    return SphereDetection(True, centre, radius_fit, std[:3], int(np.count_nonzero(near)), rms,
+                           votes, None, float(std[3]) if fit_radius else None)
 
 
 def find_sphere_in_depth(
