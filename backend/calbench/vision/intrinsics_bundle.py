@@ -4,17 +4,22 @@ Levenberg-Marquardt on the reprojection residuals r = project(K, dist, T_c_w_j, 
 over the state (fx, fy, cx, cy, the free distortion coefficients; rvec_j, tvec_j per view). The
 Jacobian is block-sparse (each view's rows touch its own 6 pose columns and the shared
 intrinsics), so each step solves the normal equations through the Schur complement on the
-intrinsics, S = U - sum_j W_j V_j^-1 W_j^T; derivatives are `cv2.projectPoints`' analytic ones.
+intrinsics, S = U - sum_j W_j V_j^-1 W_j^T (`vision.schur_lm`, re-exported here); derivatives
+are `cv2.projectPoints`' analytic ones.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from calbench.vision.schur_lm import NormalEquations as NormalEquations
+from calbench.vision.schur_lm import schur_complement as schur_complement
+from calbench.vision.schur_lm import schur_levenberg_marquardt
+from calbench.vision.schur_lm import total_cost as total_cost
 
 
 @dataclass
@@ -36,21 +41,6 @@ def intrinsic_vector(st: BundleState, free: tuple[int, ...]) -> NDArray[np.float
     """(fx, fy, cx, cy, the free distortion coefficients) of st: the intrinsic unknowns."""
     K = st.K
     return np.concatenate([[K[0, 0], K[1, 1], K[0, 2], K[1, 2]], st.dist[list(free)]])
-
-
-@dataclass
-class NormalEquations:
-    """The normal equations J^T J, J^T r in Schur form, batched over the M views.
-
-    U (m, m) and g_a (m,) on the intrinsics; V (M, 6, 6), W (M, m, 6) and g_b (M, 6) on the
-    poses. Views with fewer points are zero-padded, which adds nothing to the sums.
-    """
-
-    U: NDArray[np.float64]
-    g_a: NDArray[np.float64]
-    V: NDArray[np.float64]
-    W: NDArray[np.float64]
-    g_b: NDArray[np.float64]
 
 
 def reprojection_residuals(objs, imgs, st: BundleState, free: tuple[int, ...]):
@@ -86,32 +76,6 @@ def reprojection_residuals(objs, imgs, st: BundleState, free: tuple[int, ...]):
     return res, blocks
 
 
-def _damped(A: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
-    """A + lam diag(A) (Marquardt's scale-invariant damping), batched over leading axes."""
-    idx = np.arange(A.shape[-1])
-    out = A.copy()
-    out[..., idx, idx] *= 1.0 + lam
-    return out
-
-
-def schur_complement(b: NormalEquations, lam: float):
-    """S = U* - sum_j W_j V_j*^-1 W_j^T and the V_j*^-1, with damping lam."""
-    Vinv = np.linalg.inv(_damped(b.V, lam))
-    WV = b.W @ Vinv
-    S = _damped(b.U, lam) - (WV @ b.W.transpose(0, 2, 1)).sum(axis=0)
-    return S, Vinv, WV
-
-
-def damped_step(b: NormalEquations, lam: float):
-    """The damped Gauss-Newton step (d intrinsics (m,), d poses (M, 6)) for J d = -r."""
-    S, Vinv, WV = schur_complement(b, lam)
-    rhs = b.g_a - (WV @ b.g_b[:, :, None]).sum(axis=0)[:, 0]
-    da = -np.linalg.solve(S, rhs)
-    rhs_b = b.g_b + (b.W.transpose(0, 2, 1) @ da)
-    db = -(Vinv @ rhs_b[:, :, None])[:, :, 0]
-    return da, db
-
-
 def _apply(st: BundleState, free, da, db) -> BundleState:
     new = st.copy()
     new.K[0, 0] += da[0]
@@ -125,41 +89,18 @@ def _apply(st: BundleState, free, da, db) -> BundleState:
     return new
 
 
-def total_cost(res: Sequence[NDArray[np.float64]]) -> float:
-    """Sum of squared residuals (px^2) over the views."""
-    return sum(float(r @ r) for r in res)
-
-
 def levenberg_marquardt(objs, imgs, st: BundleState, free, max_iterations: int = 100):
     """Minimise the squared reprojection error over intrinsics and poses from st.
 
+    Stops after a step that lowered the cost by less than 1e-10 of it, or when none lowers it.
     Returns (state, per-view residuals, NormalEquations at the state, iterations used).
     """
-    res, blocks = reprojection_residuals(objs, imgs, st, free)
-    cost = total_cost(res)
-    lam = 1e-3
-    iterations = 0
-    while iterations < max_iterations:
-        iterations += 1
-        accepted = False
-        while lam < 1e12:
-            try:
-                da, db = damped_step(blocks, lam)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            trial = _apply(st, free, da, db)
-            res_t, blocks_t = reprojection_residuals(objs, imgs, trial, free)
-            cost_t = total_cost(res_t)
-            if np.isfinite(cost_t) and cost_t < cost:
-                accepted = True
-                break
-            lam *= 10.0
-        if not accepted:
-            break
-        decrease = (cost - cost_t) / max(cost, 1e-300)
-        st, res, blocks, cost = trial, res_t, blocks_t, cost_t
-        lam = max(lam / 10.0, 1e-9)
-        if decrease < 1e-10:
-            break
-    return st, res, blocks, iterations
+    return schur_levenberg_marquardt(
+        lambda s: reprojection_residuals(objs, imgs, s, free),
+        lambda s, da, db: _apply(s, free, da, db),
+        st,
+        lam0=1e-3,
+        max_iterations=max_iterations,
+        stop="relative",
+        tol=1e-10,
+    )

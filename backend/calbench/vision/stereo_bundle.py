@@ -7,7 +7,7 @@ of its target points, first in the right image (through T_r_w), then in the left
 T_l_r T_r_w), in pixels; derivatives are `cv2.projectPoints`' analytic ones chained through
 `cv2.composeRT`. Each view's rows touch only a and its own b_v, so Levenberg-Marquardt solves
 the normal equations through the Schur complement on a (the pose blocks are eliminated view by
-view, `intrinsics_bundle.schur_complement`), as in `vision.intrinsics_bundle`. The covariance
+view, `vision.schur_lm`), as in `vision.intrinsics_bundle`. The covariance
 of a is sigma^2 S^-1 (S the undamped Schur complement, i.e. the a block of (J^T J)^-1) with
 sigma^2 = |r|^2 / (m - n); its rig part is then carried over to (rotvec, t) of T_r_l.
 """
@@ -24,7 +24,12 @@ from numpy.typing import NDArray
 from calbench.errors import DegenerateDataError, SolverError
 from calbench.geometry.se3 import from_rotvec_t, invert
 from calbench.vision.camera import CameraModel
-from calbench.vision.intrinsics_bundle import NormalEquations, damped_step, schur_complement
+from calbench.vision.schur_lm import (
+    NormalEquations,
+    schur_complement,
+    schur_levenberg_marquardt,
+    total_cost,
+)
 
 
 @dataclass(frozen=True)
@@ -125,39 +130,23 @@ def _linearise(pb: _Problem, a: NDArray[np.float64], b: NDArray[np.float64]):
     return [R[v, : 4 * len(o)] for v, o in enumerate(pb.obj)], ne
 
 
-def _cost(res: Sequence[NDArray[np.float64]]) -> float:
-    return sum(float(r @ r) for r in res)
-
-
 def _levenberg_marquardt(pb: _Problem, a, b, max_iterations: int = 100):
     """Minimise the squared residuals from (a, b); returns (a, b, residuals, NormalEquations).
 
     Stops when the step would lower the cost by less than 1e-12 of it (predicted from the
     linearisation, -g^T d, so the converged state is not evaluated twice) or cannot lower it.
     """
-    res, ne = _linearise(pb, a, b)
     # Marquardt damping from almost Gauss-Newton: the linear start is close enough that
     # undamped steps converge in two or three; a failing step raises it tenfold
-    cost, lam = _cost(res), 1e-6
-    for _ in range(max_iterations):
-        while lam < 1e12:
-            try:
-                da, db = damped_step(ne, lam)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            if -(ne.g_a @ da + np.sum(ne.g_b * db)) < 1e-12 * cost:
-                return a, b, res, ne
-            a_t, b_t = a + da, b + db
-            res_t, ne_t = _linearise(pb, a_t, b_t)
-            cost_t = _cost(res_t)
-            if np.isfinite(cost_t) and cost_t < cost:
-                break
-            lam *= 10.0
-        else:
-            break
-        a, b, res, ne, cost = a_t, b_t, res_t, ne_t, cost_t
-        lam = max(lam / 10.0, 1e-9)
+    (a, b), res, ne, _ = schur_levenberg_marquardt(
+        lambda s: _linearise(pb, *s),
+        lambda s, da, db: (s[0] + da, s[1] + db),
+        (a, b),
+        lam0=1e-6,
+        max_iterations=max_iterations,
+        stop="predicted",
+        tol=1e-12,
+    )
     return a, b, res, ne
 
 
@@ -214,7 +203,7 @@ def refine_stereo(
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
             raise SolverError("the stereo bundle diverged (non-finite parameters)")
         m, n = sum(len(r) for r in res), len(a) + b.size
-        sigma2 = _cost(res) / max(m - n, 1)
+        sigma2 = total_cost(res) / max(m - n, 1)
         cov = sigma2 * np.linalg.pinv(schur_complement(ne, 0.0)[0])
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise SolverError(f"the stereo bundle failed: {exc}") from exc
