@@ -1,7 +1,8 @@
 """The command line: `calbench calibrate ...`, `calbench evaluate ...`, `calbench sim ...`.
 
 Each group's commands live in their own module and register on the Typer apps defined here.
-Bad input (any CalbenchError) exits with status 2 and one clear line on stderr.
+Bad input (any CalbenchError, or a command line Click cannot parse) exits with status 2 and
+one clear line on stderr (FORMATS.md); results go to --out, a short summary to stdout.
 """
 
 from __future__ import annotations
@@ -9,6 +10,9 @@ from __future__ import annotations
 import sys
 
 import typer
+
+# typer 0.29 vendors Click as typer._click; its exceptions are not re-exported publicly
+from typer._click import exceptions as click
 
 from calbench.errors import CalbenchError
 
@@ -39,7 +43,23 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of the `calbench` script; exits 0 on success, 2 on bad input."""
     _register_commands()
     try:
-        app(args=argv, prog_name="calbench")
+        code = app(args=argv, prog_name="calbench", standalone_mode=False)
+    except click.NoArgsIsHelpError as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.UsageError as exc:
+        # Click's own report spans several lines (usage, hint, a box); the contract is one line
+        where = f"{exc.ctx.command_path}: " if exc.ctx is not None else ""
+        _fail(f"{where}{exc.format_message()}")
+    except click.ClickException as exc:
+        _fail(exc.format_message())
+    except typer.Abort:
+        _fail("aborted", code=1)
     except CalbenchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        _fail(str(exc))
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+def _fail(message: str, code: int = 2) -> None:
+    print(f"error: {' '.join(message.split())}", file=sys.stderr)
+    sys.exit(code)

@@ -10,6 +10,7 @@ import typer
 from calbench.cli import calibrate_app, evaluate_app
 from calbench.errors import InvalidInputError
 from calbench.io.kinematic_format import (
+    VARIANTS,
     read_kinematic_dataset,
     read_kinematic_result,
     result_to_dict,
@@ -25,7 +26,7 @@ def calibrate_kinematic(
     variant: Annotated[str, typer.Option(help="full | offsets")] = "full",
 ) -> None:
     """Calibrate an arm from joint readings and measured tool points."""
-    if variant not in ("full", "offsets"):
+    if variant not in VARIANTS:
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
     data = read_kinematic_dataset(dataset)
     before = evaluate(data.robot, data)

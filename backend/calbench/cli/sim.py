@@ -30,10 +30,11 @@ from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import compose, invert
 from calbench.hardware.sim import PRESETS, SimModule, SimTruth, build_modules
 from calbench.hardware.sim.views import board_views
-from calbench.io.camera_format import camera_to_dict
+from calbench.io._document import write_bytes_atomic
 from calbench.io.kinematic_format import dataset_to_dict, write_json
 from calbench.io.robot_format import robot_to_dict
-from calbench.vision.stereo import fundamental_from_rig
+from calbench.io.stereo_format import stereo_to_dict
+from calbench.vision.stereo import StereoRig
 from calbench.vision.targets import Checkerboard
 
 TRUTH_FORMAT = "calbench/sim-truth@1"
@@ -43,18 +44,11 @@ def truth_to_dict(truth: SimTruth) -> dict[str, Any]:
     """The simulator's ground truth in the shape of the published calibration document
     (FORMATS.md) plus "encoder_offsets" (and the camera chain of a module with a neck)."""
     rig = truth.stereo
-    F, E = fundamental_from_rig(rig.left, rig.right, rig.T_r_l)
     doc: dict[str, Any] = {
         "format": TRUTH_FORMAT,
         "module_id": truth.module_id,
-        "stereo": {
-            "format": "calbench/stereo@1",
-            "left": camera_to_dict(rig.left),
-            "right": camera_to_dict(rig.right),
-            "T_r_l": rig.T_r_l.tolist(),
-            "F": F.tolist(),
-            "E": E.tolist(),
-        },
+        # every stereo@1 key; rms_px and epipolar_rms_px are null: the truth was not fitted
+        "stereo": stereo_to_dict(StereoRig(rig.left, rig.right, rig.T_r_l)),
         "T_w_r": truth.T_w_r.tolist(),
         "robot": robot_to_dict(truth.robot),
         "T_b_w": truth.T_b_w.tolist(),
@@ -75,8 +69,10 @@ def _distance_range(module: SimModule, board: Checkerboard) -> tuple[float, floa
 
 def _write(path: Path, image: np.ndarray) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), image):
-        raise InvalidInputError(f"could not write image {path}")
+    ok, data = cv2.imencode(path.suffix, image)
+    if not ok:
+        raise InvalidInputError(f"could not encode image {path}")
+    write_bytes_atomic(path, data.tobytes())
 
 
 def write_dataset(

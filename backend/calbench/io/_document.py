@@ -3,19 +3,24 @@
 What every format reader shares: the document must be a JSON object whose "format" is the one
 this version reads; numeric entries are checked for shape and finiteness; a file that cannot
 be read or parsed, or whose document is refused, gives an InvalidInputError naming the file.
-`kind` ("camera", "stereo") names the document in the messages.
+`kind` ("camera", "stereo") names the document in the messages. Every file calbench writes goes
+through `atomic_path` (a temporary file in the same directory, then os.replace), so a failure
+mid-write never leaves an existing result half-overwritten.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Callable, Mapping
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 
-from calbench.errors import InvalidInputError
+from calbench.errors import InvalidInputError, SolverError
 
 T = TypeVar("T")
 
@@ -29,6 +34,8 @@ def check_format(d: Any, expected: str, kind: str, source: str | None = None) ->
     where = f"{source}: " if source else ""
     if not isinstance(d, Mapping):
         raise InvalidInputError(f"{where}a {expected} document must be a JSON object")
+    if "format" not in d:
+        raise InvalidInputError(f"{where}not a {expected} document (it has no \"format\" key)")
     fmt = d.get("format")
     if fmt == expected:
         return
@@ -61,9 +68,52 @@ def numeric_array(
     return arr
 
 
-def write_document(path: str | Path, doc: Mapping[str, Any]) -> None:
-    """Write a document as indented JSON."""
-    Path(path).write_text(json.dumps(doc, indent=2) + "\n")
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside `path` (same directory, same suffix) to write to; on a clean
+    exit it replaces `path` (os.replace, atomic on POSIX), on any error it is removed and
+    `path` is untouched. An OSError becomes an InvalidInputError naming `path`."""
+    p = Path(path)
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=p.suffix)
+        os.close(fd)
+    except OSError as exc:
+        raise InvalidInputError(f"cannot write {p}: {exc.strerror}") from exc
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        # mkstemp makes the file private (0600); give it the mode the file had or a new one gets
+        os.chmod(tmp, p.stat().st_mode & 0o777 if p.exists() else 0o644)
+        os.replace(tmp, p)
+    except OSError as exc:
+        raise InvalidInputError(f"cannot write {p}: {exc.strerror or exc}") from exc
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Write `data` to `path` through a synced temporary file and os.replace, so a failure
+    mid-write leaves any existing file at `path` byte-identical (see `atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def write_document(path: str | Path, doc: Mapping[str, Any], *, indent: int = 2) -> None:
+    """Write a document as indented UTF-8 JSON, atomically (`write_bytes_atomic`).
+
+    NaN and infinite values are not JSON: a document holding one is refused (SolverError)
+    before anything is written.
+    """
+    try:
+        text = json.dumps(doc, indent=indent, allow_nan=False) + "\n"
+    except ValueError as exc:
+        raise SolverError(
+            f"not writing {path}: the result contains NaN or infinite values ({exc})"
+        ) from exc
+    write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def read_document(path: str | Path, kind: str, from_dict: Callable[[Any], T]) -> T:
@@ -71,9 +121,11 @@ def read_document(path: str | Path, kind: str, from_dict: Callable[[Any], T]) ->
     cannot be read, is not JSON, or from_dict refuses it."""
     p = Path(path)
     try:
-        doc = json.loads(p.read_text())
+        doc = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise InvalidInputError(f"cannot read {kind} file {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"{kind} file {p} is not UTF-8 text: {exc}") from exc
     except json.JSONDecodeError as exc:
         raise InvalidInputError(f"{kind} file {p} is not valid JSON: {exc}") from exc
     try:

@@ -18,7 +18,14 @@ import cv2
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format, numeric_array, read_document, write_document
+from calbench.io._document import (
+    atomic_path,
+    check_format,
+    numeric_array,
+    read_document,
+    write_bytes_atomic,
+    write_document,
+)
 from calbench.vision.camera import CameraModel
 from calbench.vision.intrinsics import IntrinsicsResult
 
@@ -73,7 +80,8 @@ def camera_from_dict(d: Mapping[str, Any]) -> CameraModel:
 
 
 def write_camera(path: str | Path, doc: Mapping[str, Any]) -> None:
-    """Write a camera@1 document as indented JSON."""
+    """Write a camera@1 document as indented JSON, atomically (an existing file survives a
+    failure)."""
     write_document(path, doc)
 
 
@@ -87,17 +95,20 @@ def export_opencv_yaml(
 ) -> None:
     """Write OpenCV FileStorage YAML: image_width, image_height, camera_matrix,
     distortion_coefficients (and avg_reprojection_error when given), as OpenCV's calibration
-    sample does."""
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-    if not fs.isOpened():
-        raise InvalidInputError(f"cannot write {path}")
-    fs.write("image_width", int(camera.image_size[0]))
-    fs.write("image_height", int(camera.image_size[1]))
-    fs.write("camera_matrix", camera.K)
-    fs.write("distortion_coefficients", camera.dist.reshape(-1, 1))
-    if rms_px is not None:
-        fs.write("avg_reprojection_error", float(rms_px))
-    fs.release()
+    sample does. Written through a temporary file beside `path` (`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        if not fs.isOpened():
+            raise InvalidInputError(f"cannot write {path}")
+        try:
+            fs.write("image_width", int(camera.image_size[0]))
+            fs.write("image_height", int(camera.image_size[1]))
+            fs.write("camera_matrix", camera.K)
+            fs.write("distortion_coefficients", camera.dist.reshape(-1, 1))
+            if rms_px is not None:
+                fs.write("avg_reprojection_error", float(rms_px))
+        finally:
+            fs.release()
 
 
 def _yaml_matrix(name: str, rows: int, cols: int, values: Sequence[float]) -> str:
@@ -127,7 +138,7 @@ def export_ros_camera_info(
     camera: CameraModel, path: str | Path, camera_name: str = "camera"
 ) -> None:
     """Write the ROS camera_info YAML file of a camera (see `ros_camera_info_yaml`)."""
-    Path(path).write_text(ros_camera_info_yaml(camera, camera_name))
+    write_bytes_atomic(path, ros_camera_info_yaml(camera, camera_name).encode("utf-8"))
 
 
 def export_camera(camera: CameraModel, path: str | Path, kind: str, **kwargs: Any) -> None:

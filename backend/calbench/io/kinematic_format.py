@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format
+from calbench.io._document import check_format, write_document
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.solve.kinematic import (
     Evaluation,
@@ -29,6 +29,8 @@ from calbench.solve.kinematic import (
 
 DATASET_FORMAT = "calbench/kinematic-dataset@1"
 RESULT_FORMAT = "calbench/kinematic-result@1"
+VARIANTS = ("full", "offsets")
+DocT = TypeVar("DocT")
 
 
 def _numbers(value: Any, n: int, what: str, sample: str) -> list[float]:
@@ -79,6 +81,11 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
         if weight <= 0:
             raise InvalidInputError(f"sample {sid!r}: weight must be positive, got {weight}")
         weights.append(weight)
+        if chain is None and "camera_joints" in s:
+            raise InvalidInputError(
+                f"sample {sid!r} has 'camera_joints' but the dataset has no 'camera_chain' "
+                "(the robot@1 model of the camera's own chain)"
+            )
         if chain is not None:
             camera_joints.append(_numbers(s.get("camera_joints"), len(chain.joint_names),
                                           "camera_joints", sid))
@@ -150,6 +157,13 @@ def result_to_dict(result: KinematicResult) -> dict[str, Any]:
 def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResult:
     """Read a calbench/kinematic-result@1 document."""
     check_format(d, RESULT_FORMAT, "kinematic result", source)
+    missing = [k for k in ("variant", "robot", "T_measurement_base", "fit") if k not in d]
+    if missing:
+        raise InvalidInputError(f"{source}: the result has no {', '.join(map(repr, missing))}")
+    if d["variant"] not in VARIANTS:
+        raise InvalidInputError(
+            f"{source}: unknown variant {d['variant']!r} (known: {', '.join(VARIANTS)})"
+        )
     try:
         fit = FitSummary(float(d["fit"]["rms"]), float(d["fit"]["mean"]),
                          float(d["fit"]["max"]), int(d["fit"]["n"]))
@@ -190,21 +204,26 @@ def _read_json(path: str | Path) -> Any:
         raise InvalidInputError(f"{p}: not a readable JSON file ({exc})") from exc
 
 
-def read_kinematic_dataset(path: str | Path) -> KinematicDataset:
-    """Read a calbench/kinematic-dataset@1 JSON file; errors name the file and the sample."""
+def _read(path: str | Path, from_dict: Callable[[Any, str], DocT]) -> DocT:
+    """from_dict of the JSON file, every error message starting with the file's name."""
     try:
-        return dataset_from_dict(_read_json(path), str(path))
+        return from_dict(_read_json(path), str(path))
     except InvalidInputError as exc:
         msg = str(exc)
         raise InvalidInputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from exc
 
 
+def read_kinematic_dataset(path: str | Path) -> KinematicDataset:
+    """Read a calbench/kinematic-dataset@1 JSON file; errors name the file and the sample."""
+    return _read(path, dataset_from_dict)
+
+
 def read_kinematic_result(path: str | Path) -> KinematicResult:
-    """Read a calbench/kinematic-result@1 JSON file."""
-    return result_from_dict(_read_json(path), str(path))
+    """Read a calbench/kinematic-result@1 JSON file; errors name the file."""
+    return _read(path, result_from_dict)
 
 
 def write_json(path: str | Path, document: Mapping[str, Any]) -> None:
-    """Write a document as indented JSON (SI units, matrices as lists of rows)."""
-    Path(path).write_text(json.dumps(document, indent=1, allow_nan=False) + "\n",
-                          encoding="utf-8")
+    """Write a document as indented JSON (SI units, matrices as lists of rows), atomically:
+    a failure leaves an existing file at `path` untouched (`_document.write_document`)."""
+    write_document(path, document, indent=1)

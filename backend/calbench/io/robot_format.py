@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format
+from calbench.io._document import check_format, write_document
 from calbench.robot import kiwifruit, rvm1
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.kiwifruit import KiwifruitArm
@@ -95,8 +95,8 @@ def read_robot(path: str | Path) -> ArmModel:
 
 
 def write_robot(model: ArmModel, path: str | Path) -> None:
-    """Write the model as a calbench/robot@1 JSON file (indented, UTF-8)."""
-    Path(path).write_text(json.dumps(robot_to_dict(model), indent=2) + "\n", encoding="utf-8")
+    """Write the model as a calbench/robot@1 JSON file (indented, UTF-8, atomically)."""
+    write_document(path, robot_to_dict(model))
 
 
 def _limits_to_dict(lower: float, upper: float) -> dict[str, float]:

@@ -24,7 +24,13 @@ import cv2
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format, numeric_array, read_document, write_document
+from calbench.io._document import (
+    atomic_path,
+    check_format,
+    numeric_array,
+    read_document,
+    write_document,
+)
 from calbench.io.camera_format import camera_from_dict, camera_to_dict
 from calbench.vision.stereo import StereoResult, StereoRig, fundamental_from_rig
 
@@ -101,7 +107,8 @@ def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
 
 
 def write_stereo(path: str | Path, doc: Mapping[str, Any]) -> None:
-    """Write a stereo@1 document as indented JSON."""
+    """Write a stereo@1 document as indented JSON, atomically (an existing file survives a
+    failure)."""
     write_document(path, doc)
 
 
@@ -111,10 +118,17 @@ def read_stereo(path: str | Path) -> StereoRig:
 
 
 def export_stereo_opencv_yaml(rig: StereoRig | StereoResult, path: str | Path) -> None:
-    """Write the rig as OpenCV FileStorage YAML (see the module docstring)."""
+    """Write the rig as OpenCV FileStorage YAML (see the module docstring), atomically."""
     F, E = fundamental_from_rig(rig.camera_l, rig.camera_r, rig.T_r_l)
     T = np.asarray(rig.T_r_l)
-    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+    with atomic_path(path) as tmp:
+        _write_stereo_yaml(rig, str(tmp), F, E, T)
+
+
+def _write_stereo_yaml(
+    rig: StereoRig | StereoResult, path: str, F: np.ndarray, E: np.ndarray, T: np.ndarray
+) -> None:
+    fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
     if not fs.isOpened():
         raise InvalidInputError(f"cannot write {path}")
     try:
