@@ -113,9 +113,11 @@ def test_bad_samples_are_named(doc, field, value, match) -> None:
 def test_unreadable_file_names_the_path(tmp_path: Path) -> None:
     bad = tmp_path / "broken.json"
     bad.write_text("{not json")
-    with pytest.raises(InvalidInputError, match="broken.json: not a readable JSON"):
+    not_json = "kinematic dataset file .*broken.json is not valid JSON"
+    with pytest.raises(InvalidInputError, match=not_json):
         read_kinematic_dataset(bad)
-    with pytest.raises(InvalidInputError, match="missing.json: no such file"):
+    missing = "cannot read kinematic dataset file .*missing.json"
+    with pytest.raises(InvalidInputError, match=missing):
         read_kinematic_dataset(tmp_path / "missing.json")
 
 

@@ -114,11 +114,11 @@ def test_named_types_check_joint_count_and_parameters() -> None:
 
 
 def test_file_errors_name_the_file(tmp_path: Path) -> None:
-    with pytest.raises(InvalidInputError, match="missing.json: no such robot file"):
+    with pytest.raises(InvalidInputError, match="cannot read robot file .*missing.json"):
         read_robot(tmp_path / "missing.json")
     broken = tmp_path / "broken.json"
     broken.write_text("{not json")
-    with pytest.raises(InvalidInputError, match="broken.json: not readable as JSON"):
+    with pytest.raises(InvalidInputError, match="robot file .*broken.json is not valid JSON"):
         read_robot(broken)
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps({"format": "calbench/robot@9"}))

@@ -131,4 +131,5 @@ def read_document(path: str | Path, kind: str, from_dict: Callable[[Any], T]) ->
     try:
         return from_dict(doc)
     except InvalidInputError as exc:
-        raise InvalidInputError(f"{p}: {exc}") from exc
+        msg = str(exc)
+        raise InvalidInputError(msg if msg.startswith(str(p)) else f"{p}: {msg}") from exc

@@ -8,16 +8,15 @@ document carries, beyond FORMATS.md's keys, "solve_seconds", "method", "loss", "
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format, write_document
+from calbench.io._document import check_format, read_document, write_document
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.solve.kinematic import (
     Evaluation,
@@ -30,7 +29,6 @@ from calbench.solve.kinematic import (
 DATASET_FORMAT = "calbench/kinematic-dataset@1"
 RESULT_FORMAT = "calbench/kinematic-result@1"
 VARIANTS = ("full", "offsets")
-DocT = TypeVar("DocT")
 
 
 def _numbers(value: Any, n: int, what: str, sample: str) -> list[float]:
@@ -194,33 +192,16 @@ def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResul
         raise InvalidInputError(f"{source}: malformed result document ({exc})") from exc
 
 
-def _read_json(path: str | Path) -> Any:
-    p = Path(path)
-    try:
-        return json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise InvalidInputError(f"{p}: no such file") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"{p}: not a readable JSON file ({exc})") from exc
-
-
-def _read(path: str | Path, from_dict: Callable[[Any, str], DocT]) -> DocT:
-    """from_dict of the JSON file, every error message starting with the file's name."""
-    try:
-        return from_dict(_read_json(path), str(path))
-    except InvalidInputError as exc:
-        msg = str(exc)
-        raise InvalidInputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from exc
-
-
 def read_kinematic_dataset(path: str | Path) -> KinematicDataset:
     """Read a calbench/kinematic-dataset@1 JSON file; errors name the file and the sample."""
-    return _read(path, dataset_from_dict)
+    return read_document(
+        path, "kinematic dataset", lambda doc: dataset_from_dict(doc, str(path))
+    )
 
 
 def read_kinematic_result(path: str | Path) -> KinematicResult:
     """Read a calbench/kinematic-result@1 JSON file; errors name the file."""
-    return _read(path, result_from_dict)
+    return read_document(path, "kinematic result", lambda doc: result_from_dict(doc, str(path)))
 
 
 def write_json(path: str | Path, document: Mapping[str, Any]) -> None:

@@ -9,7 +9,6 @@ and infinite limits are written as absent. A document without "type" is read as 
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
-from calbench.io._document import check_format, write_document
+from calbench.io._document import check_format, read_document, write_document
 from calbench.robot import kiwifruit, rvm1
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.kiwifruit import KiwifruitArm
@@ -81,17 +80,7 @@ def robot_from_dict(doc: Mapping[str, Any]) -> ArmModel:
 
 def read_robot(path: str | Path) -> ArmModel:
     """Read a calbench/robot@1 JSON file; InvalidInputError naming the file on any problem."""
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as exc:
-        raise InvalidInputError(f"{path}: no such robot file") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InvalidInputError(f"{path}: not readable as JSON ({exc})") from exc
-    try:
-        return robot_from_dict(doc)
-    except InvalidInputError as exc:
-        raise InvalidInputError(f"{path}: {exc}") from exc
+    return read_document(path, "robot", robot_from_dict)
 
 
 def write_robot(model: ArmModel, path: str | Path) -> None:
