@@ -27,6 +27,7 @@ from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import check_transform, from_R_t, invert, skew
 from calbench.robot.dh import DHChain
 from calbench.robot.model import ArmModel
+from calbench.solve import _so3
 
 CAMERA_PREFIX = "camera_chain."
 BASE_NAMES = tuple(f"T_measurement_base.rotvec[{k}]" for k in range(3)) + tuple(
@@ -128,28 +129,6 @@ class KinematicDataset:
         )
 
 
-def right_jacobian_so3(rotvec: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Right Jacobian Jr of SO(3): d Exp(w + dw) = Exp(w) Exp(Jr(w) dw), (3, 3)."""
-    theta = float(np.linalg.norm(rotvec))
-    W = skew(rotvec)
-    if theta < 1e-8:
-        return np.eye(3) - 0.5 * W
-    return (
-        np.eye(3)
-        - (1.0 - np.cos(theta)) / theta**2 * W
-        + (theta - np.sin(theta)) / theta**3 * (W @ W)
-    )
-
-
-def exp_so3(rotvec: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrix (3, 3) of a rotation vector (rad), Rodrigues' formula."""
-    theta = float(np.linalg.norm(rotvec))
-    W = skew(rotvec)
-    if theta < 1e-8:
-        return np.eye(3) + W
-    return np.eye(3) + np.sin(theta) / theta * W + (1.0 - np.cos(theta)) / theta**2 * (W @ W)
-
-
 @dataclass(frozen=True)
 class State:
     """Models and base pose at one parameter vector; tool_points(q) computed once."""
@@ -231,7 +210,7 @@ class Layout:
             camera = self.dataset.camera_chain.with_parameters(cam_params)
             return State(robot, camera, np.eye(4), np.zeros(6), p_b)
         base_delta = delta[:6].copy()
-        T = self.T0 @ from_R_t(exp_so3(base_delta[:3]), base_delta[3:])
+        T = self.T0 @ from_R_t(_so3.exp(base_delta[:3]), base_delta[3:])
         return State(robot, None, T, base_delta, p_b)
 
     def predict(self, state: State) -> NDArray[np.float64]:
@@ -254,7 +233,7 @@ class Layout:
             T = state.T_measurement_base
             R = T[:3, :3]
             J[:, :, arm] = R @ J_arm
-            J[:, :, 0:3] = -(R @ skew(state.p_b)) @ right_jacobian_so3(state.base_delta[:3])
+            J[:, :, 0:3] = -(R @ skew(state.p_b)) @ _so3.jr(state.base_delta[:3])
             J[:, :, 3:6] = self.T0[:3, :3]
             return J
         T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))
