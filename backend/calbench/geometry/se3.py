@@ -95,6 +95,13 @@ def rotation_angle(R: ArrayLike) -> NDArray[np.float64]:
     return np.linalg.norm(rv, axis=-1).reshape(R.shape[:-2])
 
 
+def nearest_rotation(M: ArrayLike) -> NDArray[np.float64]:
+    """The rotation closest to a 3x3 matrix M in the Frobenius norm (SVD, det fixed to +1):
+    the projection onto SO(3) of an estimated or averaged rotation."""
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=np.float64))
+    return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+
+
 def skew(v: ArrayLike) -> NDArray[np.float64]:
     """Skew-symmetric matrices (..., 3, 3) with skew(a) @ b == cross(a, b)."""
     v = np.asarray(v, dtype=np.float64)

@@ -37,7 +37,7 @@ from scipy.optimize import leastsq, minimize, nnls
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
-from calbench.geometry.se3 import check_transform, from_R_t, invert
+from calbench.geometry.se3 import check_transform, from_R_t, invert, nearest_rotation
 from calbench.solve import _so3
 from calbench.solve.handeye_closed_form import (
     HAND_EYE_METHODS,
@@ -162,8 +162,7 @@ def _check_rotations(A: NDArray[np.float64]) -> None:
 
 def _mean_pose(T: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray[np.float64]:
     """Weighted chordal mean of poses (N, 4, 4): projected mean rotation, mean translation."""
-    U, _, Vt = np.linalg.svd(np.einsum("n,nij->ij", w, T[:, :3, :3]))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    R = nearest_rotation(np.einsum("n,nij->ij", w, T[:, :3, :3]))
     return from_R_t(R, (w @ T[:, :3, 3]) / w.sum())
 
 

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import DegenerateDataError
 from calbench.geometry.rigid import LinearFit, RigidFit, fit_affine_linear, fit_rigid
-from calbench.geometry.se3 import rotation_angle
+from calbench.geometry.se3 import nearest_rotation, rotation_angle
 from calbench.robot.model import ArmModel, as_joint_batch
 
 
@@ -71,8 +71,7 @@ class IntegrationResult:
 
 
 def _compare(rigid: RigidFit, linear: LinearFit) -> FitComparison:
-    U, _, Vt = np.linalg.svd(linear.T_dst_src[:3, :3])
-    R_lin = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+    R_lin = nearest_rotation(linear.T_dst_src[:3, :3])
     R_rig = rigid.T_dst_src[:3, :3]
     return FitComparison(
         rotation_diff_rad=float(rotation_angle(R_lin @ R_rig.T)),

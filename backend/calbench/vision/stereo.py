@@ -28,6 +28,7 @@ from calbench.geometry.se3 import (
     check_transform,
     from_rotvec_t,
     invert,
+    nearest_rotation,
     rotation_angle,
     transform_points,
 )
@@ -233,9 +234,8 @@ def _pnp_stereo(views: _Views, camera_l: CameraModel, camera_r: CameraModel):
         board_pose(camera_r, o, b) @ invert(board_pose(camera_l, o, a))
         for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True)
     ]
-    U, _, Vt = np.linalg.svd(np.sum([T[:3, :3] for T in rel], axis=0))
     T = np.eye(4)
-    T[:3, :3] = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
+    T[:3, :3] = nearest_rotation(np.sum([T[:3, :3] for T in rel], axis=0))
     T[:3, 3] = np.median([T_[:3, 3] for T_ in rel], axis=0)
     return T
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calbench.errors import DegenerateDataError
+from calbench.geometry.se3 import nearest_rotation
 
 
 def homography_dlt(xy: NDArray[np.float64], uv: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -90,9 +91,7 @@ def pose_from_homography(
     if A[2, 2] * lam < 0:
         lam = -lam
     r1, r2, t = lam * A[:, 0], lam * A[:, 1], lam * A[:, 2]
-    U, _, Vt = np.linalg.svd(np.column_stack([r1, r2, np.cross(r1, r2)]))
-    R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
-    return R, t
+    return nearest_rotation(np.column_stack([r1, r2, np.cross(r1, r2)])), t
 
 
 def initial_estimate(
