@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from calbench.errors import InvalidInputError
+from calbench.vision.detect import to_gray
 from calbench.vision.targets import DotGrid
 
 MATCH_RADIUS = 0.3
@@ -72,16 +73,9 @@ def common_dots(
     return board.object_points()[common], det_l.points[i_l], det_r.points[i_r]
 
 
-def _gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    img = np.asarray(image)
-    if img.dtype != np.uint8 or img.ndim not in (2, 3):
-        raise InvalidInputError(f"expected a uint8 image (H, W[, 3]), got {img.dtype} {img.shape}")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img  # type: ignore[return-value]
-
-
 def dot_mask(image: NDArray[np.uint8], *, dark_dots: bool = True) -> NDArray[np.uint8]:
     """Binary mask (H, W) uint8 {0, 255} of the dots by Otsu's threshold of the grey image."""
-    gray = cv2.GaussianBlur(_gray(image), (3, 3), 0)
+    gray = cv2.GaussianBlur(to_gray(image), (3, 3), 0)
     flag = cv2.THRESH_BINARY_INV if dark_dots else cv2.THRESH_BINARY
     _, mask = cv2.threshold(gray, 0, 255, flag | cv2.THRESH_OTSU)
     return mask  # type: ignore[return-value]
@@ -284,7 +278,7 @@ def detect_dotgrid(
     board defaults to the seed's DotGrid() (17 x 13 at 50 mm).
     """
     board = DotGrid() if board is None else board
-    gray = _gray(image)
+    gray = to_gray(image)
     m = dot_mask(gray, dark_dots=dark_dots) if mask is None else np.asarray(mask, np.uint8)
     if m.shape != gray.shape:
         raise InvalidInputError(f"mask shape {m.shape} does not match the image {gray.shape}")
