@@ -1,4 +1,4 @@
-"""Dot-centroid bias in stereo calibration, and its removal (vision/dot_bias.py).
+"""Dot-centroid bias in stereo calibration, and its removal (vision/intrinsics/dot_bias.py).
 
 Renders noisy stereo pairs of a dot grid, runs the `calibrate stereo` pipeline (per-camera
 intrinsics, then the rig) on the raw detected centroids (the baseline) and on centroids
@@ -16,11 +16,10 @@ import numpy as np
 
 from calbench.cli.stereo import _calibrate_camera
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.hardware.sim.render import render_stereo_pair
 from calbench.vision.camera import CameraModel
-from calbench.vision.dot_bias import centroid_offsets
-from calbench.vision.render import render_stereo_pair
-from calbench.vision.stereo import calibrate_stereo
-from calbench.vision.stereo_pairs import stereo_views, target_points, target_symmetries
+from calbench.vision.intrinsics import centroid_offsets
+from calbench.vision.stereo import calibrate_stereo, stereo_views, target_points, target_symmetries
 from calbench.vision.targets import DotGrid
 
 CAM_L = CameraModel(

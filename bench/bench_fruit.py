@@ -24,9 +24,8 @@ import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.fruit import locate_fruit
-from calbench.vision.rectify import fit_parallel_focal
-from calbench.vision.stereo import StereoRig, calibrate_stereo
+from calbench.vision.locate import locate_fruit
+from calbench.vision.stereo import StereoRig, calibrate_stereo, fit_parallel_focal
 from calbench.vision.targets import DotGrid
 
 SEED_SECONDS_PER_PAIR = 0.053  # seed 002, abstract: image processing time per stereo pair

@@ -1,6 +1,6 @@
 """Camera intrinsics end to end (detection + solve) against the plain OpenCV pipeline.
 
-1. 50 rendered 1920x1200 views (vision/render.py, blur 0.7 px, pixel noise 2 grey levels) of
+1. 50 rendered 1920x1200 views (hardware/sim/render.py, blur 0.7 px, pixel noise 2 grey levels) of
    the 9x6, 80 mm board through a distorted camera. calbench: detect_chessboard +
    calibrate_intrinsics (distortion="auto"). OpenCV: findChessboardCorners + cornerSubPix
    (11x11) + calibrateCamera with default flags. Reported: ms per view and per solve, corner
@@ -25,10 +25,10 @@ import cv2
 import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t
+from calbench.hardware.sim.render import render_target
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.detect.chessboard import canonical_order, detect_chessboard
+from calbench.vision.detect import canonical_order, detect_chessboard
 from calbench.vision.intrinsics import calibrate_intrinsics, cramer_rao_covariance
-from calbench.vision.render import render_target
 from calbench.vision.targets import Checkerboard
 
 BOARD = Checkerboard()

@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t
+from calbench.hardware.sim.render import ray_grid, render_stereo_pair
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.render import ray_grid, render_stereo_pair
 from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
 
 K = np.array([[1400.0, 0, 960], [0, 1400, 600], [0, 0, 1]])

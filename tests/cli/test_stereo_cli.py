@@ -84,7 +84,7 @@ DOT_RIG = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
 def _calibrate_rendered_dot_grid(tmp_path: Path, seed: int, *extra: str) -> dict:
     """Render 6 noisy pairs of the seed's dot grid seen by DOT_CAMERAS on DOT_RIG, run the
     command on them and return the written document."""
-    render = pytest.importorskip("calbench.vision.render")
+    render = pytest.importorskip("calbench.hardware.sim.render")
     cam_l, cam_r = DOT_CAMERAS
     rng = np.random.default_rng(seed)
     for side in ("left", "right"):

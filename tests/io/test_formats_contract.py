@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from calbench.errors import InvalidInputError, SolverError
+from calbench.errors import InvalidInputError, SolverError, StorageError
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.io import _document
 from calbench.io.camera_format import (
@@ -295,7 +295,7 @@ def test_a_failing_replace_leaves_the_existing_file_and_no_temporary(
         raise OSError(errno.EIO, "Input/output error")
 
     monkeypatch.setattr(os, "replace", no_replace)
-    with pytest.raises(InvalidInputError, match=rf"cannot write {path}"):
+    with pytest.raises(StorageError, match=rf"cannot write {path}"):
         write()
     assert path.read_bytes() == b"the previous result\n"
     assert sorted(tmp_path.iterdir()) == [path]
@@ -325,7 +325,7 @@ def test_a_disk_full_mid_write_leaves_the_existing_file(
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(_document.os, "fsync", disk_full)
-    with pytest.raises(InvalidInputError, match=r"cannot write .*RESULT.json: No space left"):
+    with pytest.raises(StorageError, match=r"cannot write .*RESULT.json: No space left"):
         write_json(path, minimal_result())
     assert path.read_bytes() == before and sorted(tmp_path.iterdir()) == [path]
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from calbench.vision.schur_lm import (
+from calbench.vision._schur_lm import (
     NormalEquations,
     damped_step,
     schur_complement,

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from calbench.errors import InvalidInputError
 from calbench.io.images import read_image
-from calbench.vision.detect.chessboard import ChessboardDetection, detect_chessboard
+from calbench.vision.detect import ChessboardDetection, detect_chessboard
 from calbench.vision.targets import Checkerboard
 
 D = TypeVar("D")

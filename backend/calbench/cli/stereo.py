@@ -11,7 +11,8 @@ images in which the target was found; the rig from the pairs found in both. `--b
 takes the seed's dot grid (`--cols 17 --rows 13 --square 0.05`, square = dot pitch, and
 `--dot-radius 0.008`): a dot's detected centre is the centroid of its image, which perspective
 and distortion move off the image of its centre, so each camera's centroids are corrected by
-`vision.dot_bias` at the poses of a first calibration, which is then repeated (DOT_ROUNDS).
+`vision.intrinsics.dot_bias` at the poses of a first calibration, which is then repeated
+(DOT_ROUNDS).
 By default both cameras' intrinsics are refined with the rig (the embedded cameras and their std
 are then the stereo bundle's), so the rig's std account for the intrinsics' uncertainty;
 `--fix-intrinsics` holds each camera's own calibration fixed, as cv2.stereoCalibrate does by
@@ -34,10 +35,11 @@ from calbench.errors import InvalidInputError
 from calbench.io.camera_format import camera_to_dict
 from calbench.io.stereo_format import export_stereo_opencv_yaml, stereo_to_dict, write_stereo
 from calbench.vision.camera import CameraModel
-from calbench.vision.dot_bias import corrected_centroids
-from calbench.vision.intrinsics import IntrinsicsResult, calibrate_intrinsics
-from calbench.vision.stereo import StereoResult, board_pose, calibrate_stereo
-from calbench.vision.stereo_pairs import (
+from calbench.vision.intrinsics import IntrinsicsResult, calibrate_intrinsics, corrected_centroids
+from calbench.vision.stereo import (
+    StereoResult,
+    board_pose,
+    calibrate_stereo,
     stereo_views,
     target_points,
     target_symmetries,

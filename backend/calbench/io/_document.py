@@ -11,6 +11,7 @@ mid-write never leaves an existing result half-overwritten.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import tempfile
@@ -20,7 +21,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from calbench.errors import InvalidInputError, SolverError
+from calbench.errors import InvalidInputError, SolverError, StorageError
 
 T = TypeVar("T")
 
@@ -68,17 +69,32 @@ def numeric_array(
     return arr
 
 
+_STORAGE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
+
+
+def write_error(path: Path, exc: OSError) -> StorageError | InvalidInputError:
+    """The calbench error for an OSError met writing `path`: a full disk, a quota, an I/O
+    error or a read-only file system is the storage's failure (StorageError), anything else
+    (a missing directory, no permission, a directory in the way) the path given."""
+    message = f"cannot write {path}: {exc.strerror or exc}"
+    if exc.errno in _STORAGE_ERRNOS:
+        return StorageError(message)
+    return InvalidInputError(message)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path beside `path` (same directory, same suffix) to write to; on a clean
     exit it replaces `path` (os.replace, atomic on POSIX), on any error it is removed and
-    `path` is untouched. An OSError becomes an InvalidInputError naming `path`."""
+    `path` is untouched. An OSError becomes an error naming `path`: StorageError when the
+    storage itself failed (a full disk, an I/O error), InvalidInputError when the path is the
+    problem (no such directory, no permission)."""
     p = Path(path)
     try:
         fd, tmp_name = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=p.suffix)
         os.close(fd)
     except OSError as exc:
-        raise InvalidInputError(f"cannot write {p}: {exc.strerror}") from exc
+        raise write_error(p, exc) from exc
     tmp = Path(tmp_name)
     try:
         yield tmp
@@ -86,7 +102,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         os.chmod(tmp, p.stat().st_mode & 0o777 if p.exists() else 0o644)
         os.replace(tmp, p)
     except OSError as exc:
-        raise InvalidInputError(f"cannot write {p}: {exc.strerror or exc}") from exc
+        raise write_error(p, exc) from exc
     finally:
         with contextlib.suppress(OSError):
             tmp.unlink()

@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 from calbench.geometry.se3 import compose, invert
 from calbench.hardware.protocols import StereoFrame
 from calbench.hardware.sim.faults import SimFaults
+from calbench.hardware.sim.render import Lighting, ray_grid, render_target
 from calbench.vision.camera import CameraModel
-from calbench.vision.render import Lighting, ray_grid, render_target
 from calbench.vision.targets import PlanarTarget
 
 # A scene renders one camera's view: (camera, T_c_w, rng) -> uint8 BGR image.

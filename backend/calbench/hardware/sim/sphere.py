@@ -5,7 +5,7 @@ disparity is simulated in the right (stereo) camera: every pixel ray is cast aga
 and a background plane behind it; the depth is the z coordinate in the camera frame (metres),
 with the noise of a disparity found to `disparity_std_px`, sigma_z = z^2 s / (f B) (seed 002
 Eq. 1 differentiated), and a fraction of pixels with no match (NaN), as stereo matchers leave.
-This is the input of the Sphere Hough finder (vision/sphere.py).
+This is the input of the Sphere Hough finder (vision/locate/sphere.py).
 """
 
 from __future__ import annotations

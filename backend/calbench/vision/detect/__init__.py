@@ -1,24 +1,61 @@
-"""Target detectors: pixel features in the order of their target's `object_points()`."""
+"""Target detectors: pixel features in the order of their target's `object_points()`: checkerboard
+corners, the dot grid's dots, and colour blobs (fruit).
+
+Callers import from the package (`calbench.vision.detect.NAME`), never a submodule.
+"""
 
 from __future__ import annotations
 
-import cv2
-import numpy as np
-from numpy.typing import NDArray
+from calbench.vision.detect.blobs import (
+    SEED_CHILI_HSV,
+    Blob,
+    BlobDetection,
+    RejectedBlob,
+    blobs_from_mask,
+    detect_blobs,
+    hsv_mask,
+)
+from calbench.vision.detect.chessboard import (
+    COARSE_SIDE_PX,
+    MIN_COARSE_SPACING_PX,
+    ChessboardDetection,
+    canonical_order,
+    detect_chessboard,
+    extends_beyond,
+    refine_corners,
+)
+from calbench.vision.detect.dotgrid import (
+    MATCH_RADIUS,
+    DotGridDetection,
+    RejectedDot,
+    common_dots,
+    detect_dotgrid,
+    dot_mask,
+)
+from calbench.vision.detect.gray import (
+    to_gray,
+)
 
-from calbench.errors import InvalidInputError
-
-
-def to_gray(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """A uint8 image (H, W), (H, W, 1), (H, W, 3) BGR or (H, W, 4) BGRA as (H, W) grey."""
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise InvalidInputError(f"image must be uint8, got {img.dtype}")
-    if img.ndim == 2:
-        return img
-    if img.ndim == 3 and img.shape[2] in (1, 3, 4):
-        if img.shape[2] == 1:
-            return img[:, :, 0]
-        code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        return cv2.cvtColor(img, code)  # type: ignore[return-value]
-    raise InvalidInputError(f"image must be (H, W) or (H, W, 3), got shape {img.shape}")
+__all__ = [
+    "Blob",
+    "BlobDetection",
+    "COARSE_SIDE_PX",
+    "ChessboardDetection",
+    "DotGridDetection",
+    "MATCH_RADIUS",
+    "MIN_COARSE_SPACING_PX",
+    "RejectedBlob",
+    "RejectedDot",
+    "SEED_CHILI_HSV",
+    "blobs_from_mask",
+    "canonical_order",
+    "common_dots",
+    "detect_blobs",
+    "detect_chessboard",
+    "detect_dotgrid",
+    "dot_mask",
+    "extends_beyond",
+    "hsv_mask",
+    "refine_corners",
+    "to_gray",
+]

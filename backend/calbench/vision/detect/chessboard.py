@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from calbench.vision.detect import to_gray
+from calbench.vision.detect.gray import to_gray
 from calbench.vision.targets import Checkerboard
 
 COARSE_SIDE_PX = 1000

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from calbench.errors import InvalidInputError
-from calbench.vision.detect import to_gray
+from calbench.vision.detect.gray import to_gray
 from calbench.vision.targets import DotGrid
 
 MATCH_RADIUS = 0.3

@@ -1,0 +1,31 @@
+"""Locating things with a calibrated rig: the sphere fixture in a depth map (seed 001) and
+fruit by colour blobs and triangulation (seed 002).
+
+Callers import from the package (`calbench.vision.locate.NAME`), never a submodule.
+"""
+
+from __future__ import annotations
+
+from calbench.vision.locate.fruit import (
+    FruitLocalisation,
+    FruitMatch,
+    locate_fruit,
+    match_blobs,
+)
+from calbench.vision.locate.sphere import (
+    SphereDetection,
+    depth_to_points,
+    find_sphere,
+    find_sphere_in_depth,
+)
+
+__all__ = [
+    "FruitLocalisation",
+    "FruitMatch",
+    "SphereDetection",
+    "depth_to_points",
+    "find_sphere",
+    "find_sphere_in_depth",
+    "locate_fruit",
+    "match_blobs",
+]

@@ -1,0 +1,107 @@
+"""Stereo rigs (seed 000 Eq. 10-12): epipolar geometry (F, E), triangulation, the joint stereo
+bundle, rectification, depth maps, and matching target views between the two cameras.
+
+Callers import from the package (`calbench.vision.stereo.NAME`), never a submodule.
+"""
+
+from __future__ import annotations
+
+from calbench.vision.stereo.bundle import (
+    BundleResult,
+    camera_from_vector,
+    intrinsics_vector,
+    refine_stereo,
+)
+from calbench.vision.stereo.calibrate import (
+    OUTLIER_FACTOR,
+    OUTLIER_FLOOR_PX,
+    StereoResult,
+    StereoRig,
+    board_pose,
+    calibrate_stereo,
+)
+from calbench.vision.stereo.depth import (
+    DepthMap,
+    depth_map,
+)
+from calbench.vision.stereo.epipolar import (
+    FundamentalFit,
+    decompose_essential,
+    epipolar_errors,
+    essential_from_fundamental,
+    fundamental_8point,
+    fundamental_from_rig,
+    ideal_pixels,
+)
+from calbench.vision.stereo.pairs import (
+    AGREE_DEG,
+    StereoViews,
+    align_right_labels,
+    common_points,
+    stereo_views,
+    target_points,
+    target_symmetries,
+)
+from calbench.vision.stereo.rectify import (
+    SEED_DEPTHS,
+    ParallelDeviation,
+    ParallelStereoModel,
+    Rectification,
+    fit_parallel_focal,
+    parallel_model_deviation,
+    parallel_points,
+    rectify_points,
+    rectify_stereo,
+)
+from calbench.vision.stereo.triangulation import (
+    Triangulation,
+    check_points_2d,
+    normalised_points,
+    triangulate_ideal,
+    triangulate_linear,
+    triangulate_points,
+)
+
+__all__ = [
+    "AGREE_DEG",
+    "BundleResult",
+    "DepthMap",
+    "FundamentalFit",
+    "OUTLIER_FACTOR",
+    "OUTLIER_FLOOR_PX",
+    "ParallelDeviation",
+    "ParallelStereoModel",
+    "Rectification",
+    "SEED_DEPTHS",
+    "StereoResult",
+    "StereoRig",
+    "StereoViews",
+    "Triangulation",
+    "align_right_labels",
+    "board_pose",
+    "calibrate_stereo",
+    "camera_from_vector",
+    "check_points_2d",
+    "common_points",
+    "decompose_essential",
+    "depth_map",
+    "epipolar_errors",
+    "essential_from_fundamental",
+    "fit_parallel_focal",
+    "fundamental_8point",
+    "fundamental_from_rig",
+    "ideal_pixels",
+    "intrinsics_vector",
+    "normalised_points",
+    "parallel_model_deviation",
+    "parallel_points",
+    "rectify_points",
+    "rectify_stereo",
+    "refine_stereo",
+    "stereo_views",
+    "target_points",
+    "target_symmetries",
+    "triangulate_ideal",
+    "triangulate_linear",
+    "triangulate_points",
+]
