@@ -1,0 +1,53 @@
+"""The server's settings, read from `CALBENCH_*` environment variables.
+
+`Settings()` reads the environment when it is built, never at import time, and is passed to
+whatever needs it (`create_app(settings)`, `make_engine(settings.db_url)`, `make_huey(settings)`),
+so a test builds its own on a temporary data directory. There is no global instance.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything the server, the workers and the store's command lines are configured by.
+
+    `database_url` None means a SQLite file in the data directory (`db_url` resolves it);
+    `queue_url` None means huey's SQLite storage in the data directory, `redis://...` Redis.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="CALBENCH_", extra="ignore")
+
+    data_dir: Path = Path("storage")
+    database_url: str | None = None
+    host: str = "127.0.0.1"
+    port: int = 8000
+    viser_port: int = 8081
+    queue_url: str | None = None
+    embedded_workers: int = 1
+    max_upload_bytes: int = 20 * 1024 * 1024
+    max_image_pixels: int = 50_000_000
+    sim: int = 0
+    site_file: Path | None = None
+    login_attempts_per_minute: int = 5
+    job_stale_after_s: float = 30.0
+
+    @property
+    def db_url(self) -> str:
+        """The database URL in force: `database_url`, or the SQLite file in the data directory."""
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{self.data_dir / 'calbench.db'}"
+
+    @property
+    def blob_dir(self) -> Path:
+        """Where the content-addressed image blobs live (`<data_dir>/blobs`)."""
+        return self.data_dir / "blobs"
+
+    @property
+    def queue_file(self) -> Path:
+        """huey's SQLite queue file, used when no `queue_url` is set."""
+        return self.data_dir / "queue.db"

@@ -1,0 +1,96 @@
+"""Database engines and the schema: SQLite (WAL, foreign keys on) or PostgreSQL by URL.
+
+SQLite is the embedded default: one file, write-ahead logging so the scheduler's reads never
+wait for a writer, foreign keys enforced, and a busy timeout so that two writers queue rather
+than fail. PostgreSQL is reached through psycopg 3 (`postgresql://` is mapped to
+`postgresql+psycopg://`). `init_db` runs the Alembic migrations to head from code, with no
+alembic.ini at run time.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from alembic import command
+from alembic.config import Config
+from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.pool import StaticPool
+
+from calbench.errors import InvalidInputError
+
+MIGRATIONS_DIR = Path(__file__).parent / "migrations"
+SQLITE_BUSY_TIMEOUT_MS = 10_000
+
+
+def make_engine(url: str, **kwargs: Any) -> Engine:
+    """An engine for `url`: `sqlite:///PATH` (the parent folder is created), `sqlite://` (one
+    in-memory database shared by all threads, for tests) or `postgresql://...`.
+
+    Extra keyword arguments go to `sqlalchemy.create_engine`.
+    """
+    try:
+        parsed = make_url(url)
+    except Exception as exc:  # sqlalchemy raises ArgumentError for a URL it cannot parse
+        raise InvalidInputError(f"database URL {url!r} is not a URL: {exc}") from exc
+    backend = parsed.get_backend_name()
+    if backend == "sqlite":
+        return _sqlite_engine(parsed, **kwargs)
+    if backend in ("postgresql", "postgres"):
+        if parsed.drivername in ("postgresql", "postgres"):
+            parsed = parsed.set(drivername="postgresql+psycopg")
+        return create_engine(parsed, pool_pre_ping=True, **kwargs)
+    raise InvalidInputError(f"database URL {url!r}: only sqlite and postgresql are supported")
+
+
+def _sqlite_engine(parsed: Any, **kwargs: Any) -> Engine:
+    database = parsed.database
+    in_memory = not database or database == ":memory:"
+    if not in_memory:
+        Path(database).parent.mkdir(parents=True, exist_ok=True)
+    connect_args = {"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_MS / 1000}
+    if in_memory:
+        # every connection to sqlite:// is a new empty database: share one across threads
+        kwargs.setdefault("poolclass", StaticPool)
+    engine = create_engine(parsed, connect_args=connect_args, **kwargs)
+    event.listen(engine, "connect", _sqlite_pragmas)
+    return engine
+
+
+def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+    cursor = dbapi_connection.cursor()
+    try:
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
+        # with WAL, NORMAL loses no committed transaction on a process crash, only on power loss
+        cursor.execute("PRAGMA synchronous=NORMAL")
+    finally:
+        cursor.close()
+
+
+def alembic_config(engine: Engine) -> Config:
+    """An Alembic configuration for `engine` built in code (script location: the package's
+    migrations); `migrations/env.py` takes the connection from `config.attributes`."""
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.attributes["engine"] = engine
+    return config
+
+
+def init_db(engine: Engine, revision: str = "head") -> None:
+    """Bring the database to `revision` (default the newest): an empty database gets the whole
+    schema, an older one the migrations it lacks; rows are kept."""
+    config = alembic_config(engine)
+    with engine.begin() as connection:
+        config.attributes["connection"] = connection
+        command.upgrade(config, revision)
+
+
+def current_revision(engine: Engine) -> str | None:
+    """The Alembic revision the database is at, None for a database without the schema."""
+    from alembic.runtime.migration import MigrationContext
+
+    with engine.connect() as connection:
+        return MigrationContext.configure(connection).get_current_revision()

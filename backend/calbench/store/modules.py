@@ -1,0 +1,187 @@
+"""Repository of modules and their publications (the calibrations the scheduler reads).
+
+`publish` gives the next version number in one transaction (a concurrent publisher that took
+the same number makes the unique constraint fail, and the loser retries with the next one).
+`current_publication_body` is the scheduler's fast path: one select on the
+(module_id, version) unique index, returning the exact bytes to serve.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import Connection, func
+from sqlalchemy import select as sa_select
+from sqlalchemy.exc import IntegrityError
+from sqlmodel import Session, col, select
+
+from calbench.errors import InvalidInputError, StorageError
+from calbench.store.models import Module, Publication, utcnow
+
+_PUB = Publication.__table__  # type: ignore[attr-defined]
+PUBLISH_RETRIES = 5
+
+
+def upsert_module(
+    session: Session,
+    *,
+    module_id: str,
+    name: str,
+    harvester: str = "",
+    position: int = 0,
+    hardware: Mapping[str, Any] | None = None,
+    board: Mapping[str, Any] | None = None,
+    drift_threshold: float | None = None,
+) -> Module:
+    """Create module `module_id` or update its fields (the site file is the source of truth at
+    start-up)."""
+    if not module_id or len(module_id) > 32 or not module_id.replace("-", "").isalnum():
+        raise InvalidInputError(f"module id {module_id!r}: 1 to 32 letters, digits or '-'")
+    module = session.get(Module, module_id) or Module(id=module_id, name=name)
+    module.name = name
+    module.harvester = harvester
+    module.position = position
+    module.hardware = dict(hardware or {})
+    module.board = dict(board or {})
+    module.drift_threshold = drift_threshold
+    session.add(module)
+    session.commit()
+    session.refresh(module)
+    return module
+
+
+def get_module(session: Session, *, module_id: str) -> Module | None:
+    """Module `module_id`, None if there is none."""
+    return session.get(Module, module_id)
+
+
+def list_modules(session: Session) -> list[Module]:
+    """All modules, by harvester and position."""
+    query = select(Module).order_by(col(Module.harvester), col(Module.position), col(Module.id))
+    return list(session.exec(query))
+
+
+def list_modules_with_versions(session: Session) -> list[tuple[Module, int | None]]:
+    """Every module with its current publication's version (None when none is published), in
+    one query: what `GET /api/v1/modules` lists."""
+    latest = (
+        sa_select(_PUB.c.module_id, func.max(_PUB.c.version).label("version"))
+        .group_by(_PUB.c.module_id)
+        .subquery()
+    )
+    query = (
+        sa_select(Module, latest.c.version)
+        .outerjoin(latest, latest.c.module_id == Module.id)
+        .order_by(col(Module.harvester), col(Module.position), col(Module.id))
+    )
+    return [(module, version) for module, version in session.execute(query).all()]
+
+
+def publish(
+    session: Session,
+    *,
+    module_id: str,
+    document: Mapping[str, Any],
+    published_by: str,
+    session_id: int | None = None,
+) -> Publication:
+    """Publish `document` (FORMATS.md's calibration document, without module_id, version and
+    published_at, which are set here) as the module's next version, and return the row.
+
+    The body is serialised once here (compact JSON, no NaN) and served as stored.
+    """
+    if session.get(Module, module_id) is None:
+        raise InvalidInputError(f"module {module_id!r} does not exist")
+    for _ in range(PUBLISH_RETRIES):
+        publication = _publication(session, module_id, document, published_by, session_id)
+        session.add(publication)
+        try:
+            session.commit()
+        except IntegrityError:
+            session.rollback()  # another publisher took this version: take the next
+            continue
+        session.refresh(publication)
+        return publication
+    raise StorageError(f"could not publish module {module_id}: versions kept being taken")
+
+
+def _publication(
+    session: Session,
+    module_id: str,
+    document: Mapping[str, Any],
+    published_by: str,
+    session_id: int | None,
+) -> Publication:
+    latest = session.execute(
+        sa_select(func.max(_PUB.c.version)).where(_PUB.c.module_id == module_id)
+    ).scalar_one_or_none()
+    version = (latest or 0) + 1
+    now = utcnow()
+    doc = {"module_id": module_id, "version": version, "published_at": iso_utc(now)}
+    doc.update((k, v) for k, v in document.items() if k not in doc)
+    try:
+        body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"calibration document is not plain JSON: {exc}") from exc
+    return Publication(
+        module_id=module_id,
+        version=version,
+        document=doc,
+        body=body,
+        published_by=published_by,
+        published_at=now,
+        session_id=session_id,
+    )
+
+
+def iso_utc(t: datetime) -> str:
+    """`t` as FORMATS.md writes times: ISO 8601 UTC to the second with a Z."""
+    return t.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def current_publication(session: Session, *, module_id: str) -> Publication | None:
+    """The module's newest publication, None when none is published."""
+    query = (
+        select(Publication)
+        .where(Publication.module_id == module_id)
+        .order_by(col(Publication.version).desc())
+        .limit(1)
+    )
+    return session.exec(query).first()
+
+
+def get_publication(session: Session, *, module_id: str, version: int) -> Publication | None:
+    """Version `version` of the module's publications, None if there is none."""
+    query = select(Publication).where(
+        Publication.module_id == module_id, Publication.version == version
+    )
+    return session.exec(query).first()
+
+
+def publication_history(session: Session, *, module_id: str) -> list[Publication]:
+    """The module's publications, newest first."""
+    query = (
+        select(Publication)
+        .where(Publication.module_id == module_id)
+        .order_by(col(Publication.version).desc())
+    )
+    return list(session.exec(query))
+
+
+def current_publication_body(db: Session | Connection, module_id: str) -> tuple[int, str] | None:
+    """(version, body) of the module's current publication, None when none is published.
+
+    The scheduler's hot path: a Core select of two columns on the (module_id, version) unique
+    index, no ORM objects; takes a Session or a bare Connection.
+    """
+    query = (
+        sa_select(_PUB.c.version, _PUB.c.body)
+        .where(_PUB.c.module_id == module_id)
+        .order_by(_PUB.c.version.desc())
+        .limit(1)
+    )
+    row = db.execute(query).first()
+    return None if row is None else (row[0], row[1])

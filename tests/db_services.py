@@ -1,0 +1,69 @@
+"""The PostgreSQL and Redis services the store and jobs tests also run against.
+
+This machine and CI run PostgreSQL at 127.0.0.1:5432 (trust authentication, database `test`)
+and Redis at 127.0.0.1:6379; `CALBENCH_TEST_POSTGRES_URL` and `CALBENCH_TEST_REDIS_URL`
+point elsewhere. Where a service does not answer, the tests that need it are skipped and say
+so. Each PostgreSQL test gets a schema of its own (dropped afterwards), each Redis test a
+queue name of its own, so runs never see each other's rows.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from urllib.parse import quote
+
+import pytest
+
+POSTGRES_URL = os.environ.get(
+    "CALBENCH_TEST_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432/test"
+)
+REDIS_URL = os.environ.get("CALBENCH_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+
+
+def _postgres_reachable() -> str | None:
+    import psycopg
+
+    try:
+        with psycopg.connect(POSTGRES_URL, connect_timeout=2):
+            return None
+    except Exception as exc:  # any failure means: no usable server here
+        return f"PostgreSQL not reachable at {POSTGRES_URL} ({type(exc).__name__}: {exc})"
+
+
+@contextmanager
+def postgres_schema_url() -> Iterator[str]:
+    """A SQLAlchemy URL whose connections use a fresh schema (dropped on exit); skips the
+    test when PostgreSQL is not reachable."""
+    import psycopg
+
+    reason = _postgres_reachable()
+    if reason is not None:
+        pytest.skip(reason)
+    schema = f"t_{uuid.uuid4().hex[:12]}"
+    with psycopg.connect(POSTGRES_URL, autocommit=True) as conn:
+        conn.execute(f"CREATE SCHEMA {schema}")
+    sep = "&" if "?" in POSTGRES_URL else "?"
+    try:
+        yield f"{POSTGRES_URL}{sep}options={quote(f'-csearch_path={schema}')}"
+    finally:
+        with psycopg.connect(POSTGRES_URL, autocommit=True) as conn:
+            conn.execute(f"DROP SCHEMA {schema} CASCADE")
+
+
+def redis_url_or_skip() -> str:
+    """The Redis URL, after a ping; skips the test when Redis does not answer."""
+    import redis
+
+    try:
+        redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2).ping()
+    except Exception as exc:  # any failure means: no usable server here
+        pytest.skip(f"Redis not reachable at {REDIS_URL} ({type(exc).__name__}: {exc})")
+    return REDIS_URL
+
+
+def unique_name(prefix: str) -> str:
+    """A name no other test run uses (huey queue names on a shared Redis)."""
+    return f"{prefix}-{uuid.uuid4().hex[:12]}"

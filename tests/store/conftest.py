@@ -1,0 +1,35 @@
+"""Fixtures of the store tests: a migrated engine on SQLite (a temporary data directory) and,
+where it answers, on PostgreSQL (a schema of its own)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sqlalchemy import Engine
+from sqlmodel import Session
+
+from calbench.store import init_db, make_engine
+from db_services import postgres_schema_url
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def engine(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Engine]:
+    if request.param == "sqlite":
+        eng = make_engine(f"sqlite:///{tmp_path / 'calbench.db'}")
+        init_db(eng)
+        yield eng
+        eng.dispose()
+        return
+    with postgres_schema_url() as url:
+        eng = make_engine(url)
+        init_db(eng)
+        yield eng
+        eng.dispose()
+
+
+@pytest.fixture
+def db(engine: Engine) -> Iterator[Session]:
+    with Session(engine, expire_on_commit=False) as session:
+        yield session
