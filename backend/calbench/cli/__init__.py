@@ -25,6 +25,25 @@ app = typer.Typer(
 calibrate_app = typer.Typer(no_args_is_help=True, help="Run a calibration on files.")
 evaluate_app = typer.Typer(no_args_is_help=True, help="Evaluate a result on other data.")
 sim_app = typer.Typer(no_args_is_help=True, help="Simulator tools.")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from calbench import __version__
+
+        print(f"calbench {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """calbench: calibration workbench for vision-guided harvesting robots"""
+
+
 app.add_typer(calibrate_app, name="calibrate")
 app.add_typer(evaluate_app, name="evaluate")
 app.add_typer(sim_app, name="sim")
