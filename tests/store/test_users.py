@@ -18,9 +18,10 @@ from calbench.store.users import (
 )
 
 
-def test_argon2_round_trip() -> None:
+def test_argon2_round_trip(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.undo()  # the real cost parameters
     h = auth.hash_password("correct horse")
-    assert h.startswith("$argon2id$")
+    assert h.startswith("$argon2id$") and not auth.needs_rehash(h)
     assert auth.verify_password(h, "correct horse")
     assert not auth.verify_password(h, "correct horsf")
     assert not auth.verify_password("not a hash", "correct horse")

@@ -18,11 +18,11 @@ from sqlalchemy import select as sa_select
 from sqlalchemy.exc import IntegrityError
 from sqlmodel import Session, col, select
 
-from calbench.errors import InvalidInputError, StorageError
+from calbench.errors import InvalidInputError, NotFoundError, StorageError
 from calbench.store.models import Module, Publication, utcnow
 
 _PUB = Publication.__table__  # type: ignore[attr-defined]
-PUBLISH_RETRIES = 5
+PUBLISH_RETRIES = 20
 
 
 def upsert_module(
@@ -93,9 +93,11 @@ def publish(
 
     The body is serialised once here (compact JSON, no NaN) and served as stored.
     """
-    if session.get(Module, module_id) is None:
-        raise InvalidInputError(f"module {module_id!r} does not exist")
     for _ in range(PUBLISH_RETRIES):
+        # PostgreSQL: the module's row lock makes publishers of one module take turns;
+        # SQLite ignores FOR UPDATE and a loser of the race retries on the unique constraint
+        if session.get(Module, module_id, with_for_update=True) is None:
+            raise NotFoundError(f"module {module_id!r} does not exist")
         publication = _publication(session, module_id, document, published_by, session_id)
         session.add(publication)
         try:

@@ -16,7 +16,7 @@ from sqlalchemy import select as sa_select
 from sqlalchemy.exc import IntegrityError
 from sqlmodel import Session, col, select
 
-from calbench.errors import InvalidInputError, StorageError
+from calbench.errors import InvalidInputError, NotFoundError, StorageError
 from calbench.store.models import (
     SESSION_KINDS,
     STEP_STATES,
@@ -28,7 +28,7 @@ from calbench.store.models import (
     utcnow,
 )
 
-_SEQ_RETRIES = 5
+_SEQ_RETRIES = 20
 _UNSET: Any = object()
 
 
@@ -47,7 +47,7 @@ def create_session(
     if kind not in SESSION_KINDS:
         raise InvalidInputError(f"session kind {kind!r} is not one of {', '.join(SESSION_KINDS)}")
     if session.get(Module, module_id) is None:
-        raise InvalidInputError(f"module {module_id!r} does not exist")
+        raise NotFoundError(f"module {module_id!r} does not exist")
     if len(set(steps)) != len(steps):
         raise InvalidInputError("a session's step names must be distinct")
     states = dict(states or {})
@@ -160,7 +160,7 @@ def add_capture(
     `images` maps a role (left, right) to the blob sha256 the caller has already stored.
     """
     if get_step(session, session_id=session_id, name=step_name) is None:
-        raise InvalidInputError(f"session {session_id} has no step {step_name!r}")
+        raise NotFoundError(f"session {session_id} has no step {step_name!r}")
     for _ in range(_SEQ_RETRIES):
         capture = Capture(
             session_id=session_id,

@@ -12,7 +12,7 @@ from datetime import timedelta
 from sqlalchemy import select as sa_select
 from sqlmodel import Session, col, select
 
-from calbench.errors import InvalidInputError
+from calbench.errors import ConflictError, InvalidInputError
 from calbench.store import auth
 from calbench.store.models import ApiToken, User, utcnow
 
@@ -28,7 +28,7 @@ def create_user(session: Session, *, name: str, password: str, role: str) -> Use
     if not name or len(name) > 64:
         raise InvalidInputError("a user name has 1 to 64 characters")
     if get_user(session, name=name) is not None:
-        raise InvalidInputError(f"user {name!r} exists already")
+        raise ConflictError(f"user {name!r} exists already")
     user = User(name=name, password_hash=auth.hash_password(password), role=role)
     session.add(user)
     session.commit()
