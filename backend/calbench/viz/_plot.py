@@ -27,6 +27,12 @@ def figure_dict(fig: go.Figure) -> dict[str, Any]:
     return _plain(json.loads(pio.to_json(fig, validate=False, engine="json")))
 
 
+def _nan_to_none(values: Any) -> Any:
+    if isinstance(values, list):
+        return [_nan_to_none(v) for v in values]
+    return None if not np.isfinite(values) else values
+
+
 def _plain(obj: Any) -> Any:
     if isinstance(obj, dict):
         if "bdata" in obj and "dtype" in obj:
@@ -34,7 +40,8 @@ def _plain(obj: Any) -> Any:
             if "shape" in obj:
                 arr = arr.reshape([int(n) for n in str(obj["shape"]).split(",")])
             if arr.dtype.kind == "f":
-                return np.where(np.isfinite(arr), arr, None).tolist()  # NaN is not JSON
+                # NaN is not JSON: plotly.js reads null as a gap, as it does NaN.
+                return _nan_to_none(arr.tolist())
             return arr.tolist()
         return {k: _plain(v) for k, v in obj.items()}
     if isinstance(obj, list):

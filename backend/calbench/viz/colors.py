@@ -87,7 +87,7 @@ def check_vector(values: ArrayLike, n: int | None, name: str, unit: str) -> NDAr
 
 def check_image_size(image_size: ArrayLike) -> tuple[int, int]:
     """(width, height) in pixels as two positive ints, or InvalidInputError."""
-    size = tuple(int(s) for s in np.asarray(image_size).reshape(-1))
+    size = [int(s) for s in np.asarray(image_size).reshape(-1)]
     if len(size) != 2 or min(size) <= 0:
         raise InvalidInputError(f"image_size must be (width, height) pixels, got {image_size!r}")
-    return size  # type: ignore[return-value]
+    return size[0], size[1]

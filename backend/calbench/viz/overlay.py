@@ -40,7 +40,8 @@ def _as_bgr(image: ArrayLike) -> NDArray[np.uint8]:
             f"image must be uint8 (H, W) grey or (H, W, 3) BGR, got {img.dtype} {img.shape}"
         )
     # A copy in every case: the caller's image (often a stored capture) stays as it was.
-    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+    out = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+    return np.asarray(out, dtype=np.uint8)
 
 
 def _as_pixels(points: ArrayLike | None, n: int | None, name: str) -> NDArray[np.float64] | None:
@@ -157,7 +158,7 @@ def _write_errors(
     for i in np.flatnonzero(np.all(np.isfinite(m), axis=1)):
         group, lines = [m[i]], []
         for err, pred, colour in errors:
-            if err is not None and np.isfinite(err[i]):
+            if err is not None and pred is not None and np.isfinite(err[i]):
                 group.append(pred[i])
                 lines.append((f"{err[i]:.1f}px", _TEXT[colour]))
         if lines:

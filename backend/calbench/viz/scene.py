@@ -83,7 +83,7 @@ def frustum_image(image: ArrayLike, max_width: int = MAX_IMAGE_WIDTH) -> NDArray
     if rgb.shape[1] > max_width:
         h = max(1, round(rgb.shape[0] * max_width / rgb.shape[1]))
         rgb = cv2.resize(rgb, (max_width, h), interpolation=cv2.INTER_AREA)
-    return rgb
+    return np.asarray(rgb, dtype=np.uint8)
 
 
 @dataclass
