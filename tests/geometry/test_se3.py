@@ -15,11 +15,11 @@ from calbench.geometry.se3 import (
     invert,
     nearest_rotation,
     rotation_angle,
-    skew,
     to_quat_t,
     to_rotvec_t,
     transform_points,
 )
+from calbench.geometry.so3 import skew
 
 
 def _random_transforms(n: int, seed: int = 0) -> np.ndarray:

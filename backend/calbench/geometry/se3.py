@@ -101,12 +101,3 @@ def nearest_rotation(M: ArrayLike) -> NDArray[np.float64]:
     U, _, Vt = np.linalg.svd(np.asarray(M, dtype=np.float64))
     return U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
 
-
-def skew(v: ArrayLike) -> NDArray[np.float64]:
-    """Skew-symmetric matrices (..., 3, 3) with skew(a) @ b == cross(a, b)."""
-    v = np.asarray(v, dtype=np.float64)
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S

@@ -37,8 +37,8 @@ from scipy.optimize import leastsq, minimize, nnls
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
+from calbench.geometry import so3
 from calbench.geometry.se3 import check_transform, from_R_t, invert, nearest_rotation
-from calbench.solve import _so3
 from calbench.solve.handeye_closed_form import (
     HAND_EYE_METHODS,
     PARK_NUMPY,
@@ -136,7 +136,7 @@ def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
     Rh_t = np.swapaxes(H[:, :3, :3], -1, -2)
     G = np.zeros((len(H), 6, 6))
     G[:, :3, :3] = -H[:, :3, :3]
-    G[:, 3:, :3] = -_so3.hat(np.einsum("nij,nj->ni", Rh_t, H[:, :3, 3]))
+    G[:, 3:, :3] = -so3.skew(np.einsum("nij,nj->ni", Rh_t, H[:, :3, 3]))
     G[:, 3:, 3:] = -Rh_t
     return invert(H), B, G
 
@@ -144,7 +144,7 @@ def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
 def _check_rotations(A: NDArray[np.float64]) -> None:
     """Refuse hand motions that cannot determine X: too little rotation, or one axis only."""
     rel = np.swapaxes(A[0, :3, :3], -1, -2) @ A[1:, :3, :3]
-    rv = _so3.log(rel)
+    rv = so3.log(rel)
     angles = np.linalg.norm(rv, axis=1)
     moving = rv[angles > np.radians(1.0)]
     if len(moving) < 2:
@@ -173,20 +173,20 @@ def pose_scatter(T: ArrayLike) -> tuple[float, float]:
     """
     T = check_transform(T, "T")
     M = _mean_pose(T, np.ones(len(T)))
-    rv = _so3.log(M[:3, :3].T @ T[:, :3, :3])
+    rv = so3.log(M[:3, :3].T @ T[:, :3, :3])
     pos = np.sqrt(np.mean(np.sum((T[:, :3, 3] - M[:3, 3]) ** 2, axis=1)))
     return float(pos), float(np.sqrt(np.mean(np.sum(rv**2, axis=1))))
 
 
 def _apply(T0: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
     """T0 perturbed by p = (rotvec, dt): R0 Exp(rotvec), t0 + dt."""
-    return from_R_t(T0[:3, :3] @ _so3.exp(p[:3]), T0[:3, 3] + p[3:])
+    return from_R_t(T0[:3, :3] @ so3.exp(p[:3]), T0[:3, 3] + p[3:])
 
 
 def _residuals(A, B, X, Z):
     """Per-pair residuals (N, 6) (log R_E, t_E) of E_i = Z^-1 A_i X B_i, and E (N, 4, 4)."""
     E = invert(Z) @ A @ X @ B
-    return np.concatenate([_so3.log(E[:, :3, :3]), E[:, :3, 3]], axis=1), E
+    return np.concatenate([so3.log(E[:, :3, :3]), E[:, :3, 3]], axis=1), E
 
 
 def _noise_jacobians(A, B, X, Z, G):
@@ -195,7 +195,7 @@ def _noise_jacobians(A, B, X, Z, G):
     v = B[:, :3, 3] @ X[:3, :3].T + X[:3, 3]
     Ka = np.zeros((len(A), 6, 6))
     Ka[:, :3, :3] = np.swapaxes(B[:, :3, :3], -1, -2) @ X[:3, :3].T
-    Ka[:, 3:, :3] = -Rz_t_Ra @ _so3.hat(v)
+    Ka[:, 3:, :3] = -Rz_t_Ra @ so3.skew(v)
     Ka[:, 3:, 3:] = Z[:3, :3].T
     if G is not None:
         Ka = Ka @ G
@@ -214,19 +214,30 @@ def _pair_whitening(Ka, Kb, sigma) -> NDArray[np.float64]:
     return np.linalg.inv(np.linalg.cholesky(cov))
 
 
-def _jacobian(A, B, X, Z, E, phi, p, skew_tb):
-    """d r_i / d p, (N, 6, 12), for the perturbation parameters p of X and Z."""
-    Jx, Jz = _so3.jr(p[:3]), _so3.jr(p[6:9])
-    Jinv = _so3.jr_inv(phi)
+def _jacobian(Rb_t, skew_tb, Rx, Rz, Rz_t_Ra, R_E, t_E, phi, p, out):
+    """d r_i / d p, (N, 6, 12) written into out, for the perturbation parameters p of X and Z.
+
+    From the pairs' blocks (Rb_t = R_B^T, skew_tb = skew(t_B)) and those of the perturbed state
+    (Rx, Rz: rotations of X and Z; Rz_t_Ra = Rz^T R_A; R_E, t_E: E_i; phi = log R_E).
+    """
+    Jx, Jz = so3.jr(p[:3]), so3.jr(p[6:9])
+    Jinv = so3.jr_inv(phi)
+    out[:, :3, 0:3] = Jinv @ (Rb_t @ Jx)
+    out[:, :3, 6:9] = -Jinv @ (np.swapaxes(R_E, -1, -2) @ Jz)
+    out[:, 3:, 0:3] = -Rz_t_Ra @ (Rx @ skew_tb @ Jx)
+    out[:, 3:, 3:6] = Rz_t_Ra
+    out[:, 3:, 6:9] = so3.skew(t_E) @ Jz
+    out[:, 3:, 9:12] = -Rz.T
+    return out
+
+
+def _jacobian_at(A, B, X, Z, E, phi):
+    """d r_i / d p, (N, 6, 12), at p = 0: at X and Z themselves, E_i and phi = log R_E given."""
     Rz_t_Ra = Z[:3, :3].T @ A[:, :3, :3]
-    J = np.zeros((len(A), 6, 12))
-    J[:, :3, 0:3] = Jinv @ (np.swapaxes(B[:, :3, :3], -1, -2) @ Jx)
-    J[:, :3, 6:9] = -Jinv @ (np.swapaxes(E[:, :3, :3], -1, -2) @ Jz)
-    J[:, 3:, 0:3] = -Rz_t_Ra @ (X[:3, :3] @ skew_tb @ Jx)
-    J[:, 3:, 3:6] = Rz_t_Ra
-    J[:, 3:, 6:9] = _so3.hat(E[:, :3, 3]) @ Jz
-    J[:, 3:, 9:12] = -Z[:3, :3].T
-    return J
+    return _jacobian(
+        np.swapaxes(B[:, :3, :3], -1, -2), so3.skew(B[:, :3, 3]), X[:3, :3], Z[:3, :3],
+        Rz_t_Ra, E[:, :3, :3], E[:, :3, 3], phi, np.zeros(12), np.zeros((len(A), 6, 12)),
+    )
 
 
 def _solve(A, B, X0, Z0, W, w):
@@ -238,18 +249,18 @@ def _solve(A, B, X0, Z0, W, w):
     Ra, ta, tb = A[:, :3, :3], A[:, :3, 3], B[:, :3, 3]
     Rb, Rb_t = B[:, :3, :3], np.swapaxes(B[:, :3, :3], -1, -2)
     Ws = W * np.sqrt(w)[:, None, None]
-    skew_tb = _so3.hat(tb)
+    skew_tb = so3.skew(tb)
     J = np.zeros((len(A), 6, 12))
     state: dict = {}
 
     def evaluate(p):
         if state.get("p") is None or not np.array_equal(state["p"], p):
-            Rx, Rz = X0[:3, :3] @ _so3.exp(p[:3]), Z0[:3, :3] @ _so3.exp(p[6:9])
+            Rx, Rz = X0[:3, :3] @ so3.exp(p[:3]), Z0[:3, :3] @ so3.exp(p[6:9])
             Rz_t_Ra = Rz.T @ Ra
             R_E = Rz_t_Ra @ (Rx @ Rb)
             t_E = Rz_t_Ra @ (tb @ Rx.T + X0[:3, 3] + p[3:6])[:, :, None]
             t_E = t_E[:, :, 0] + (ta - Z0[:3, 3] - p[9:12]) @ Rz
-            r = np.concatenate([_so3.log(R_E), t_E], axis=1)
+            r = np.concatenate([so3.log(R_E), t_E], axis=1)
             state.clear()
             state.update(p=p.copy(), Rx=Rx, Rz=Rz, Rz_t_Ra=Rz_t_Ra, R_E=R_E, t_E=t_E, r=r)
         return state
@@ -261,14 +272,9 @@ def _solve(A, B, X0, Z0, W, w):
         e = evaluate(p)
         if "J" in e:
             return e["J"]
-        Jx, Jz = _so3.jr(p[:3]), _so3.jr(p[6:9])
-        Jinv = _so3.jr_inv(e["r"][:, :3])
-        J[:, :3, 0:3] = Jinv @ (Rb_t @ Jx)
-        J[:, :3, 6:9] = -Jinv @ (np.swapaxes(e["R_E"], -1, -2) @ Jz)
-        J[:, 3:, 0:3] = -e["Rz_t_Ra"] @ (e["Rx"] @ skew_tb @ Jx)
-        J[:, 3:, 3:6] = e["Rz_t_Ra"]
-        J[:, 3:, 6:9] = _so3.hat(e["t_E"]) @ Jz
-        J[:, 3:, 9:12] = -e["Rz"].T
+        _jacobian(
+            Rb_t, skew_tb, e["Rx"], e["Rz"], e["Rz_t_Ra"], e["R_E"], e["t_E"], e["r"][:, :3], p, J
+        )
         e["J"] = (Ws @ J).reshape(-1, 12)
         return e["J"]
 
@@ -357,7 +363,7 @@ def _whitened_norms(A, B, X, Z, G, sigma, w):
     r, E = _residuals(A, B, X, Z)
     Ka, Kb = _noise_jacobians(A, B, X, Z, G)
     if sigma is None:
-        J = _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _so3.hat(B[:, :3, 3]))
+        J = _jacobian_at(A, B, X, Z, E, r[:, :3])
         sigma = _estimate_sigma(r, Ka, Kb, J, w)
     W = _pair_whitening(Ka, Kb, sigma)
     return sigma, W, np.linalg.norm(np.einsum("nij,nj->ni", W, r), axis=1)
@@ -471,6 +477,6 @@ def hand_eye_floor(
     r, E = _residuals(A, B, X, Z)
     Ka, Kb = _noise_jacobians(A, B, X, Z, G)
     W = _pair_whitening(Ka, Kb, sigma)
-    J = W @ _jacobian(A, B, X, Z, E, r[:, :3], np.zeros(12), _so3.hat(B[:, :3, 3]))
+    J = W @ _jacobian_at(A, B, X, Z, E, r[:, :3])
     J = J.reshape(-1, 12)
     return np.linalg.inv(J.T @ J)

@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calbench.errors import InvalidInputError
+from calbench.geometry import so3
 from calbench.geometry.se3 import from_R_t, invert
-from calbench.solve import _so3
 
 PARK_NUMPY = "PARK_NUMPY"
 HAND_EYE_METHODS = {
@@ -48,7 +48,7 @@ def park_martin(A: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.fl
     t_a = (Ra_t[j] @ (A[i, :3, 3] - A[j, :3, 3])[:, :, None])[:, :, 0]
     R_b = B[j, :3, :3] @ np.swapaxes(B[i, :3, :3], -1, -2)
     t_b = B[j, :3, 3] - np.einsum("nij,nj->ni", R_b, B[i, :3, 3])
-    U, _, Vt = np.linalg.svd(_so3.log(R_b).T @ _so3.log(R_a))
+    U, _, Vt = np.linalg.svd(so3.log(R_b).T @ so3.log(R_a))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
     R = Vt.T @ D @ U.T
     # sum (I - R)^T (I - R) = sum 2 I - R - R^T and sum (I - R)^T d = sum d - R^T d

@@ -24,10 +24,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calbench.errors import InvalidInputError
-from calbench.geometry.se3 import check_transform, from_R_t, invert, skew
+from calbench.geometry import so3
+from calbench.geometry.se3 import check_transform, from_R_t, invert
 from calbench.robot.dh import DHChain
 from calbench.robot.model import ArmModel
-from calbench.solve import _so3
 
 CAMERA_PREFIX = "camera_chain."
 BASE_NAMES = tuple(f"T_measurement_base.rotvec[{k}]" for k in range(3)) + tuple(
@@ -210,7 +210,7 @@ class Layout:
             camera = self.dataset.camera_chain.with_parameters(cam_params)
             return State(robot, camera, np.eye(4), np.zeros(6), p_b)
         base_delta = delta[:6].copy()
-        T = self.T0 @ from_R_t(_so3.exp(base_delta[:3]), base_delta[3:])
+        T = self.T0 @ from_R_t(so3.exp(base_delta[:3]), base_delta[3:])
         return State(robot, None, T, base_delta, p_b)
 
     def predict(self, state: State) -> NDArray[np.float64]:
@@ -233,7 +233,7 @@ class Layout:
             T = state.T_measurement_base
             R = T[:3, :3]
             J[:, :, arm] = R @ J_arm
-            J[:, :, 0:3] = -(R @ skew(state.p_b)) @ _so3.jr(state.base_delta[:3])
+            J[:, :, 0:3] = -(R @ so3.skew(state.p_b)) @ so3.jr(state.base_delta[:3])
             J[:, :, 3:6] = self.T0[:3, :3]
             return J
         T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))

@@ -24,7 +24,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import DegenerateDataError, InvalidInputError
-from calbench.geometry.se3 import check_transform, invert, skew
+from calbench.geometry.se3 import check_transform, invert
+from calbench.geometry.so3 import skew
 from calbench.vision.camera import CameraModel
 from calbench.vision.stereo.triangulation import (
     check_points_2d,

@@ -1,7 +1,9 @@
-"""SO(3) maps for the pose solvers' inner loops: hat, Exp, Log and the right Jacobians.
+"""SO(3) maps: skew (hat), Exp, Log and the right Jacobians of rotation vectors.
 
-Written for small batches called many times (a least-squares residual and Jacobian): plain
-numpy without scipy's per-call overhead. Rotation vectors are axis * angle in rad.
+Rotation vectors are axis * angle in rad. Written for small batches called many times (the
+hand-eye and kinematic least-squares residuals and Jacobians, the stereo bundle's start): plain
+numpy without scipy's per-call overhead, which `bench/bench_handeye.py` shows is a large share
+of a 20-pair refinement. `geometry.se3` builds and splits whole transforms on top of these.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 _HAT_BASIS = np.array(
@@ -18,8 +20,13 @@ _HAT_BASIS = np.array(
 )
 
 
-def hat(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    """skew(v) (..., 3, 3) of vectors (..., 3) as one matrix product (the inner loop is hot)."""
+def skew(v: ArrayLike) -> NDArray[np.float64]:
+    """Skew-symmetric matrices (..., 3, 3) of vectors (..., 3): skew(a) @ b == cross(a, b).
+
+    The hat map of so(3). One matrix product rather than six element writes: the solvers'
+    inner loops call it on every residual evaluation.
+    """
+    v = np.asarray(v, dtype=np.float64)
     return (v @ _HAT_BASIS).reshape(v.shape[:-1] + (3, 3))
 
 
@@ -28,14 +35,14 @@ def jr_inv(phi: NDArray[np.float64]) -> NDArray[np.float64]:
     th = np.sqrt(np.einsum("ni,ni->n", phi, phi))
     ths = np.maximum(th, 1e-6)
     c2 = np.where(th < 1e-6, 1 / 12, 1 / ths**2 - (1 + np.cos(ths)) / (2 * ths * np.sin(ths)))
-    S = hat(phi)
+    S = skew(phi)
     return np.eye(3) + 0.5 * S + c2[:, None, None] * (S @ S)
 
 
 def jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
     """Right Jacobian of SO(3) at one rotation vector phi (3,): (3, 3)."""
     th = math.sqrt(float(phi @ phi))
-    S = hat(phi)
+    S = skew(phi)
     if th < 1e-6:
         return np.eye(3) - 0.5 * S
     return np.eye(3) - (1 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S)
@@ -44,7 +51,7 @@ def jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
 def exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation matrix (3, 3) of one rotation vector (3,) by Rodrigues' formula."""
     th = math.sqrt(float(phi @ phi))
-    S = hat(phi)
+    S = skew(phi)
     if th < 1e-8:
         return np.eye(3) + S
     return np.eye(3) + math.sin(th) / th * S + (1 - math.cos(th)) / th**2 * (S @ S)
