@@ -95,6 +95,18 @@ def test_target_points_are_kept_to_float32(scene):
         draw_target(scene, "/modules/m1/targets/bad", pts[:, :2])
 
 
+def test_board_grid_joins_neighbouring_corners(scene):
+    u, v = np.meshgrid(np.arange(9) * 0.08, np.arange(6) * 0.08)  # 9 x 6 corners, row by row
+    pts = np.column_stack([u.ravel(), v.ravel(), np.zeros(54)])
+    draw_target(scene, "/modules/m1/targets/board", pts, grid_shape=(9, 6))
+    seg = scene.get_handle_by_name("/modules/m1/targets/board/grid").points
+    assert seg.shape == (6 * 8 + 9 * 5, 2, 3)
+    lengths = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    np.testing.assert_allclose(lengths, 0.08, atol=1e-6)  # neighbours only, never a diagonal
+    with pytest.raises(InvalidInputError, match="cols \\* rows = 54"):
+        draw_target(scene, "/modules/m1/targets/b2", pts, grid_shape=(6, 6))
+
+
 def test_error_arrows_run_from_measured_towards_predicted(scene):
     measured = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]])
     predicted = measured + [[0.0, 0.0, 0.0], [0.001, 0.0, 0.0], [0.0, 0.004, 0.0]]

@@ -175,15 +175,34 @@ def draw_target(
     name: str,
     points_w: ArrayLike,
     *,
+    grid_shape: tuple[int, int] | None = None,
     color: tuple[int, int, int] = (30, 30, 30),
     point_size: float = 0.008,
 ) -> viser.PointCloudHandle:
     """Draw a checkerboard's corners or a dot grid's dots where they were measured.
 
-    points_w: (N, 3) metres in the world frame; color: RGB 0-255; point_size: metres.
-    Returns the point cloud handle (name as given, e.g. '/modules/m1/targets/plate').
+    points_w: (N, 3) metres in the world frame; grid_shape: (cols, rows) with N = cols * rows
+    and the points row by row (the detectors' order), to join neighbours with thin lines so
+    the board reads as a board (<name>/grid); color: RGB 0-255; point_size: metres. Returns
+    the point cloud handle (named as given, e.g. '/modules/m1/targets/plate').
     """
     pts = check_points(points_w, 3, "points_w", "metres in the world frame")
+    if grid_shape is not None:
+        cols, rows = (int(g) for g in grid_shape)
+        if cols * rows != len(pts) or cols < 1 or rows < 1:
+            raise InvalidInputError(
+                f"grid_shape (cols, rows) = {grid_shape} needs cols * rows = {len(pts)} points"
+            )
+        grid = pts.reshape(rows, cols, 3)
+        segments = np.concatenate([
+            np.stack([grid[:, :-1], grid[:, 1:]], axis=2).reshape(-1, 2, 3),
+            np.stack([grid[:-1, :], grid[1:, :]], axis=2).reshape(-1, 2, 3),
+        ])
+        if len(segments):
+            scene.add_line_segments(
+                f"{name}/grid", segments.astype(np.float32), (150, 150, 150),
+                thickness=0.25 * point_size,
+            )
     # float32: float16 would round millimetre detail away at a metre from the origin.
     return scene.add_point_cloud(
         name, pts.astype(np.float32), np.asarray(color, dtype=np.uint8),
@@ -270,7 +289,8 @@ class ModuleScene:
     """What draw_harvester draws of one module (poses in the harvester's shared world frame).
 
     The fields are draw_module's arguments; link_points_w: the arm's joint origins (N, 3) m,
-    or None; targets_w: {name: (N, 3) m} point sets drawn under .../targets/<name>.
+    or None; targets_w: {name: (N, 3) m} point sets drawn under .../targets/<name>;
+    target_grids: {name: (cols, rows)} for the targets that are boards (see draw_target).
     """
 
     module_id: str
@@ -282,6 +302,7 @@ class ModuleScene:
     image_left: NDArray[np.uint8] | None = None
     link_points_w: NDArray[np.float64] | None = None
     targets_w: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
+    target_grids: Mapping[str, tuple[int, int]] = field(default_factory=dict)
 
 
 def draw_harvester(
@@ -306,7 +327,8 @@ def draw_harvester(
         if m.link_points_w is not None:
             draw_arm(scene, f"{handles.root}/arm", m.link_points_w)
         for target, pts in m.targets_w.items():
-            draw_target(scene, f"{handles.root}/targets/{target}", pts)
+            draw_target(scene, f"{handles.root}/targets/{target}", pts,
+                        grid_shape=m.target_grids.get(target))
         out[m.module_id] = handles
     return out
 
