@@ -16,6 +16,7 @@ from calbench.viz.scene import (
     draw_harvester,
     draw_module,
     draw_target,
+    draw_view_poses,
     harvester_points,
     pose_of,
 )
@@ -164,3 +165,12 @@ def test_pose_of_is_viser_wxyz():
     wxyz, pos = pose_of(from_rotvec_t([0.0, 0.0, np.pi / 2], [1.0, 2.0, 3.0]))
     np.testing.assert_allclose(wxyz, [np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)], atol=1e-12)
     np.testing.assert_allclose(pos, [1.0, 2.0, 3.0])
+
+
+def test_view_poses_are_one_batched_node(scene):
+    T = np.stack([from_rotvec_t([0.0, 0.1 * i, 0.0], [0.0, 0.0, 0.7 + 0.01 * i]) for i in range(5)])
+    h = draw_view_poses(scene, "/modules/m1/targets/views", T)
+    np.testing.assert_allclose(h.batched_positions, T[:, :3, 3], atol=1e-6)
+    np.testing.assert_allclose(h.batched_wxyzs[3], pose_of(T[3])[0], atol=1e-6)
+    with pytest.raises(InvalidInputError, match="4x4"):
+        draw_view_poses(scene, "/modules/m1/targets/bad", np.zeros((5, 3, 4)))

@@ -210,6 +210,24 @@ def draw_target(
     )
 
 
+def draw_view_poses(
+    scene: viser.SceneApi, name: str, T_w_g: ArrayLike, *, axes_length: float = 0.05
+) -> viser.BatchedAxesHandle:
+    """Draw the target's pose in each captured view as a small set of axes.
+
+    T_w_g: (V, 4, 4) the target (board, grid, fixture) in the world frame in each view,
+    metres. One batched node (named as given), so fifty views cost one scene node.
+    """
+    T = check_transform(T_w_g, "T_w_g").reshape(-1, 4, 4)
+    poses = [pose_of(t) for t in T]
+    wxyzs = np.array([w for w, _ in poses]).reshape(-1, 4)
+    positions = np.array([p for _, p in poses]).reshape(-1, 3)
+    return scene.add_batched_axes(
+        name, wxyzs.astype(np.float32), positions.astype(np.float32),
+        axes_length=axes_length, axes_radius=0.08 * axes_length,
+    )
+
+
 @dataclass
 class ErrorArrowsHandle:
     """Error arrows drawn by draw_error_arrows.
