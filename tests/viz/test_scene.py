@@ -174,3 +174,51 @@ def test_view_poses_are_one_batched_node(scene):
     np.testing.assert_allclose(h.batched_wxyzs[3], pose_of(T[3])[0], atol=1e-6)
     with pytest.raises(InvalidInputError, match="4x4"):
         draw_view_poses(scene, "/modules/m1/targets/bad", np.zeros((5, 3, 4)))
+
+
+class _FakeCamera:
+    """Behaves as viser's CameraHandle does: setting position drags look_at along."""
+
+    fov = np.deg2rad(60.0)
+
+    def __init__(self):
+        self.position = np.zeros(3)
+        self._look_at = np.array([0.0, 0.0, -1.0])
+        self.up_direction = np.array([0.0, 1.0, 0.0])
+
+    def __setattr__(self, key, value):
+        if key == "position" and "position" in self.__dict__:
+            self._look_at = self._look_at + (np.asarray(value) - self.__dict__["position"])
+        object.__setattr__(self, key, np.asarray(value, dtype=float))
+
+    @property
+    def look_at(self):
+        return self._look_at
+
+    @look_at.setter
+    def look_at(self, value):
+        object.__setattr__(self, "_look_at", np.asarray(value, dtype=float))
+
+
+class _FakeClient:
+    def __init__(self):
+        self.camera = _FakeCamera()
+
+    def atomic(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
+
+def test_fit_camera_on_a_client_ends_looking_at_the_centre():
+    client = _FakeClient()
+    pts = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.2]])
+    pose = fit_camera(client, pts)
+    np.testing.assert_allclose(client.camera.position, pose.position)
+    np.testing.assert_allclose(client.camera.look_at, [0.5, 0.25, 0.1])
+    np.testing.assert_allclose(client.camera.up_direction, [0.0, 0.0, 1.0])
+    # The client's narrower field of view puts the camera farther away than 75 degrees would.
+    assert np.linalg.norm(pose.position - pose.look_at) == pytest.approx(
+        1.15 * np.linalg.norm([0.5, 0.25, 0.1]) / np.sin(np.deg2rad(30.0)))
+    with pytest.raises(InvalidInputError, match="ViserServer or ClientHandle"):
+        fit_camera(object(), pts)
