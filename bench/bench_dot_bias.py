@@ -14,12 +14,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from calbench.cli.stereo import _calibrate_camera
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
 from calbench.hardware.sim.render import render_stereo_pair
 from calbench.vision.camera import CameraModel
 from calbench.vision.intrinsics import centroid_offsets
-from calbench.vision.stereo import calibrate_stereo, stereo_views, target_points, target_symmetries
+from calbench.vision.stereo import (
+    calibrate_camera_views,
+    calibrate_stereo,
+    stereo_views,
+    target_points,
+    target_symmetries,
+)
 from calbench.vision.targets import DotGrid
 
 CAM_L = CameraModel(
@@ -65,10 +70,9 @@ def errors(scene: dict, found_l, found_r, radius, refine: bool) -> tuple[float, 
     """(translation error / its std, rotation error / its std) of the calibrated rig."""
     cameras, found = [], []
     for dets in (found_l, found_r):
-        ok = [i for i, d in enumerate(dets) if d is not None]
-        result, corrected = _calibrate_camera(dets, ok, CAM_L.image_size, radius)
-        cameras.append(result.camera)
-        found.append(corrected)
+        cal = calibrate_camera_views(dets, CAM_L.image_size, dot_radius=radius)
+        cameras.append(cal.result.camera)
+        found.append(cal.detections)
     board = scene["board"]
     sv = stereo_views(*found, *cameras, target_symmetries(board.cols, board.rows))
     res = calibrate_stereo(

@@ -194,21 +194,6 @@ def test_board_missing_in_the_images_exits_2(tmp_path: Path, capsys) -> None:
     shutil.rmtree(tmp_path / "left", ignore_errors=True)
 
 
-@pytest.mark.parametrize(
-    ("left", "right"),
-    [
-        ("left01.jpg", "right01.jpg"),
-        ("stereo/left/img_07.png", "stereo/right/img_07.png"),
-        ("L_003.png", "R_003.png"),
-        ("cam_l_12.png", "cam_r_12.png"),
-        ("Left-5.PNG", "Right-5.PNG"),
-    ],
-)
-def test_left_and_right_names_pair_up(left: str, right: str) -> None:
-    assert stereo_cli.pair_key(Path(left)) == stereo_cli.pair_key(Path(right))
-    assert stereo_cli.pair_files([Path(left)], [Path(right)]) == [(Path(left), Path(right))]
-
-
 def test_files_follow_their_flag_and_strays_are_refused() -> None:
     left, right = stereo_cli.split_sides(["--left", "a.png", "b.png", "--right=c.png", "d.png"])
     assert left == [Path("a.png"), Path("b.png")] and right == [Path("c.png"), Path("d.png")]

@@ -1,4 +1,5 @@
-"""read_image: decodes good files, names the file when it is missing, unreadable or truncated."""
+"""read_image: decodes good files, names the file when it is missing, unreadable or truncated;
+pair_files: left and right image files pair up by name."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from calbench.errors import InvalidInputError
-from calbench.io.images import read_image
+from calbench.io.images import pair_files, pair_key, read_image
 from shared_data import SHARED_DATA
 
 REAL_JPEG = SHARED_DATA / "opencv-stereo-chessboard-9x6/left01.jpg"
@@ -58,3 +59,18 @@ def test_empty_and_non_image_files_are_refused(tmp_path: Path) -> None:
         read_image(text)
     with pytest.raises(InvalidInputError, match="is not a file"):
         read_image(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("left", "right"),
+    [
+        ("left01.jpg", "right01.jpg"),
+        ("stereo/left/img_07.png", "stereo/right/img_07.png"),
+        ("L_003.png", "R_003.png"),
+        ("cam_l_12.png", "cam_r_12.png"),
+        ("Left-5.PNG", "Right-5.PNG"),
+    ],
+)
+def test_left_and_right_names_pair_up(left: str, right: str) -> None:
+    assert pair_key(Path(left)) == pair_key(Path(right))
+    assert pair_files([Path(left)], [Path(right)]) == [(Path(left), Path(right))]

@@ -8,9 +8,10 @@ from typing import Annotated
 import typer
 
 from calbench.cli import calibrate_app
-from calbench.cli._detect import detect_chessboard_files, require_found
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import EXPORTS, camera_to_dict, export_camera, write_camera
+from calbench.io.images import read_images
+from calbench.vision.detect import detect_chessboard_images, require_found
 from calbench.vision.intrinsics import DIST_NAMES, IntrinsicsResult, calibrate_intrinsics
 from calbench.vision.targets import Checkerboard
 
@@ -59,7 +60,9 @@ def calibrate_intrinsics_command(
             f"unknown export format {export!r}; use one of {', '.join(EXPORTS)}"
         )
     target = Checkerboard(cols=cols, rows=rows, square=square)
-    detected = detect_chessboard_files(images, target)
+    detected = detect_chessboard_images(
+        read_images(images, desc="detecting"), target, names=[p.name for p in images]
+    )
     require_found(detected, target)
     found = detected.found
     object_points = [target.object_points()] * len(found)

@@ -9,6 +9,11 @@ Written beside them, and ignored by readers that do not know them: "baseline_m",
 reason) and "std" (of "t" m, "rotvec" rad, "baseline" m, "rotation" rad). A reader takes the
 cameras and T_r_l; F and E are derived from them.
 
+`rig_to_dict` builds the document of a rig calibrated from image pairs (`vision.stereo.
+calibrate_rig`): each camera's camera@1 document with the evidence of its own calibration (its
+views named by image, the images where the target was not found listed as rejected) and, when
+the rig refined the intrinsics, the rig's K, dist and their std.
+
 `export_stereo_opencv_yaml` writes OpenCV FileStorage YAML as `stereoCalibrate` names its
 outputs (camera 1 = left): M1, D1, M2, D2, R, T (= T_r_l), and E, F in OpenCV's convention
 (x_r^T F x_l = 0, the transposes of ours).
@@ -16,7 +21,7 @@ outputs (camera 1 = left): M1, D1, M2, D2, R, T (= T_r_l), and E, F in OpenCV's 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +37,16 @@ from calbench.io._document import (
     write_document,
 )
 from calbench.io.camera_format import camera_from_dict, camera_to_dict
-from calbench.vision.stereo import StereoResult, StereoRig, fundamental_from_rig
+from calbench.vision.camera import CameraModel
+from calbench.vision.stereo import (
+    CameraCalibration,
+    RigCalibration,
+    StereoResult,
+    StereoRig,
+    fundamental_from_rig,
+    target_name,
+)
+from calbench.vision.targets import Checkerboard, DotGrid
 
 STEREO_FORMAT = "calbench/stereo@1"
 
@@ -70,6 +84,57 @@ def stereo_to_dict(
             if k in ("t", "rotvec", "baseline", "rotation")
         }
     return doc
+
+
+def _own_camera_doc(
+    cal: CameraCalibration, names: Sequence[str], target: Checkerboard | DotGrid
+) -> dict[str, Any]:
+    """camera@1 of a camera's own calibration; images without the target are rejected first."""
+    missed = [
+        (names[i], f"{target_name(target)} not found")
+        for i, d in enumerate(cal.detections)
+        if d is None
+    ]
+    return camera_to_dict(
+        cal.result.camera,
+        result=cal.result,
+        view_names=[names[i] for i in cal.found],
+        rejected_before=missed,
+    )
+
+
+def _refined_camera_doc(
+    doc: Mapping[str, Any], camera: CameraModel, std: Mapping[str, Any]
+) -> dict[str, Any]:
+    """A camera@1 document with the stereo bundle's intrinsics and their std (the views and
+    rms_px stay those of the camera's own calibration)."""
+    bare = camera_to_dict(camera)
+    return {
+        **doc,
+        "K": bare["K"],
+        "dist": bare["dist"],
+        "std": {k: [float(x) for x in v] if k == "dist" else float(v) for k, v in std.items()},
+    }
+
+
+def rig_to_dict(
+    cal: RigCalibration,
+    names_l: Sequence[str],
+    names_r: Sequence[str],
+    target: Checkerboard | DotGrid,
+) -> dict[str, Any]:
+    """The calbench/stereo@1 document of a rig calibrated from image pairs (module docstring);
+    names_l, names_r: one name per image of each camera (file names)."""
+    docs = [_own_camera_doc(cal.left, names_l, target), _own_camera_doc(cal.right, names_r, target)]
+    res = cal.stereo
+    if res.refined_intrinsics:
+        docs = [
+            _refined_camera_doc(doc, camera, res.std[side])
+            for doc, camera, side in zip(
+                docs, (res.camera_l, res.camera_r), ("left", "right"), strict=True
+            )
+        ]
+    return stereo_to_dict(res, left=docs[0], right=docs[1])
 
 
 def _optional_float(d: Mapping[str, Any], key: str) -> float | None:

@@ -6,7 +6,9 @@ default 0), "module" (default "m1"; m1-m4 for a harvester), "speed_factor" (time
 of arm motion, default 1), "camera_scale" (image size relative to the preset's real cameras;
 default 1/3 for the kiwifruit Basler cameras, 1 otherwise). A robot and a camera opened with
 the same preset, seed and module share one `SimModule` in the process, so the images follow
-the arm (a rig on a neck or a waist) and `get_module(...)` gives its ground truth.
+the arm (a rig on a neck or a waist) and `get_module(...)` gives its ground truth;
+`truth_to_dict` makes the truth a document, `write_dataset` writes a module's synthetic
+calibration data set (images, kinematic samples, truth) to a directory.
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ import numpy as np
 from calbench.errors import InvalidInputError
 from calbench.hardware.registry import setting
 from calbench.hardware.sim.arm import SimArm
+from calbench.hardware.sim.dataset import write_dataset
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.module import SimModule
 from calbench.hardware.sim.presets import PRESETS, module_specs
 from calbench.hardware.sim.rig import RenderSettings, SimStereoRig, StereoRigTruth
 from calbench.hardware.sim.spec import KinematicSamples, ModuleSpec, SimTruth
+from calbench.hardware.sim.truth_format import TRUTH_FORMAT, truth_to_dict
 
 __all__ = [
     "PRESETS",
@@ -37,10 +41,13 @@ __all__ = [
     "SimStereoRig",
     "SimTruth",
     "StereoRigTruth",
+    "TRUTH_FORMAT",
     "build_modules",
     "get_module",
     "open_adapter",
     "reset_modules",
+    "truth_to_dict",
+    "write_dataset",
 ]
 
 _MODULES: dict[tuple[str, int, float | None], dict[str, SimModule]] = {}

@@ -1,5 +1,5 @@
 """Target detectors: pixel features in the order of their target's `object_points()`: checkerboard
-corners, the dot grid's dots, and colour blobs (fruit).
+corners, the dot grid's dots, and colour blobs (fruit); a detector run over one camera's images.
 
 Callers import from the package (`calbench.vision.detect.NAME`), never a submodule.
 """
@@ -35,12 +35,20 @@ from calbench.vision.detect.dotgrid import (
 from calbench.vision.detect.gray import (
     to_gray,
 )
+from calbench.vision.detect.images import (
+    DetectedImages,
+    detect_chessboard_images,
+    detect_images,
+    image_names,
+    require_found,
+)
 
 __all__ = [
     "Blob",
     "BlobDetection",
     "COARSE_SIDE_PX",
     "ChessboardDetection",
+    "DetectedImages",
     "DotGridDetection",
     "MATCH_RADIUS",
     "MIN_COARSE_SPACING_PX",
@@ -52,10 +60,14 @@ __all__ = [
     "common_dots",
     "detect_blobs",
     "detect_chessboard",
+    "detect_chessboard_images",
     "detect_dotgrid",
+    "detect_images",
     "dot_mask",
     "extends_beyond",
     "hsv_mask",
+    "image_names",
     "refine_corners",
+    "require_found",
     "to_gray",
 ]

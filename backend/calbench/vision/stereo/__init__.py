@@ -1,5 +1,6 @@
 """Stereo rigs (seed 000 Eq. 10-12): epipolar geometry (F, E), triangulation, the joint stereo
-bundle, rectification, depth maps, and matching target views between the two cameras.
+bundle, rectification, depth maps, matching target views between the two cameras, and a rig
+calibrated from image pairs (each camera, then the rig: `calibrate_rig`).
 
 Callers import from the package (`calbench.vision.stereo.NAME`), never a submodule.
 """
@@ -53,6 +54,16 @@ from calbench.vision.stereo.rectify import (
     rectify_points,
     rectify_stereo,
 )
+from calbench.vision.stereo.rig import (
+    DOT_ROUNDS,
+    MIN_PAIRS,
+    CameraCalibration,
+    RigCalibration,
+    calibrate_camera_views,
+    calibrate_rig,
+    calibrate_rig_views,
+    target_name,
+)
 from calbench.vision.stereo.triangulation import (
     Triangulation,
     check_points_2d,
@@ -65,13 +76,17 @@ from calbench.vision.stereo.triangulation import (
 __all__ = [
     "AGREE_DEG",
     "BundleResult",
+    "CameraCalibration",
+    "DOT_ROUNDS",
     "DepthMap",
     "FundamentalFit",
+    "MIN_PAIRS",
     "OUTLIER_FACTOR",
     "OUTLIER_FLOOR_PX",
     "ParallelDeviation",
     "ParallelStereoModel",
     "Rectification",
+    "RigCalibration",
     "SEED_DEPTHS",
     "StereoResult",
     "StereoRig",
@@ -79,6 +94,9 @@ __all__ = [
     "Triangulation",
     "align_right_labels",
     "board_pose",
+    "calibrate_camera_views",
+    "calibrate_rig",
+    "calibrate_rig_views",
     "calibrate_stereo",
     "camera_from_vector",
     "check_points_2d",
@@ -100,6 +118,7 @@ __all__ = [
     "refine_stereo",
     "stereo_views",
     "target_points",
+    "target_name",
     "target_symmetries",
     "triangulate_ideal",
     "triangulate_linear",
