@@ -1,0 +1,133 @@
+"""Designed pose sets (solve/design.py) against random sets of N and 2N, by calibrating.
+
+Two arms, the same protocol, the baseline in the same run:
+- Robonaut (seed 001 Table 1 nominal, Table 2 truth, the presets' tool point), full variant,
+  1 cm noise per axis, N = 40 (ANCHORS.md's pose-set anchor);
+- the simulated kiwifruit arm (calbench.hardware.sim preset kiwifruit, module m1: nominal
+  and perturbed true geometry, the true world-to-base pose), full variant, 1 mm noise, N = 10,
+  candidates where the tool point is seen by both cameras of the module's rig.
+Each draw: 1,500 uniform candidates within the joint limits (seeded per draw), an I-optimal
+design of N from the nominal model; random sets of N and 2N drawn uniformly within the limits;
+for each set, noisy tool points of the truth (synthetic_dataset), calibrate(..., "full") from
+the nominal, and the RMS distance between calibrated and true tool points at 500 held-out
+uniform configurations. Medians over draws; the design's predicted held-out RMS (linearised at
+the nominal) against the measured one (root mean square over draws, the quantity predicted).
+Run: .venv/bin/python bench/bench_design.py [draws]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from calbench.geometry.se3 import from_rotvec_t, invert, transform_points
+from calbench.hardware.sim import build_modules
+from calbench.robot.model import ArmModel
+from calbench.robot.presets import robonaut_arm_nominal, robonaut_arm_truth
+from calbench.solve.design import (
+    design_configurations,
+    design_model,
+    heldout_rms,
+    uniform_configurations,
+)
+from calbench.solve.identifiability import places_tool
+from calbench.solve.kinematic import calibrate
+from calbench.solve.kinematic_model import synthetic_dataset
+from calbench.vision.camera import project_points
+
+
+def heldout_error(result, truth: ArmModel, T_true: np.ndarray, q: np.ndarray) -> float:
+    """RMS distance (m) between the calibrated and the true tool points at q (where the
+    calibrated linkages close: a four-bar at the edge of its range may not)."""
+    q = q[[places_tool(result.robot, qi[None]) for qi in q]]
+    p_est = transform_points(result.T_measurement_base, result.robot.tool_points(q))
+    p_true = transform_points(T_true, truth.tool_points(q))
+    return float(np.sqrt(np.mean(np.sum((p_est - p_true) ** 2, axis=1))))
+
+
+def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> None:
+    t0 = time.perf_counter()
+    rows = {"designed N": [], "random N": [], "random 2N": []}
+    predicted, predicted_random = [], []
+    for d in range(draws):
+        rng = np.random.default_rng([d, 11])
+        cands = uniform_configurations(nominal, 1500, rng, feasible)
+        model = design_model(nominal, cands, "full")
+        design = design_configurations(model, n, sigma=sigma)
+        predicted.append(design.predicted_rms)
+        predicted_random.append(heldout_rms(model, rng.choice(1500, n, replace=False), sigma))
+        held = uniform_configurations(nominal, 500, rng, feasible)
+        sets = {"designed N": design.joints,
+                "random N": uniform_configurations(nominal, n, rng, feasible),
+                "random 2N": uniform_configurations(nominal, 2 * n, rng, feasible)}
+        for key, q in sets.items():
+            ds = synthetic_dataset(truth, nominal, q, T_measurement_base=T_true, sigma=sigma,
+                                   rng=rng, prior=prior)
+            rows[key].append(heldout_error(calibrate(ds, "full"), truth, T_true, held))
+    med = {k: float(np.median(v)) for k, v in rows.items()}
+    rms_designed = float(np.sqrt(np.mean(np.square(rows["designed N"]))))
+    pred = float(np.sqrt(np.mean(np.square(predicted))))
+    print(f"\n{name}: N = {n}, sigma {sigma * 1e3:g} mm, {draws} draws, "
+          f"{time.perf_counter() - t0:.0f} s")
+    for k, v in med.items():
+        print(f"  {k:11s} held-out RMS median {v * 1e3:7.3f} mm   "
+              f"ratio to designed {v / med['designed N']:.2f}")
+    print(f"  designed / random N  {med['designed N'] / med['random N']:.3f}   "
+          f"designed / random 2N {med['designed N'] / med['random 2N']:.3f} "
+          f"(target <= 1)")
+    print(f"  predicted (designed) {pred * 1e3:.3f} mm vs measured RMS {rms_designed * 1e3:.3f}"
+          f" mm: ratio {pred / rms_designed:.3f} (target 0.85-1.15); predicted random N "
+          f"{np.median(predicted_random) * 1e3:.3f} mm")
+
+
+def design_bound(nominal, sigma: float, n: int) -> None:
+    """How far a better optimiser could go: 10,000 candidates and 6 exchange passes, against
+    the predicted error of random sets of 2N from the same candidates."""
+    rng = np.random.default_rng(99)
+    model = design_model(nominal, uniform_configurations(nominal, 10000, rng), "full")
+    best = design_configurations(model, n, sigma=sigma, exchange_passes=6).predicted_rms
+    r2 = np.median([heldout_rms(model, rng.choice(10000, 2 * n, replace=False), sigma)
+                    for _ in range(50)])
+    print(f"  bound: a design of {n} from 10,000 candidates predicts {best * 1e3:.3f} mm; "
+          f"random sets of {2 * n} predict {r2 * 1e3:.3f} mm (ratio {best / r2:.3f})")
+
+
+def kiwifruit_visibility(spec):
+    """feasible(q): the true tool point is in front of both cameras of the fixed rig and
+    projects inside both images (20 px margin)."""
+    T_r_w = invert(spec.T_w_r0)
+    T_w_b = invert(spec.T_b_w)
+    rig = spec.rig
+
+    def feasible(q: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            p_b = spec.true_geometry.tool_points(q)
+        ok = np.all(np.isfinite(p_b), axis=1)
+        p_r = transform_points(T_r_w, transform_points(T_w_b, np.where(ok[:, None], p_b, 0.0)))
+        for cam, T in ((rig.right, np.eye(4)), (rig.left, invert(rig.T_r_l))):
+            p_c = transform_points(T, p_r)
+            ok &= p_c[:, 2] > 0.05
+            uv = project_points(cam, p_c)
+            w, h = cam.image_size
+            ok &= (uv[:, 0] > 20) & (uv[:, 0] < w - 20) & (uv[:, 1] > 20) & (uv[:, 1] < h - 20)
+        return ok
+
+    return feasible
+
+
+def main() -> None:
+    draws = int(sys.argv[1]) if len(sys.argv) > 1 else 15
+    T_mb = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.2, 1.0])
+    run("Robonaut (seed 001 tables)", robonaut_arm_nominal(), robonaut_arm_truth(), T_mb, T_mb,
+        0.01, 40, draws)
+    design_bound(robonaut_arm_nominal(), 0.01, 40)
+    spec = build_modules("kiwifruit", 0)["m1"].spec
+    run("kiwifruit (simulated module m1)", spec.nominal, spec.true_geometry,
+        invert(spec.T_b_w), invert(spec.T_b_w_nominal), 0.001, 10, draws,
+        kiwifruit_visibility(spec))
+
+
+if __name__ == "__main__":
+    main()

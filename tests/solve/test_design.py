@@ -1,0 +1,106 @@
+"""Designed pose sets: the Woodbury scores, the design's claims, and the measured error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calbench.errors import InvalidInputError
+from calbench.geometry.se3 import from_rotvec_t, transform_points
+from calbench.hardware.sim import build_modules
+from calbench.robot.presets import robonaut_arm_nominal
+from calbench.solve import design as D
+from calbench.solve.identifiability import places_tool
+from calbench.solve.kinematic import calibrate
+from calbench.solve.kinematic_model import synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def kiwi():
+    spec = build_modules("kiwifruit", 0)["m1"].spec
+    rng = np.random.default_rng(3)
+    model = D.design_model(spec.nominal, D.uniform_configurations(spec.nominal, 800, rng))
+    return spec, model
+
+
+@pytest.mark.parametrize("criterion", D.CRITERIA)
+def test_woodbury_gains_match_the_criterion_recomputed(kiwi, criterion: str) -> None:
+    _, model = kiwi
+    J = model.blocks
+    A = np.einsum("mip,miq->pq", J[:20], J[:20])
+
+    def crit(A):
+        return (np.trace(np.linalg.solve(A, model.M_h)) if criterion == "I"
+                else -np.linalg.slogdet(A)[1])
+
+    A_inv = np.linalg.inv(A)
+    add = D._gains(J[20:23], A_inv, model.M_h, criterion, 1.0)
+    drop = D._gains(J[:3], A_inv, model.M_h, criterion, -1.0)
+    for k in range(3):
+        assert add[k] == pytest.approx(crit(A) - crit(A + J[20 + k].T @ J[20 + k]), rel=1e-8)
+        assert drop[k] == pytest.approx(crit(A) - crit(A - J[k].T @ J[k]), rel=1e-8)
+    np.testing.assert_allclose(D._update(A_inv, J[25], 1.0),
+                               np.linalg.inv(A + J[25].T @ J[25]), rtol=1e-8, atol=1e-10)
+
+
+def test_a_design_is_within_the_limits_and_beats_random_sets_of_twice_its_size(kiwi) -> None:
+    spec, model = kiwi
+    rng = np.random.default_rng(5)
+    d = D.design_configurations(model, 10, sigma=0.001)
+    assert len(set(d.indices.tolist())) == 10
+    assert np.all(d.joints >= spec.nominal.lower) and np.all(d.joints <= spec.nominal.upper)
+    assert d.predicted_rms == pytest.approx(D.heldout_rms(model, d.indices, 0.001))
+    random_2n = np.median([D.heldout_rms(model, rng.choice(800, 20, replace=False), 0.001)
+                           for _ in range(40)])
+    assert d.predicted_rms < random_2n  # measured: 0.95x the median of random sets of 2N
+    d_opt = D.design_configurations(model, 10, sigma=0.001, criterion="D")
+    assert d_opt.predicted_rms < 1.2 * random_2n
+
+
+def test_robonaut_anchor_designed_set_predicts_a_quarter_below_random_sets() -> None:
+    """ANCHORS.md: greedy I-optimal from 1,500 uniform candidates, full variant, 1 cm, N = 40:
+    23-25 % below random sets of the same size (7.8 mm against 10.2 mm)."""
+    robot = robonaut_arm_nominal()
+    rng = np.random.default_rng(0)
+    model = D.design_model(robot, D.uniform_configurations(robot, 1500, rng))
+    d = D.design_configurations(model, 40, sigma=0.01, exchange_passes=1)
+    random = np.median([D.heldout_rms(model, rng.choice(1500, 40, replace=False), 0.01)
+                        for _ in range(30)])
+    assert 0.0075 < d.predicted_rms < 0.0083
+    assert 0.72 < d.predicted_rms / random < 0.82
+
+
+def test_measured_error_of_a_designed_set_is_the_predicted_one_and_beats_random() -> None:
+    """Calibrating (not only predicting) on the simulated kiwifruit arm, 10 draws. The squared
+    held-out error of one draw has a relative std of about sqrt(2/14) (14 parameters), so the
+    RMS over 10 draws is within 0.8-1.25 of its expectation at 3 sigma."""
+    spec = build_modules("kiwifruit", 0)["m1"].spec
+    T = from_rotvec_t([0.02, -0.01, 0.03], [0.0, -0.45, -0.8])
+    sigma, n = 0.001, 10
+    measured, random, predicted = [], [], []
+    for k in range(10):
+        rng = np.random.default_rng([k, 2])
+        model = D.design_model(spec.nominal, D.uniform_configurations(spec.nominal, 600, rng))
+        d = D.design_configurations(model, n, sigma=sigma, exchange_passes=1)
+        held = D.uniform_configurations(spec.nominal, 300, rng)
+        for q, out in ((d.joints, measured), (D.uniform_configurations(spec.nominal, n, rng),
+                                              random)):
+            ds = synthetic_dataset(spec.true_geometry, spec.nominal, q, T_measurement_base=T,
+                                   sigma=sigma, rng=rng, prior=T)
+            res = calibrate(ds, "full")
+            h = held[[places_tool(res.robot, qi[None]) for qi in held]]
+            e = (transform_points(res.T_measurement_base, res.robot.tool_points(h))
+                 - transform_points(T, spec.true_geometry.tool_points(h)))
+            out.append(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+        predicted.append(d.predicted_rms)
+    ratio = np.sqrt(np.mean(np.square(predicted))) / np.sqrt(np.mean(np.square(measured)))
+    assert 0.8 < ratio < 1.25
+    assert np.median(measured) < 0.75 * np.median(random)  # measured: 0.46x
+
+
+def test_too_few_configurations_or_an_unknown_criterion_is_refused(kiwi) -> None:
+    _, model = kiwi
+    with pytest.raises(InvalidInputError, match="ask for at least 5"):
+        D.design_configurations(model, 4)
+    with pytest.raises(InvalidInputError, match="criterion"):
+        D.design_configurations(model, 10, criterion="A")
