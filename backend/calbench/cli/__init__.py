@@ -47,6 +47,10 @@ def _root(
 app.add_typer(calibrate_app, name="calibrate")
 app.add_typer(evaluate_app, name="evaluate")
 app.add_typer(sim_app, name="sim")
+user_app = typer.Typer(no_args_is_help=True, help="Users of the workbench (people).")
+token_app = typer.Typer(no_args_is_help=True, help="API tokens (machine clients).")
+app.add_typer(user_app, name="user")
+app.add_typer(token_app, name="token")
 
 
 def _register_commands() -> None:
