@@ -1,4 +1,5 @@
-"""Shared helpers of the robot tests: a slow 4x4 DH chain and central finite differences."""
+"""Shared helpers of the robot tests: the slow 4x4 DH chain (dh_reference) and central finite
+differences."""
 
 from __future__ import annotations
 
@@ -8,42 +9,7 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-
-def _rz(t: float) -> NDArray[np.float64]:
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
-
-
-def _rx(t: float) -> NDArray[np.float64]:
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
-
-
-def _tz(d: float) -> NDArray[np.float64]:
-    m = np.eye(4)
-    m[2, 3] = d
-    return m
-
-
-def _tx(a: float) -> NDArray[np.float64]:
-    m = np.eye(4)
-    m[0, 3] = a
-    return m
-
-
-def slow_dh_forward(rows, convention: str, q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """T_b_n (N, 4, 4) by plain 4x4 products; rows: (theta_offset, d, a, alpha) per joint."""
-    out = []
-    for qrow in np.atleast_2d(q):
-        t = np.eye(4)
-        for (theta0, d, a, alpha), qi in zip(rows, qrow, strict=True):
-            th = qi + theta0
-            if convention == "standard":
-                t = t @ _rz(th) @ _tz(d) @ _tx(a) @ _rx(alpha)
-            else:
-                t = t @ _tx(a) @ _rx(alpha) @ _rz(th) @ _tz(d)
-        out.append(t)
-    return np.array(out)
+from dh_reference import slow_dh_forward
 
 
 def central_jacobian(

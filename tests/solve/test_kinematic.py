@@ -6,9 +6,10 @@ import json
 
 import numpy as np
 import pytest
+from scipy.stats import chi2, norm
 
 from calbench.errors import DegenerateDataError, InvalidInputError
-from calbench.geometry.se3 import from_rotvec_t
+from calbench.geometry.se3 import from_rotvec_t, to_rotvec_t
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.presets import (
     kiwifruit_arm_nominal,
@@ -22,7 +23,8 @@ from calbench.solve.kinematic import (
     calibrate,
     evaluate,
 )
-from calbench.solve.kinematic_model import Layout, synthetic_dataset
+from calbench.solve.kinematic_model import BASE_NAMES, Layout, synthetic_dataset
+from dh_reference import slow_tool_points
 from shared_data import SHARED_DATA
 
 SIGMA = 0.005  # m per axis, ANCHORS.md's set-up
@@ -64,6 +66,45 @@ def test_full_recovers_every_identifiable_parameter_within_four_sigma(robonaut) 
     assert max(z.values()) < 4.0, max(z.items(), key=lambda kv: kv[1])
     # sigma^2 from the residuals estimates the noise: 3N - P degrees of freedom
     assert result.fit.rms == pytest.approx(SIGMA * np.sqrt(3 * (201 - 30) / 201), rel=0.15)
+
+
+def test_reported_std_matches_the_spread_over_seeds_on_an_independent_forward_model() -> None:
+    """80 seeds of 67 configurations; the points come from plain 4x4 DH products
+    (dh_reference), not from the solver's Layout.predict. The truth keeps the parameters the
+    solver holds (the rank test) at nominal, so every freed parameter has a known true value,
+    independent of the solver: the Table 2 arm, or the base pose T_MB."""
+    nominal, table2 = robonaut_arm_nominal(), robonaut_arm_truth()
+    rng = np.random.default_rng(10)
+    q0 = _joints(table2, 67, rng)
+    held = calibrate(KinematicDataset(robot=nominal, joints=q0,
+                                      points=slow_tool_points(table2, q0, T_MB)), "full")
+    params = np.where([n in held.unidentifiable for n in nominal.parameter_names],
+                      nominal.parameters, table2.parameters)
+    truth = nominal.with_parameters(params)
+    true_value = dict(zip(nominal.parameter_names, params, strict=True))
+    true_value.update(zip(BASE_NAMES, np.concatenate(to_rotvec_t(T_MB)), strict=True))
+    n_seeds = 80
+    errors, stds = [], []
+    for _ in range(n_seeds):
+        q = _joints(truth, 67, rng)
+        points = slow_tool_points(truth, q, T_MB) + rng.normal(0.0, SIGMA, (len(q), 3))
+        result = calibrate(KinematicDataset(robot=nominal, joints=q, points=points), "full")
+        errors.append([p.estimate - true_value[p.name] for p in result.parameters])
+        stds.append([p.std for p in result.parameters])
+    names = [p.name for p in result.parameters]
+    assert len(names) == 30
+    spread = np.sqrt(np.mean(np.square(errors), axis=0))  # about the truth: bias counts
+    ratio = spread / np.mean(stds, axis=0)
+    # If the std is right, n * ratio^2 ~ chi2(n) for each parameter; at a family-wise 1 % over
+    # the 30 parameters (0.033 % each, two-sided) chi2(80) gives ratio in [0.73, 1.29] (a std
+    # 3x too large gives 0.33)
+    a = 0.01 / len(names)
+    lo, hi = np.sqrt(chi2.ppf([a / 2, 1 - a / 2], n_seeds) / n_seeds)
+    bad = {n: round(r, 2) for n, r in zip(names, ratio, strict=True) if not lo < r < hi}
+    assert not bad, (lo, hi, bad)
+    # unbiased: each mean error within 3.6 standard errors (the same family-wise 1 %)
+    z = np.mean(errors, axis=0) / (np.mean(stds, axis=0) / np.sqrt(n_seeds))
+    assert np.max(np.abs(z)) < norm.ppf(1 - a / 2), names[int(np.argmax(np.abs(z)))]
 
 
 @pytest.mark.parametrize(
