@@ -1,0 +1,123 @@
+"""The workbench's pages: server-rendered shells of `frontend/templates`, their static files,
+plotly.js from the installed plotly wheel, and the figures of `viz.figures` as plotly JSON.
+
+The shells hold no data: each page's script reads the API (`/api/v1/...`) with the visitor's
+cookie and draws itself, and changes things only through the API. A visitor the API does not
+know (`/api/v1/auth/me` answers 401) is sent to `/login?next=...` by the script. Technician
+controls are built only for a technician or an admin; a viewer's page has no such buttons
+(and the API refuses the calls anyway).
+
+    GET  /login                       the log-in form
+    GET  /                            the harvester overview
+    GET  /sessions/{sid}              the session wizard
+    GET  /modules/{module_id}/history a module's versions and drift chart
+    GET  /static/{path}               frontend/static (css, js)
+    GET  /static/vendor/plotly.min.js plotly.js as the plotly wheel ships it
+    POST /ui/figures/{name}           viz.figures.<name>(**body) as a plotly figure dict
+
+`router` is included by `create_app`. The frontend directory is the checkout's `frontend/`
+(the package is installed editable, as `make` does).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import plotly
+from fastapi import APIRouter, Body, Request
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+from fastapi.templating import Jinja2Templates
+
+from calbench.errors import InvalidInputError, NotFoundError
+from calbench.viz import figures
+
+FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
+STATIC_DIR = FRONTEND_DIR / "static"
+PLOTLY_JS = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+
+# The figures a page may ask for, by name; each takes keyword arguments of JSON types.
+FIGURES = {
+    name: getattr(figures, name)
+    for name in (
+        "verification_arrows", "verification_table", "reprojection_bars",
+        "residual_histogram", "residual_vectors", "train_vs_heldout", "drift_chart",
+        "coverage_map", "tilt_spread",
+    )
+}
+
+templates = Jinja2Templates(directory=str(FRONTEND_DIR / "templates"))
+router = APIRouter(include_in_schema=False)
+
+
+def _viser_port(request: Request) -> int | None:
+    settings = getattr(request.app.state, "settings", None)
+    return getattr(settings, "viser_port", None)
+
+
+def _page(request: Request, template: str, **context: Any) -> HTMLResponse:
+    return templates.TemplateResponse(
+        request, template, {"viser_port": _viser_port(request), **context}
+    )
+
+
+@router.get("/login", response_class=HTMLResponse)
+def login_page(request: Request) -> HTMLResponse:
+    """The log-in form; after logging in the visitor goes to `next` (the overview by default)."""
+    return _page(request, "login.html", page="login")
+
+
+@router.get("/", response_class=HTMLResponse)
+def overview_page(request: Request) -> HTMLResponse:
+    """The harvester overview: the modules in their places, their versions, drift and due."""
+    return _page(request, "overview.html", page="overview")
+
+
+@router.get("/sessions/{sid}", response_class=HTMLResponse)
+def wizard_page(request: Request, sid: int) -> HTMLResponse:
+    """The session wizard of session `sid`."""
+    return _page(request, "wizard.html", page="wizard", session_id=sid)
+
+
+@router.get("/modules/{module_id}/history", response_class=HTMLResponse)
+def history_page(request: Request, module_id: str) -> HTMLResponse:
+    """A module's published versions and the drift of its daily checks."""
+    return _page(request, "history.html", page="history", module_id=module_id)
+
+
+@router.get("/index.html")
+def index_redirect() -> RedirectResponse:
+    """The overview under its usual file name."""
+    return RedirectResponse("/", status_code=307)
+
+
+@router.get("/static/vendor/plotly.min.js")
+def plotly_js() -> FileResponse:
+    """plotly.js from the installed plotly wheel (nothing third-party is committed)."""
+    if not PLOTLY_JS.is_file():
+        raise NotFoundError(f"plotly.min.js is not in the installed plotly package ({PLOTLY_JS})")
+    return FileResponse(PLOTLY_JS, media_type="text/javascript",
+                        headers={"Cache-Control": "max-age=86400"})
+
+
+@router.get("/static/{path:path}")
+def static_file(path: str) -> FileResponse:
+    """A file of frontend/static; nothing outside it."""
+    target = (STATIC_DIR / path).resolve()
+    if not target.is_relative_to(STATIC_DIR.resolve()) or not target.is_file():
+        raise NotFoundError(f"no static file {path!r}")
+    return FileResponse(target, headers={"Cache-Control": "no-cache"})
+
+
+@router.post("/ui/figures/{name}")
+def figure(name: str, body: dict[str, Any] = Body(...)) -> dict[str, Any]:  # noqa: B008
+    """viz.figures.<name>(**body) as a plotly figure dict (coverage_map and tilt_spread give
+    their figure with the missing cells or directions and the hint)."""
+    fn = FIGURES.get(name)
+    if fn is None:
+        raise NotFoundError(f"no figure {name!r}; figures are {', '.join(sorted(FIGURES))}")
+    try:
+        out = fn(**body)
+    except TypeError as exc:  # a missing or unknown argument
+        raise InvalidInputError(f"figure {name}: {exc}") from exc
+    return out.to_dict() if hasattr(out, "to_dict") else out

@@ -1,0 +1,177 @@
+/* calbench pages: the API client, the log-in guard, roles, units and small DOM helpers.
+ * Everything a page changes goes through the API (/api/v1); the server only renders shells. */
+"use strict";
+
+const API = "/api/v1";
+const WRITE_ROLES = ["technician", "admin"];
+
+class ApiError extends Error {
+  constructor(status, message, body) {
+    super(message);
+    this.status = status;
+    this.body = body;
+  }
+}
+
+function toLogin() {
+  const next = location.pathname + location.search;
+  location.replace("/login?next=" + encodeURIComponent(next));
+}
+
+/* fetch /api/v1<path>; JSON in and out; a 401 sends the visitor to the log-in page. */
+async function api(path, { method = "GET", json, body, headers = {}, raw = false, noRedirect = false } = {}) {
+  const opts = { method, credentials: "same-origin", headers: { ...headers } };
+  if (json !== undefined) {
+    opts.body = JSON.stringify(json);
+    opts.headers["Content-Type"] = "application/json";
+  } else if (body !== undefined) {
+    opts.body = body;
+  }
+  const res = await fetch(path.startsWith("/") && !path.startsWith(API) && !path.startsWith("/ui/") ? API + path : path, opts);
+  if (res.status === 401 && !noRedirect) {
+    toLogin();
+    throw new ApiError(401, "Not logged in");
+  }
+  if (!res.ok) {
+    let detail = res.statusText, payload = null;
+    try {
+      payload = await res.json();
+      detail = typeof payload.detail === "string" ? payload.detail
+        : payload.message || JSON.stringify(payload.detail ?? payload);
+    } catch (_) { /* not JSON */ }
+    throw new ApiError(res.status, detail, payload);
+  }
+  if (raw) return res;
+  if (res.status === 204) return null;
+  const type = res.headers.get("content-type") || "";
+  return type.includes("json") ? res.json() : res.text();
+}
+
+let currentUser = null;
+
+function canWrite(user = currentUser) {
+  return !!user && WRITE_ROLES.includes(user.role);
+}
+
+/* The logged-in user, or off to /login. Fills the top bar; removes technician controls
+ * (.tech-only) from a viewer's page, so the buttons are absent, not just hidden. */
+async function requireUser() {
+  currentUser = await api("/auth/me");
+  const name = document.getElementById("user-name");
+  const role = document.getElementById("user-role");
+  if (name) name.textContent = currentUser.name;
+  if (role) role.textContent = currentUser.role;
+  document.body.dataset.role = currentUser.role;
+  stripControls(document);
+  const out = document.getElementById("logout");
+  if (out) out.addEventListener("click", async () => {
+    try { await api("/auth/logout", { method: "POST", noRedirect: true }); } catch (_) { /* gone anyway */ }
+    location.replace("/login");
+  });
+  return currentUser;
+}
+
+function stripControls(root) {
+  if (canWrite()) return;
+  root.querySelectorAll(".tech-only").forEach((el) => el.remove());
+}
+
+/* el("button", {class: "small", onclick: f}, "text", child...) */
+function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs || {})) {
+    if (v === undefined || v === null || v === false) continue;
+    if (k.startsWith("on") && typeof v === "function") node.addEventListener(k.slice(2), v);
+    else if (k === "class") node.className = v;
+    else if (k === "dataset") Object.assign(node.dataset, v);
+    else node.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) {
+    if (c === undefined || c === null || c === false) continue;
+    node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return node;
+}
+
+function toast(message, kind = "info", ms = 4000) {
+  const t = document.getElementById("toast");
+  if (!t) return;
+  t.className = "notice " + kind;
+  t.textContent = message;
+  clearTimeout(toast._timer);
+  toast._timer = setTimeout(() => t.classList.add("hidden"), ms);
+}
+
+/* Run an API action from a button: disabled while it runs, errors shown. */
+async function act(button, fn, done) {
+  if (button) button.disabled = true;
+  try {
+    const out = await fn();
+    if (done) toast(done, "ok");
+    return out;
+  } catch (e) {
+    toast(e.message || String(e), "error", 7000);
+    throw e;
+  } finally {
+    if (button) button.disabled = false;
+  }
+}
+
+/* Units on the screen: millimetres and degrees (the API speaks metres and radians).
+ * mm(doc, "drift") reads doc.drift_mm, or doc.drift_m (x1000), or doc.drift (metres). */
+function mmOf(doc, key) {
+  if (!doc) return null;
+  if (doc[key + "_mm"] != null) return Number(doc[key + "_mm"]);
+  if (doc[key + "_m"] != null) return Number(doc[key + "_m"]) * 1000;
+  if (doc[key] != null && typeof doc[key] === "number") return doc[key] * 1000;
+  return null;
+}
+function fmtMM(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${Number(v).toFixed(digits)} mm`; }
+function fmtDeg(rad, digits = 2) { return rad == null ? "–" : `${(rad * 180 / Math.PI).toFixed(digits)}°`; }
+function fmtPx(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${Number(v).toFixed(digits)} px`; }
+
+function fmtAge(seconds) {
+  if (seconds == null || !isFinite(seconds)) return "–";
+  const s = Math.max(0, Math.round(seconds));
+  if (s < 90) return `${s} s`;
+  const m = Math.round(s / 60);
+  if (m < 90) return `${m} min`;
+  const h = Math.round(s / 3600);
+  if (h < 48) return `${h} h`;
+  return `${Math.round(s / 86400)} days`;
+}
+
+function fmtTime(iso) {
+  if (!iso) return "–";
+  const d = new Date(iso);
+  return isNaN(d) ? String(iso) : d.toLocaleString(undefined, { dateStyle: "medium", timeStyle: "short" });
+}
+
+function stateClass(state) { return "state-" + String(state || "locked").toLowerCase(); }
+
+function pill(text, kind = "") { return el("span", { class: "pill " + kind }, text); }
+
+/* The viser 3D view in an iframe: <body data-viser-port> from the settings, or health's
+ * viser_url / viser_port; the host is the one the page came from. */
+async function viserUrl() {
+  try {
+    const h = await api("/health", { noRedirect: true });
+    if (h && h.viser_url) return h.viser_url;
+    if (h && h.viser_port) return `${location.protocol}//${location.hostname}:${h.viser_port}/`;
+  } catch (_) { /* fall back on the page's data */ }
+  const port = document.body.dataset.viserPort;
+  return port ? `${location.protocol}//${location.hostname}:${port}/` : null;
+}
+
+async function mountViser(slot, title = "3D view") {
+  if (!slot) return null;
+  const url = await viserUrl();
+  slot.replaceChildren();
+  if (!url) {
+    slot.append(el("p", { class: "muted" }, "The 3D view is not running on this server."));
+    return null;
+  }
+  const frame = el("iframe", { class: "viser-frame", src: url, title, loading: "lazy", id: slot.id + "-frame" });
+  slot.append(frame, el("p", { class: "muted" }, el("a", { href: url, target: "_blank", rel: "noopener" }, "Open the 3D view on its own")));
+  return frame;
+}

@@ -1,0 +1,93 @@
+/* The harvester overview: each module in its place with its published version and age, the
+ * drift of its last daily check, whether a full calibration is due, and (for a technician)
+ * buttons to start a full calibration or a daily check. Data: GET /modules, /modules/{id}/status. */
+"use strict";
+
+const PLACES = ["front left", "front right", "rear left", "rear right"];
+
+function placeName(status, index) {
+  const pos = status.position ?? index;
+  const place = PLACES[pos] || PLACES[index] || `position ${pos}`;
+  return `Position ${Number(pos) + 1} · ${place}`;
+}
+
+function driftFacts(status) {
+  const daily = status.last_daily || status.last_daily_check || status.daily || null;
+  const drift = mmOf(daily, "drift") ?? mmOf(status, "last_daily_drift") ?? mmOf(status, "drift");
+  const threshold = mmOf(daily, "threshold") ?? mmOf(status, "drift_threshold") ?? mmOf(status, "threshold");
+  const when = daily && (daily.at || daily.finished_at || daily.created_at);
+  return { drift, threshold, when };
+}
+
+function moduleCard(mod, status, index) {
+  const version = status.version ?? status.calibration_version ?? mod.calibration_version;
+  const { drift, threshold, when } = driftFacts(status);
+  const due = !!(status.full_due ?? status.full_calibration_due);
+  const dueReason = status.full_due_reason || status.due_reason || "";
+  const active = status.active_session || null;
+
+  let driftText = "no daily check yet", driftKind = "";
+  if (drift != null) {
+    driftText = fmtMM(drift);
+    driftKind = threshold != null && drift > threshold ? "bad" : "ok";
+  }
+  const facts = el("dl", { class: "facts" },
+    el("dt", {}, "Version"), el("dd", { class: "num", dataset: { field: "version" } }, version == null ? "none published" : `v${version}`),
+    el("dt", {}, "Age"), el("dd", { class: "num", dataset: { field: "age" } }, version == null ? "–" : fmtAge(status.age_s)),
+    el("dt", {}, "Last daily drift"), el("dd", { dataset: { field: "drift" } }, pill(driftText, driftKind),
+      threshold != null ? el("span", { class: "muted" }, ` (limit ${fmtMM(threshold, 1)})`) : null,
+      when ? el("div", { class: "muted" }, fmtTime(when)) : null),
+    el("dt", {}, "Full calibration"), el("dd", { dataset: { field: "due" } },
+      due ? pill("due", "bad") : pill("not due", "ok"), dueReason ? el("div", { class: "muted" }, dueReason) : null),
+  );
+  if (status.lab_test || status.labtest) {
+    const lab = status.lab_test || status.labtest;
+    facts.append(el("dt", {}, "Lab test"), el("dd", {}, lab.passed === false ? pill("failed", "bad") : lab.passed ? pill("passed", "ok") : pill(lab.state || "–")));
+  }
+
+  const card = el("article", { class: "card module-card", dataset: { moduleId: mod.id } },
+    el("div", { class: "head" }, el("h2", {}, mod.name || mod.id), el("span", { class: "place" }, placeName(status, index))),
+    facts,
+  );
+  if (active) {
+    const sid = active.id ?? active.session_id ?? active;
+    card.append(el("p", {}, pill(`${active.kind || "session"} in progress`, "info"), " ",
+      el("a", { href: `/sessions/${sid}`, class: "resume" }, "Open the session")));
+  }
+  if (canWrite()) {
+    const full = el("button", { type: "button", class: "start-full", onclick: (e) => start(e.currentTarget, mod.id, "full") }, "Full calibration");
+    const daily = el("button", { type: "button", class: "secondary start-daily", onclick: (e) => start(e.currentTarget, mod.id, "daily") }, "Daily check");
+    card.append(el("div", { class: "buttons" }, full, daily));
+  }
+  card.append(el("a", { href: `/modules/${encodeURIComponent(mod.id)}/history` }, "History and drift"));
+  return card;
+}
+
+async function start(button, moduleId, kind) {
+  const session = await act(button, () => api(`/modules/${encodeURIComponent(moduleId)}/sessions`, { method: "POST", json: { kind } }));
+  location.href = `/sessions/${session.id}`;
+}
+
+async function loadOverview() {
+  await requireUser();
+  const list = document.getElementById("modules");
+  const summary = document.getElementById("overview-summary");
+  let modules = await api("/modules");
+  if (modules && modules.modules) modules = modules.modules;
+  const statuses = await Promise.all(modules.map((m) =>
+    api(`/modules/${encodeURIComponent(m.id)}/status`).catch((e) => ({ error: e.message }))));
+  const rows = modules.map((m, i) => ({ m, s: statuses[i] || {}, i }));
+  rows.sort((a, b) => (a.s.position ?? a.i) - (b.s.position ?? b.i));
+  list.replaceChildren(...rows.map(({ m, s, i }) => moduleCard(m, s, i)));
+  const harvester = rows.find((r) => r.s.harvester)?.s.harvester;
+  if (harvester) document.getElementById("harvester-name").textContent = `Harvester ${harvester}`;
+  const due = rows.filter((r) => r.s.full_due).length;
+  summary.textContent = `${modules.length} modules` + (due ? `; a full calibration is due on ${due}.` : "; none is due for a full calibration.")
+    + (canWrite() ? "" : " You are logged in as a viewer: you can look at everything and change nothing.");
+  document.body.dataset.loaded = "1";
+  mountViser(document.getElementById("viser-slot"), "3D view of the harvester");
+}
+
+loadOverview().catch((e) => {
+  if (e.status !== 401) toast(e.message, "error", 10000);
+});

@@ -1,0 +1,603 @@
+/* The session wizard: the steps with their state; at each step the instructions, what is still
+ * missing, the live stereo view with capture and auto-capture, the coverage of the views, the
+ * captures, the marker deviations, a job's progress (server-sent events), the results as
+ * numbers and plots, redo, and publishing with the difference from the current version.
+ * State lives on the server: a reload comes back to the same step (#step=<name> or the first
+ * step not done) with its captures, and picks up a running job's progress. */
+"use strict";
+
+const root = document.getElementById("wizard-root");
+const SID = root.dataset.sessionId;
+const W = {
+  session: null, step: null, current: null, job: null, live: null, events: null,
+};
+const FINAL_JOB = ["done", "failed", "cancelled", "interrupted"];
+const CAPTURING = ["ready", "capturing", "stale", "failed"];
+const TARGET_NAMES = { checkerboard: "checkerboard", dotgrid: "dot grid", circular: "circular dot array" };
+
+const $ = (id) => document.getElementById(id);
+const stepPath = (name) => `/sessions/${SID}/steps/${encodeURIComponent(name)}`;
+
+/* ---------- the steps ---------- */
+
+function pickStep(session) {
+  const wanted = new URLSearchParams(location.hash.slice(1)).get("step");
+  if (wanted && session.steps.some((s) => s.name === wanted)) return wanted;
+  const open = session.steps.find((s) => s.state !== "done" && s.state !== "locked");
+  return (open || session.steps.find((s) => s.state !== "done") || session.steps[session.steps.length - 1]).name;
+}
+
+function renderSteps() {
+  const list = $("steps");
+  list.replaceChildren(...W.session.steps.map((s, i) => el("li",
+    { class: s.name === W.current ? "current" : "", dataset: { step: s.name, state: s.state } },
+    el("button", { type: "button", onclick: () => go(s.name) },
+      el("span", {}, `${i + 1}. ${s.title || s.name}`),
+      el("span", { class: "state " + stateClass(s.state) }, s.state)))));
+}
+
+async function go(name) {
+  if (name !== W.current) history.replaceState(null, "", `#step=${encodeURIComponent(name)}`);
+  W.current = name;
+  renderSteps();
+  await loadStep();
+}
+
+async function loadSession() {
+  W.session = await api(`/sessions/${SID}`);
+  const s = W.session;
+  $("session-title").textContent = `${s.kind === "daily" ? "Daily check" : s.kind === "full" ? "Full calibration" : s.kind} of ${s.module_name || s.module_id}`;
+  $("session-sub").replaceChildren(
+    `Session ${s.id} · ${s.state} · started ${fmtTime(s.created_at)}${s.created_by ? " by " + s.created_by : ""}` +
+    (s.base_version != null ? ` · from version ${s.base_version}` : " · no version published before") + " · ",
+    el("a", { href: `/modules/${encodeURIComponent(s.module_id)}/history` }, "module history"));
+  if (!W.current || !s.steps.some((x) => x.name === W.current)) W.current = pickStep(s);
+  renderSteps();
+}
+
+/* ---------- one step ---------- */
+
+function sentences(text) {
+  if (Array.isArray(text)) return text;
+  return String(text || "").split(/(?<=[.!?])\s+(?=[A-Z])/).filter(Boolean);
+}
+
+function renderChecks(checks) {
+  const list = $("step-checks");
+  list.replaceChildren();
+  if (!checks) return;
+  const items = Array.isArray(checks) ? checks
+    : Object.entries(checks).map(([k, v]) => (typeof v === "object" ? { name: k, ...v } : { name: k, ok: !!v, message: String(v) }));
+  for (const c of items) {
+    if (typeof c === "string") list.append(el("li", {}, c));
+    else list.append(el("li", { class: c.ok ? "ok" : "" }, c.message || c.text || c.name));
+  }
+}
+
+function stepSpec(doc) {
+  const meta = W.session.steps.find((s) => s.name === W.current) || {};
+  return {
+    capture: doc.capture ?? meta.capture ?? "",
+    target: doc.target ?? meta.target ?? "",
+    solver: doc.solver ?? meta.solver ?? "",
+  };
+}
+
+async function loadStep() {
+  const doc = await api(stepPath(W.current));
+  W.step = doc;
+  const spec = stepSpec(doc);
+  W.spec = spec;
+  $("step-title").textContent = doc.title || doc.name;
+  const st = $("step-state");
+  st.textContent = doc.state;
+  st.className = "pill " + ({ done: "ok", failed: "bad", stale: "warn", solving: "info", capturing: "info", ready: "info" }[doc.state] || "");
+  $("step-message").textContent = doc.message || "";
+  $("step-instructions").replaceChildren(el("ol", {}, sentences(doc.instructions).map((t) => el("li", {}, t))));
+  renderChecks(doc.checks ?? doc.missing);
+
+  const views = spec.capture === "views" || spec.capture === "pose";
+  const dots = spec.capture === "dots";
+  $("live-card").classList.toggle("hidden", !views);
+  $("coverage-card").classList.toggle("hidden", !(views && spec.target === "checkerboard") && !doc.coverage);
+  $("captures-card").classList.toggle("hidden", !views);
+  $("measurements-card").classList.toggle("hidden", !dots);
+  setButtons(doc, spec);
+  if (views) startLive(spec.target); else stopLive();
+  if (views) renderCaptures(doc);
+  if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
+  if (dots) Measurements.load(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state));
+  renderResults(doc).catch((e) => toast("Plots: " + e.message, "error"));
+  renderOverlay(doc);
+  const job = doc.job || (doc.job_id ? { id: doc.job_id } : null);
+  if (job && job.id && (!W.job || W.job.id !== job.id)) followJob(job);
+  renderPublish().catch(() => {});
+}
+
+function setButtons(doc, spec) {
+  const capturing = CAPTURING.includes(doc.state);
+  const run = $("btn-run"), solve = $("btn-solve"), redo = $("btn-redo"), cap = $("btn-capture");
+  if (run) {
+    run.classList.toggle("hidden", !spec.capture);
+    run.disabled = !capturing;
+    run.textContent = spec.capture === "dots" ? "Drive the arm to the dots" : "Run the automatic sequence";
+  }
+  if (solve) {
+    solve.classList.toggle("hidden", !spec.solver);
+    solve.disabled = !(capturing || doc.state === "done");
+    solve.textContent = doc.state === "done" ? "Solve again" : "Solve";
+  }
+  if (redo) redo.disabled = !(doc.state === "done" || doc.state === "failed" || doc.state === "stale");
+  if (cap) cap.disabled = !capturing;
+}
+
+/* ---------- the live view, capture and auto-capture ---------- */
+
+const STILL_DIFF = 1.5; // mean absolute difference of grey levels (0-255) between frames
+const STILL_FRAMES = 3; // this many still frames in a row make the board "still"
+const MOVED_DIFF = 6; // after an auto-capture, the board must move this much before the next
+
+function frameStats(img, prev) {
+  const c = frameStats.canvas || (frameStats.canvas = document.createElement("canvas"));
+  const w = 96, h = Math.max(1, Math.round(96 * img.naturalHeight / Math.max(1, img.naturalWidth)));
+  c.width = w; c.height = h;
+  const g = c.getContext("2d", { willReadFrequently: true });
+  g.drawImage(img, 0, 0, w, h);
+  const px = g.getImageData(0, 0, w, h).data;
+  const grey = new Float32Array(w * h);
+  for (let i = 0; i < w * h; i++) grey[i] = (px[4 * i] + px[4 * i + 1] + px[4 * i + 2]) / 3;
+  let diff = Infinity;
+  if (prev && prev.length === grey.length) {
+    let s = 0;
+    for (let i = 0; i < grey.length; i++) s += Math.abs(grey[i] - prev[i]);
+    diff = s / grey.length;
+  }
+  return { grey, diff };
+}
+
+function startLive(target) {
+  if (W.live && W.live.target === target && W.live.module === W.session.module_id) return;
+  stopLive();
+  const live = { target, module: W.session.module_id, stop: false, prev: null, still: 0, armed: true, busy: false, url: null };
+  W.live = live;
+  $("live-target").textContent = TARGET_NAMES[target] ? `(${TARGET_NAMES[target]})` : "";
+  const img = $("live-img"), badge = $("live-badge");
+  const tick = async () => {
+    if (live.stop) return;
+    try {
+      const q = target ? `?target=${encodeURIComponent(target)}` : "";
+      const res = await api(`/modules/${encodeURIComponent(live.module)}/frame.jpg${q}`, { raw: true });
+      const found = res.headers.get("x-calbench-found") ?? res.headers.get("x-found");
+      const blob = await res.blob();
+      if (live.stop) return;
+      const url = URL.createObjectURL(blob);
+      await new Promise((ok, bad) => { img.onload = ok; img.onerror = bad; img.src = url; });
+      if (live.url) URL.revokeObjectURL(live.url);
+      live.url = url;
+      img.dataset.frames = String(Number(img.dataset.frames || 0) + 1);
+      const { grey, diff } = frameStats(img, live.prev);
+      live.prev = grey;
+      live.still = diff < STILL_DIFF ? live.still + 1 : 0;
+      if (diff > MOVED_DIFF) live.armed = true;
+      const seen = found == null ? null : found === "1" || found === "true";
+      badge.textContent = (seen === null ? "" : seen ? "board found · " : "board not found · ") + (live.still >= STILL_FRAMES ? "still" : "moving");
+      badge.classList.toggle("found", seen === true);
+      $("still-note").textContent = live.still >= STILL_FRAMES ? "The board is still." : "Hold the board still to capture.";
+      const auto = $("auto-capture");
+      if (auto && auto.checked && live.armed && !live.busy && live.still >= STILL_FRAMES && seen !== false) {
+        live.armed = false;
+        await capture(null, "auto");
+      }
+    } catch (e) {
+      badge.textContent = e.status === 503 ? "camera not available" : "no frame: " + e.message;
+    }
+    if (!live.stop) live.timer = setTimeout(tick, 400);
+  };
+  tick();
+}
+
+function stopLive() {
+  if (!W.live) return;
+  W.live.stop = true;
+  clearTimeout(W.live.timer);
+  W.live = null;
+}
+
+async function capture(button, how = "manual") {
+  if (W.live) W.live.busy = true;
+  try {
+    const cap = await act(button, () => api(stepPath(W.current) + "/captures", { method: "POST", json: {} }));
+    const n = cap && cap.seq != null ? ` ${cap.seq}` : "";
+    const note = cap && cap.meta && cap.meta.found === false ? " (the board was not found in it)" : "";
+    toast(`${how === "auto" ? "Auto-captured" : "Captured"} view${n}${note}.`, "ok");
+    await refresh();
+  } finally {
+    if (W.live) W.live.busy = false;
+  }
+}
+
+/* ---------- captures and coverage ---------- */
+
+function captureList(doc) {
+  const caps = doc.captures;
+  if (Array.isArray(caps)) return caps;
+  if (caps && Array.isArray(caps.items)) return caps.items;
+  return [];
+}
+
+function renderCaptures(doc) {
+  const caps = captureList(doc);
+  const kept = caps.filter((c) => !c.dropped);
+  $("captures-count").textContent = `(${kept.length} kept${caps.length > kept.length ? `, ${caps.length - kept.length} dropped` : ""})`;
+  const box = $("captures");
+  const shown = caps.slice(-12).reverse();
+  box.replaceChildren(...shown.map((c) => {
+    const thumb = el("figure", { class: "capture-thumb" + (c.dropped ? " dropped" : ""), dataset: { seq: c.seq } },
+      el("img", { loading: "lazy", alt: `capture ${c.seq}`, src: `/api/v1${stepPath(W.current)}/captures/${c.seq}/left.png` }),
+      el("figcaption", { class: "seq" }, `view ${c.seq}` + (c.dropped ? ` · dropped: ${c.dropped}` : c.meta && c.meta.found === false ? " · not found" : "")));
+    if (canWrite() && !c.dropped && CAPTURING.includes(doc.state)) {
+      thumb.append(el("button", {
+        type: "button", class: "small danger", title: "Drop this view",
+        onclick: (e) => act(e.currentTarget, () => api(`${stepPath(W.current)}/captures/${c.seq}?reason=${encodeURIComponent("dropped by " + currentUser.name)}`, { method: "DELETE" }), `View ${c.seq} dropped.`).then(refresh),
+      }, "×"));
+    }
+    return thumb;
+  }));
+  if (caps.length > shown.length) box.append(el("p", { class: "muted" }, `and ${caps.length - shown.length} earlier views`));
+}
+
+/* The coverage map and tilt spread: the step document's figures when it has them, otherwise
+ * viz.figures computed from the captures' detected corners and board tilts. */
+async function renderCoverage(doc) {
+  const cov = doc.coverage || {};
+  let map = cov.coverage || cov.map || cov.coverage_map || null;
+  let tilts = cov.tilts || cov.tilt || cov.tilt_spread || null;
+  const kept = captureList(doc).filter((c) => !c.dropped && c.meta);
+  if (!map) {
+    const corners = kept.map((c) => c.meta.corners_px || (c.meta.corners && (c.meta.corners.left || c.meta.corners))).filter((x) => Array.isArray(x) && x.length);
+    const size = doc.image_size || (kept[0] && kept[0].meta.image_size);
+    if (size && corners.length) map = await figure("coverage_map", { image_size: size, corners_px_list: corners });
+  }
+  const res = doc.result && (doc.result.document || doc.result);
+  if (!map && res && res.left && res.left.corners_px && res.left.corners_px.length) {
+    map = await figure("coverage_map", { image_size: res.left.image_size, corners_px_list: res.left.corners_px });
+  }
+  if (!tilts) {
+    const t = kept.map((c) => c.meta.tilt_deg || c.meta.tilts_deg).filter((x) => Array.isArray(x) && x.length === 2);
+    if (t.length) tilts = await figure("tilt_spread", { tilts_deg: t });
+  }
+  $("coverage-hint").textContent = map ? map.hint || "" : "No views yet: capture the board all over the image.";
+  $("tilt-hint").textContent = tilts ? tilts.hint || "" : "No views yet: tilt the board with the ball head between views.";
+  if (map) await drawFigure("coverage-plot", map.figure || map); else Plotly.purge($("coverage-plot"));
+  if (tilts) await drawFigure("tilt-plot", tilts.figure || tilts); else Plotly.purge($("tilt-plot"));
+}
+
+/* ---------- jobs and events ---------- */
+
+function showProgress(job) {
+  const bar = $("progress").firstElementChild;
+  const p = Math.max(0, Math.min(1, Number(job.progress || 0)));
+  bar.style.width = `${(job.state === "done" ? 1 : p) * 100}%`;
+  $("progress").dataset.state = job.state || "";
+  $("progress").dataset.progress = String(p);
+  $("progress-label").textContent = `${job.kind ? job.kind + ": " : ""}${job.state || "queued"}` +
+    (job.message ? ` · ${job.message}` : "") + (job.state === "running" ? ` · ${Math.round(p * 100)} %` : "") +
+    (job.error ? ` · ${job.error.message || job.error}` : "");
+  const cancel = $("cancel-job");
+  if (cancel) cancel.classList.toggle("hidden", FINAL_JOB.includes(job.state));
+}
+
+async function followJob(job) {
+  W.job = job;
+  showProgress(job);
+  if (!job.state || !FINAL_JOB.includes(job.state)) {
+    try { W.job = { ...job, ...(await api(`/jobs/${job.id}`)) }; showProgress(W.job); } catch (_) { /* events will tell */ }
+  }
+}
+
+function onJobEvent(ev) {
+  if (W.job && ev.id !== W.job.id && !FINAL_JOB.includes(W.job.state)) return;
+  W.job = { ...(W.job && W.job.id === ev.id ? W.job : {}), ...ev };
+  showProgress(W.job);
+  if (FINAL_JOB.includes(ev.state)) {
+    if (ev.state === "failed") toast(`The job failed: ${ev.message || (ev.error && ev.error.message) || ""}`, "error", 10000);
+    if (ev.state === "done") toast("The job is done.", "ok");
+    refresh();
+  }
+}
+
+function onStepEvent(ev) {
+  const s = W.session.steps.find((x) => x.name === ev.name);
+  if (s) { s.state = ev.state; renderSteps(); }
+  if (ev.name === W.current) refresh();
+}
+
+function listen() {
+  if (W.events) W.events.close();
+  const es = new EventSource(`${API}/events?session_id=${encodeURIComponent(SID)}`, { withCredentials: true });
+  const parse = (fn) => (m) => { try { fn(JSON.parse(m.data)); } catch (e) { console.warn("event", e, m.data); } };
+  es.addEventListener("job", parse(onJobEvent));
+  es.addEventListener("step", parse(onStepEvent));
+  es.onmessage = parse((d) => (d.type === "step" ? onStepEvent(d) : d.type === "job" || d.progress != null ? onJobEvent(d) : null));
+  W.events = es;
+}
+
+let refreshing = null;
+function refresh() {
+  // Collapse bursts of events into one reload of the session and the step.
+  if (!refreshing) refreshing = new Promise((ok) => setTimeout(ok, 150)).then(async () => {
+    refreshing = null;
+    await loadSession();
+    await loadStep();
+  }).catch((e) => { refreshing = null; toast(e.message, "error"); });
+  return refreshing;
+}
+
+async function startJob(button, action, what) {
+  const job = await act(button, () => api(`${stepPath(W.current)}/${action}`, { method: "POST", json: {} }));
+  if (job && (job.id || job.job_id)) followJob(job.id ? job : { id: job.job_id, ...job });
+  toast(`${what} started.`, "info");
+  await refresh();
+}
+
+/* ---------- results ---------- */
+
+function numberRow(label, value) { return el("tr", {}, el("th", {}, label), el("td", { class: "num" }, value)); }
+function numbers(rows) { return el("table", { class: "data" }, el("tbody", {}, rows.map(([l, v]) => numberRow(l, v)))); }
+
+function norm(v) { return Math.sqrt(v.reduce((s, x) => s + x * x, 0)); }
+function rotAngleDeg(R) {
+  const c = (R[0][0] + R[1][1] + R[2][2] - 1) / 2;
+  return Math.acos(Math.max(-1, Math.min(1, c))) * 180 / Math.PI;
+}
+function translationMM(T) { return T ? norm([T[0][3], T[1][3], T[2][3]]) * 1000 : null; }
+function rejectedNames(cam) { return (cam.views_rejected || []).map((r) => r.image); }
+
+async function cameraPlots(parent, doc, side) {
+  const per = doc.per_view || [];
+  if (!per.length) return;
+  const names = per.map((p) => p.view), rms = per.map((p) => p.rms_px);
+  const rejected = rejectedNames(doc).filter((n) => !names.includes(n));
+  const fig = await figure("reprojection_bars", {
+    per_view_rms_px: [...rms, ...rejected.map(() => 0)], names: [...names, ...rejected], rejected,
+  });
+  await drawFigure(plotBox(parent, `plot-bars-${side}`, `Reprojection error per view, ${side} camera`), fig);
+}
+
+async function renderResults(doc) {
+  const card = $("results-card"), nums = $("results-numbers"), plots = $("results-plots");
+  const r = doc.result && (doc.result.document || doc.result);
+  nums.replaceChildren(); plots.replaceChildren();
+  card.classList.toggle("hidden", !r);
+  if (!r) return;
+  const name = doc.name || W.current;
+  if (r.left && r.right && r.left.K) { // intrinsics
+    nums.append(numbers(["left", "right"].flatMap((side) => {
+      const c = r[side], K = c.K;
+      return [[`${side}: focal length fx, fy`, `${K[0][0].toFixed(1)}, ${K[1][1].toFixed(1)} px`],
+        [`${side}: principal point cx, cy`, `${K[0][2].toFixed(1)}, ${K[1][2].toFixed(1)} px`],
+        [`${side}: RMS reprojection error`, fmtPx(c.rms_px, 3)],
+        [`${side}: views used / rejected`, `${c.views_used ?? "–"} / ${(c.views_rejected || []).length}`]];
+    })));
+    for (const side of ["left", "right"]) await cameraPlots(plots, r[side], side);
+    const corners = r.left.corners_px;
+    if (corners && corners.length) {
+      const pts = corners.flat(), size = r.left.image_size;
+      const fig = await figure("coverage_map", { image_size: size, corners_px_list: corners });
+      await drawFigure(plotBox(plots, "plot-coverage-result", "Corners used, left camera"), fig.figure);
+      if (pts.length) { /* residual vectors need predictions the document does not carry */ }
+    }
+  } else if (r.T_r_l || r.T_l_r || (r.format && String(r.format).includes("stereo"))) { // stereo
+    const T = r.T_r_l || r.T_l_r;
+    nums.append(numbers([
+      ["Baseline", fmtMM(translationMM(T), 1)],
+      ["Rotation between the cameras", T ? `${rotAngleDeg(T).toFixed(2)}°` : "–"],
+      ["RMS reprojection error", fmtPx(r.rms_px, 3)],
+      ["Views used", String((r.per_view || []).length)],
+    ]));
+    await cameraPlots(plots, r, "stereo");
+  } else if (r.T_w_r) { // cameras to world
+    nums.append(numbers([
+      ["Right camera from the world origin", fmtMM(translationMM(r.T_w_r), 1)],
+      ["Tilt of the camera's axis from vertical", `${(Math.acos(Math.min(1, Math.abs(r.T_w_r[2][2]))) * 180 / Math.PI).toFixed(2)}°`],
+      ["RMS of the rigid fit", fmtMM(r.fit_rms_m * 1000, 2)],
+      ["Dots", String(r.n_points)],
+    ]));
+  } else if (r.fit && r.parameters) { // kinematic (full or offsets)
+    const rows = [
+      ["RMS error of the marked dots", fmtMM(r.fit.rms * 1000)],
+      ["Mean / maximum error", `${fmtMM(r.fit.mean * 1000)} / ${fmtMM(r.fit.max * 1000)}`],
+      ["Dots", String(r.fit.n)],
+    ];
+    if (r.heldout) rows.push(
+      ["Held-out dots, current calibration", fmtMM(r.heldout.before_rms_m * 1000)],
+      ["Held-out dots, new offsets", fmtMM(r.heldout.after_rms_m * 1000)]);
+    if (r.offset_change_rad) rows.push(["Offset changes", r.offset_change_rad.map((x) => fmtDeg(x, 3)).join(", ")]);
+    nums.append(numbers(rows));
+    const params = (r.parameters || []).filter((p) => p.estimate !== p.nominal);
+    if (params.length) {
+      const isAngle = (n) => /theta|alpha|offset|rot|angle|_q|joint/i.test(n);
+      nums.append(el("h3", {}, "Parameters"), el("div", { class: "scroll" }, el("table", { class: "data" },
+        el("thead", {}, el("tr", {}, el("th", {}, "parameter"), el("th", {}, "nominal"), el("th", {}, "estimate"), el("th", {}, "± std"))),
+        el("tbody", {}, params.map((p) => {
+          const f = isAngle(p.name) ? (v) => fmtDeg(v, 3) : (v) => fmtMM(v * 1000, 2);
+          return el("tr", {}, el("td", {}, p.name), el("td", {}, f(p.nominal)), el("td", {}, f(p.estimate)), el("td", {}, f(p.std)));
+        })))));
+    }
+    const err = r.residuals_mm || (r.samples || []).map((s) => s.error * 1000);
+    if (err.length) await drawFigure(plotBox(plots, "plot-residuals", "Errors of the marked dots"),
+      await figure("residual_histogram", { residuals: err, unit: "mm", title: "Marked dot errors" }));
+    if (r.heldout) {
+      const ids = ["current calibration", "new offsets"];
+      await drawFigure(plotBox(plots, "plot-heldout", "Training versus held-out error"), await figure("train_vs_heldout", {
+        ids, train_err: [null, r.fit.rms * 1000], heldout_err: [r.heldout.before_rms_m * 1000, r.heldout.after_rms_m * 1000], unit: "mm",
+      }));
+    }
+  } else if (r.T_b_w) { // integration
+    nums.append(numbers([
+      ["Robot base from the world origin", fmtMM(translationMM(r.T_b_w), 1)],
+      ["RMS of the fit", fmtMM(r.rms_m * 1000)],
+      ["Position std (x, y, z)", r.std ? r.std.t_m.map((v) => (v * 1000).toFixed(2)).join(", ") + " mm" : "–"],
+      ["Rotation std", r.std ? r.std.rotvec_rad.map((v) => fmtDeg(v, 3)).join(", ") : "–"],
+      ["Dots", String(r.n)],
+    ]));
+    if (r.residuals_mm && r.residuals_mm.length) {
+      const res = r.residuals_mm.map((v) => (Array.isArray(v) ? norm(v) : v));
+      await drawFigure(plotBox(plots, "plot-residuals", "Residuals of the fit"),
+        await figure("residual_histogram", { residuals: res, unit: "mm", title: "World to base residuals" }));
+    }
+  } else if (r.before && r.after && r.before.table) { // verification
+    await drawFigure(plotBox(plots, "plot-table", "Errors before and after calibration (Tables 4-5)", "plot small"),
+      await figure("verification_table", { before: r.before.table, after: r.after.table }));
+    const box = el("div", { class: "grid2" });
+    plots.append(box);
+    for (const which of ["before", "after"]) {
+      const v = r[which];
+      const fig = await figure("verification_arrows", {
+        target_xy_mm: v.target_mm.map((p) => [p[0], p[1]]), measured_xy_mm: v.measured_mm.map((p) => [p[0], p[1]]),
+        z_err_mm: v.dz_mm, centre_xy_mm: W.step.centre_xy_mm || [0, 0],
+        title: which === "before" ? "Before calibration" : "After calibration",
+      });
+      await drawFigure(plotBox(box, `plot-arrows-${which}`, which === "before" ? "Before" : "After"), fig);
+    }
+  } else {
+    nums.append(el("pre", {}, JSON.stringify(r, null, 1).slice(0, 2000)));
+  }
+  for (const [k, fig] of Object.entries(doc.figures || {})) await drawFigure(plotBox(plots, `plot-${k}`, fig.title || k), fig.figure || fig);
+  plots.dataset.step = name;
+}
+
+/* ---------- the predicted-vs-measured overlay ---------- */
+
+function renderOverlay(doc) {
+  const card = $("overlay-card"), box = $("overlay");
+  const ov = doc.overlay;
+  card.classList.toggle("hidden", !ov);
+  box.replaceChildren();
+  if (!ov) return;
+  for (const side of ["left", "right"]) {
+    const o = ov[side];
+    if (!o) continue;
+    const src = o.image_url || `/api/v1${stepPath(W.current)}/captures/${o.seq ?? ov.seq}/${side}.png`;
+    box.append(el("figure", { class: "overlay", dataset: { side } }, overlaySvg(src, o),
+      el("figcaption", { class: "muted" }, `${side}: RMS before ${fmtPx(o.rms_before_px)}, after ${fmtPx(o.rms_after_px)}`)));
+  }
+}
+
+/* The capture's image with the points drawn over it as SVG, in the image's pixel coordinates
+ * (viz.overlay.overlay_points): measured red, before blue, after green, pairs joined in white. */
+function overlaySvg(src, o) {
+  const NS = "http://www.w3.org/2000/svg";
+  const [w, h] = o.image_size || [1920, 1200];
+  const svg = document.createElementNS(NS, "svg");
+  svg.setAttribute("viewBox", `-0.5 -0.5 ${w} ${h}`);
+  svg.setAttribute("class", "overlay-svg");
+  svg.style.width = "100%";
+  const add = (tag, attrs) => { const n = document.createElementNS(NS, tag); for (const [k, v] of Object.entries(attrs)) n.setAttribute(k, v); svg.append(n); return n; };
+  add("image", { href: src, x: -0.5, y: -0.5, width: w, height: h });
+  const r = Math.max(3, Math.round(Math.min(w, h) / 100));
+  const m = o.measured || [];
+  for (const [key, colour] of [["before", "#3050ff"], ["after", "#00c040"]]) {
+    (o[key] || []).forEach((p, i) => {
+      if (!p || !m[i]) return;
+      add("line", { x1: m[i][0], y1: m[i][1], x2: p[0], y2: p[1], stroke: "white", "stroke-width": 1 });
+      add("circle", { cx: p[0], cy: p[1], r, fill: "none", stroke: colour, "stroke-width": 2, "data-kind": key, "data-i": i });
+    });
+  }
+  m.forEach((p, i) => { if (p) add("circle", { cx: p[0], cy: p[1], r, fill: "none", stroke: "red", "stroke-width": 2, "data-kind": "measured", "data-i": i }); });
+  return svg;
+}
+
+/* ---------- publish ---------- */
+
+function flatten(obj, prefix = "", out = {}) {
+  if (obj && typeof obj === "object" && !Array.isArray(obj)) {
+    for (const [k, v] of Object.entries(obj)) flatten(v, prefix ? `${prefix}.${k}` : k, out);
+  } else if (Array.isArray(obj) && obj.every((x) => typeof x === "number") && obj.length <= 16) {
+    obj.forEach((v, i) => { out[`${prefix}[${i}]`] = v; });
+  } else if (Array.isArray(obj) && obj.every((x) => Array.isArray(x)) && obj.length <= 4) {
+    obj.forEach((row, i) => flatten(row, `${prefix}[${i}]`, out));
+  } else out[prefix] = obj;
+  return out;
+}
+
+function shown(key, v) {
+  if (typeof v !== "number") return v == null ? "–" : String(v).slice(0, 60);
+  if (/(_m|\bt\b|\[\d\]\[3\])(\.|\[|$)/.test(key) || /_m$/.test(key)) return `${(v * 1000).toFixed(3)} mm`;
+  if (/_rad/.test(key)) return `${(v * 180 / Math.PI).toFixed(4)}°`;
+  return Math.abs(v) >= 100 ? v.toFixed(2) : v.toPrecision(5);
+}
+
+function diffTable(pub) {
+  if (Array.isArray(pub.diff) && pub.diff.length && pub.diff[0].path) {
+    return pub.diff.map((d) => [d.path, d.current ?? d.old ?? d.before, d.new ?? d.after ?? d.value]);
+  }
+  const now = flatten(pub.current || {}), next = flatten(pub.document || {});
+  const skip = /^(version|published_at|published_by|module_id)$|format$/;
+  return Object.keys({ ...now, ...next }).filter((k) => !skip.test(k) && JSON.stringify(now[k]) !== JSON.stringify(next[k]))
+    .map((k) => [k, now[k], next[k]]);
+}
+
+async function renderPublish() {
+  const box = $("publish-diff"), button = $("btn-publish");
+  let pub;
+  try { pub = await api(`/sessions/${SID}/publish`); } catch (e) {
+    box.textContent = e.status === 409 || e.status === 422 ? e.message : "Finish the steps to see what would be published.";
+    if (button) button.disabled = true;
+    return;
+  }
+  const rows = diffTable(pub);
+  const cur = pub.current_version ?? (pub.current && pub.current.version);
+  box.replaceChildren(
+    el("p", {}, cur == null ? "No version is published yet: this will be version 1." : `Difference from the current version ${cur}:`),
+    el("p", {}, pub.summary || ""),
+    el("div", { class: "scroll" }, el("table", { class: "data", id: "publish-table" },
+      el("thead", {}, el("tr", {}, el("th", {}, "value"), el("th", {}, "current"), el("th", {}, "new"))),
+      el("tbody", {}, rows.slice(0, 200).map(([k, a, b]) => el("tr", {}, el("td", {}, k),
+        el("td", { class: "diff-del" }, shown(k, a)), el("td", { class: "diff-add" }, shown(k, b))))))));
+  if (button) button.disabled = pub.ready === false || W.session.state === "published";
+}
+
+/* ---------- wiring ---------- */
+
+function wire() {
+  const on = (id, fn) => { const b = $(id); if (b) b.addEventListener("click", (e) => fn(e.currentTarget)); };
+  on("btn-capture", (b) => capture(b));
+  on("btn-run", (b) => startJob(b, "run", W.spec.capture === "dots" ? "Driving the arm to the dots" : "The automatic sequence"));
+  on("btn-solve", (b) => startJob(b, "solve", "The solver"));
+  on("btn-redo", (b) => {
+    if (b.dataset.confirm !== "1") {
+      b.dataset.confirm = "1"; b.textContent = "Press again to redo (later steps become stale)";
+      setTimeout(() => { b.dataset.confirm = ""; b.textContent = "Redo this step"; }, 5000);
+      return;
+    }
+    b.dataset.confirm = ""; b.textContent = "Redo this step";
+    act(b, () => api(`${stepPath(W.current)}/redo`, { method: "POST", json: {} }), "Back to capturing; the steps that used it are stale.").then(refresh);
+  });
+  on("cancel-job", (b) => W.job && act(b, () => api(`/jobs/${W.job.id}/cancel`, { method: "POST", json: {} }), "Cancellation asked."));
+  on("btn-publish", (b) => act(b, () => api(`/sessions/${SID}/publish`, { method: "POST", json: {} })).then((p) => {
+    toast(`Published version ${p.version ?? ""}.`, "ok", 8000);
+    refresh();
+  }));
+}
+
+async function main() {
+  await requireUser();
+  wire();
+  await loadSession();
+  listen();
+  await loadStep();
+  window.addEventListener("hashchange", () => {
+    const name = new URLSearchParams(location.hash.slice(1)).get("step");
+    if (name && name !== W.current) go(name);
+  });
+  mountViser($("viser-slot"), `3D view of ${W.session.module_id}`);
+  document.body.dataset.loaded = "1";
+}
+
+main().catch((e) => {
+  if (e.status === 401) return;
+  const box = $("session-error");
+  box.textContent = e.status === 404 ? `There is no session ${SID}.` : e.message;
+  box.classList.remove("hidden");
+});
