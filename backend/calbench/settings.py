@@ -27,6 +27,7 @@ class Settings(BaseSettings):
     port: int = 8000
     viser_port: int = 8081
     queue_url: str | None = None
+    queue_name: str = "calbench"  # several installations can share one Redis under their names
     embedded_workers: int = 1
     max_upload_bytes: int = 20 * 1024 * 1024
     max_image_pixels: int = 50_000_000

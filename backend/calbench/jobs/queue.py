@@ -60,8 +60,10 @@ class _Runtime:
 def make_huey(settings: Settings, *, engine: Engine | None = None, name: str = "calbench") -> Huey:
     """The job queue: huey's SQLite storage in `<data_dir>/queue.db`, or Redis when
     `settings.queue_url` is `redis://...`; the job task registered on it. `engine` is the
-    store the task writes to (default: opened from `settings.db_url` when first needed)."""
+    store the task writes to (default: opened from `settings.db_url` when first needed);
+    `name` the queue's name (default `settings.queue_name`)."""
     url = settings.queue_url
+    name = name or settings.queue_name
     if url and url.startswith(("redis://", "rediss://", "unix://")):
         # an idle worker blocks on Redis this long before it looks at its stop flag again
         huey: Huey = RedisHuey(name=name, url=url, results=False, read_timeout=0.5)

@@ -1,0 +1,151 @@
+"""`calbench user create`, `calbench token create|list|revoke` and `calbench worker`:
+the password from standard input, the token printed once as the last line, exit 2 with one
+line on stderr for bad input; a worker in a second process solving a queued job."""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from argon2 import PasswordHasher
+from sqlmodel import Session
+
+from calbench.cli import main
+from calbench.jobs import make_huey, submit
+from calbench.settings import Settings
+from calbench.store import auth, init_db, make_engine
+from calbench.store.results import get_job, get_result
+from calbench.store.users import authenticate, verify_token
+from db_services import postgres_schema_url, redis_url_or_skip, unique_name
+
+JOBS_TESTS = Path(__file__).parents[1] / "jobs"
+
+
+@pytest.fixture(autouse=True)
+def cheap_argon2(monkeypatch: pytest.MonkeyPatch) -> None:
+    cheap = PasswordHasher(time_cost=1, memory_cost=8, parallelism=1)
+    monkeypatch.setattr(auth, "_hasher", cheap)
+
+
+def _run(argv: list[str], monkeypatch: pytest.MonkeyPatch, stdin: str = "") -> int:
+    monkeypatch.setattr(sys, "stdin", io.StringIO(stdin))
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    return int(exc.value.code or 0)
+
+
+def _session(data_dir: Path) -> Session:
+    return Session(make_engine(Settings(data_dir=data_dir).db_url))
+
+
+def test_user_create_reads_the_password_from_stdin(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["user", "create", "ana", "--role", "technician", "--data-dir", str(tmp_path)]
+    assert _run(argv, monkeypatch, "a long password\n") == 0
+    assert "user ana created (technician)" in capsys.readouterr().out
+    with _session(tmp_path) as db:
+        user = authenticate(db, name="ana", password="a long password")
+        assert user is not None and user.role == "technician"
+
+
+@pytest.mark.parametrize(
+    ("argv", "stdin", "message"),
+    [
+        (["user", "create", "bo", "--role", "root"], "long enough\n", "user role 'root'"),
+        (["user", "create", "bo", "--role", "viewer"], "", "no password given"),
+        (["user", "create", "bo", "--role", "viewer"], "short\n", "at least 8"),
+        (["token", "create", "--role", "admin"], "", "token role 'admin'"),
+        (["token", "revoke", "42"], "", "there is no token 42"),
+        (["token", "create"], "", "--role"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    argv: list[str],
+    stdin: str,
+    message: str,
+) -> None:
+    assert _run([*argv, "--data-dir", str(tmp_path)], monkeypatch, stdin) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ") and message in err
+
+
+def test_token_create_prints_it_last_then_list_and_revoke(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = ["--data-dir", str(tmp_path)]
+    argv = ["token", "create", "--role", "scheduler", "--label", "planner", *data]
+    assert _run(argv, monkeypatch) == 0
+    token = capsys.readouterr().out.splitlines()[-1]
+    assert token.startswith("cbt_")
+    with _session(tmp_path) as db:
+        row = verify_token(db, plaintext=token)
+        assert row is not None and (row.role, row.label) == ("scheduler", "planner")
+    assert _run(["token", "list", *data], monkeypatch) == 0
+    listed = capsys.readouterr().out
+    assert "scheduler\tplanner" in listed and "live" in listed and token not in listed
+    assert _run(["token", "revoke", str(row.id), *data], monkeypatch) == 0
+    with _session(tmp_path) as db:
+        assert verify_token(db, plaintext=token) is None
+
+
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql+redis"])
+def test_worker_process_solves_a_queued_job(tmp_path: Path, backend: str) -> None:
+    if backend == "sqlite":
+        _worker_solves(Settings(data_dir=tmp_path), {})
+        return
+    redis_url = redis_url_or_skip()
+    with postgres_schema_url() as db_url:
+        name = unique_name("calbench-test")
+        env = {
+            "CALBENCH_DATABASE_URL": db_url,
+            "CALBENCH_QUEUE_URL": redis_url,
+            "CALBENCH_QUEUE_NAME": name,
+        }
+        settings = Settings(
+            data_dir=tmp_path, database_url=db_url, queue_url=redis_url, queue_name=name
+        )
+        _worker_solves(settings, env)
+
+
+def _worker_solves(settings: Settings, env_vars: dict[str, str]) -> None:
+    sys.path.insert(0, str(JOBS_TESTS))
+    import job_solvers  # noqa: F401  (registers test.sum in this process too)
+
+    tmp_path = settings.data_dir
+    engine = make_engine(settings.db_url)
+    init_db(engine)
+    huey = make_huey(settings, engine=engine)
+    job_id = submit(engine, huey, kind="test.sum", inputs={"values": [2, 3]})
+    env = {**os.environ, **env_vars, "PYTHONPATH": str(JOBS_TESTS)}
+    argv = [sys.executable, "-m", "calbench.cli", "worker", "--data-dir", str(tmp_path)]
+    worker = subprocess.Popen(
+        [*argv, "--solvers", "job_solvers"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        with Session(engine) as db:
+            while (job := get_job(db, job_id=job_id)).state in ("queued", "running"):  # type: ignore[union-attr]
+                assert time.monotonic() < deadline and worker.poll() is None
+                time.sleep(0.05)
+                db.expire_all()
+            assert job.state == "done", job.error  # type: ignore[union-attr]
+            assert job.worker.split(":")[1] == str(worker.pid)  # type: ignore[union-attr]
+            assert get_result(db, result_id=job.result_id).document == {"sum": 5, "n": 2}  # type: ignore[union-attr,arg-type]
+    finally:
+        worker.terminate()
+        out = worker.communicate(timeout=10)[0].decode()
+    assert "test.sum" in out
+    huey.flush()
+    engine.dispose()
