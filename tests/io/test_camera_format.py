@@ -89,7 +89,7 @@ def test_unknown_format_or_version_is_refused_by_name(tmp_path: Path) -> None:
 
 def test_opencv_yaml_export_reads_back_with_file_storage(tmp_path: Path) -> None:
     path = tmp_path / "camera.yaml"
-    export_camera(CAMERA, path, "opencv-yaml", rms_px=0.21)
+    export_camera(path, CAMERA, "opencv-yaml", rms_px=0.21)
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     np.testing.assert_array_equal(fs.getNode("camera_matrix").mat(), CAMERA.K)
     np.testing.assert_array_equal(fs.getNode("distortion_coefficients").mat().ravel(), CAMERA.dist)
@@ -114,7 +114,7 @@ def _parse_ros_yaml(text: str) -> dict:
 
 def test_ros_camera_info_export_has_the_ros_fields(tmp_path: Path) -> None:
     path = tmp_path / "camera.yaml"
-    export_camera(CAMERA, path, "ros-camera-info", camera_name="left")
+    export_camera(path, CAMERA, "ros-camera-info", camera_name="left")
     doc = _parse_ros_yaml(path.read_text())
     assert doc["image_width"] == "1920" and doc["camera_name"] == "left"
     assert doc["distortion_model"] == "plumb_bob"
@@ -129,4 +129,4 @@ def test_ros_camera_info_export_has_the_ros_fields(tmp_path: Path) -> None:
 
 def test_unknown_export_is_refused(tmp_path: Path) -> None:
     with pytest.raises(InvalidInputError, match="unknown export format 'matlab'"):
-        export_camera(CAMERA, tmp_path / "x", "matlab")
+        export_camera(tmp_path / "x", CAMERA, "matlab")

@@ -273,11 +273,11 @@ def _writers(tmp_path: Path) -> dict[str, tuple[Path, Callable[[], None]]]:
     return {
         "camera": (p["camera"], lambda: write_camera(p["camera"], json.loads(CAMERA_EXAMPLE))),
         "stereo": (p["stereo"], lambda: write_stereo(p["stereo"], stereo_to_dict(rig))),
-        "robot": (p["robot"], lambda: write_robot(robot, p["robot"])),
+        "robot": (p["robot"], lambda: write_robot(p["robot"], robot)),
         "result": (p["result"], lambda: write_json(p["result"], minimal_result())),
-        "opencv-yaml": (p["opencv-yaml"], lambda: export_opencv_yaml(camera, p["opencv-yaml"])),
-        "ros-yaml": (p["ros-yaml"], lambda: export_ros_camera_info(camera, p["ros-yaml"])),
-        "stereo-yaml": (p["stereo-yaml"], lambda: export_stereo_opencv_yaml(rig, p["stereo-yaml"])),
+        "opencv-yaml": (p["opencv-yaml"], lambda: export_opencv_yaml(p["opencv-yaml"], camera)),
+        "ros-yaml": (p["ros-yaml"], lambda: export_ros_camera_info(p["ros-yaml"], camera)),
+        "stereo-yaml": (p["stereo-yaml"], lambda: export_stereo_opencv_yaml(p["stereo-yaml"], rig)),
     }
 
 

@@ -22,7 +22,7 @@ DATASET = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_data
 def test_round_trip_through_json_keeps_the_model(make, tmp_path: Path) -> None:
     model = make()
     path = tmp_path / "robot.json"
-    write_robot(model, path)
+    write_robot(path, model)
     back = read_robot(path)
     assert back == model
     q = np.random.default_rng(0).uniform(model.lower, model.upper, size=(5, len(model.joint_names)))

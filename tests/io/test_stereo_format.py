@@ -96,7 +96,7 @@ def test_other_documents_are_refused_with_the_reason(tmp_path: Path) -> None:
 
 def test_opencv_yaml_export_uses_opencv_conventions(tmp_path: Path) -> None:
     path = tmp_path / "stereo.yaml"
-    export_stereo_opencv_yaml(StereoRig(CAM_L, CAM_R, T_R_L, rms_px=0.2), path)
+    export_stereo_opencv_yaml(path, StereoRig(CAM_L, CAM_R, T_R_L, rms_px=0.2))
     fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     R, T, F = fs.getNode("R").mat(), fs.getNode("T").mat(), fs.getNode("F").mat()
     assert np.allclose(R, T_R_L[:3, :3]) and np.allclose(T.ravel(), T_R_L[:3, 3])

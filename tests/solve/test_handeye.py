@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.io.handeye_format import handeye_to_dict
 from calbench.solve.handeye import (
     calibrate_hand_eye,
     calibrate_robot_world_hand_eye,
@@ -156,7 +157,7 @@ def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
     park36 = ref["opencv_hand_eye_without_pair36"]["PARK"]
     res = calibrate_hand_eye(T_base_ee, T_cam_tag, setup="eye_to_hand", robust=True)
     assert res.frames == ("T_base_cam", "T_hand_target")
-    assert res.to_dict()["outliers"] == [36]
+    assert handeye_to_dict(res)["outliers"] == [36]
     assert res.outliers == (36,)
     T_ee_tag = res.Z
     R_park = Rotation.from_quat(park36["quat_xyzw"]).as_matrix()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from calbench.geometry.se3 import from_rotvec_t, rotation_angle, transform_points
+from calbench.io.integration_format import integration_to_dict
 from calbench.solve.integration import calibrate_integration, calibrate_integration_from_joints
 from calbench.vision.targets import DotGrid
 
@@ -31,7 +32,7 @@ def test_single_plate_height_uses_the_rigid_fit_and_records_why_not_the_linear()
         res.rigid.std_translation
     )
     assert res.rigid.residuals.shape == (len(P_w),)
-    assert res.to_dict()["linear"] is None
+    assert integration_to_dict(res)["linear"] is None
 
 
 def test_three_plate_heights_compare_both_fits():
@@ -49,7 +50,8 @@ def test_three_plate_heights_compare_both_fits():
     A = np.column_stack([P_w, np.ones(len(P_w))])
     predicted = np.sqrt(8 * SIGMA**2 * np.trace(np.linalg.inv(A.T @ A)[:3, :3]))
     assert 0.05 * predicted < c.orthogonality_error < 4 * predicted
-    assert set(res.to_dict()["comparison"]) >= {"rotation_diff_rad", "translation_diff_m"}
+    comparison = integration_to_dict(res)["comparison"]
+    assert set(comparison) >= {"rotation_diff_rad", "translation_diff_m"}
 
 
 class _Slider:

@@ -7,13 +7,18 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, transform_points
+from calbench.io.verification_format import (
+    before_after_to_dict,
+    error_summary_to_dict,
+    verification_to_dict,
+)
 from calbench.robot.model import IKResult
+from calbench.solve.repeatability import repeatability
 from calbench.solve.verify import (
     BeforeAfter,
     ErrorSummary,
     circular_array_points,
     hand_eye_chain_joints,
-    repeatability,
     verify_arm,
     verify_points,
     verify_stereo,
@@ -28,7 +33,7 @@ def test_summary_follows_table_3_signed_max_and_range():
     assert s.max == pytest.approx(-3.15)
     assert s.range == pytest.approx(5.65)
     # Table 5's r row has the same extremes and a positive max when +3.15 dominates
-    assert ErrorSummary.of([3.15, -2.5, 1.45]).to_dict() == pytest.approx(
+    assert error_summary_to_dict(ErrorSummary.of([3.15, -2.5, 1.45])) == pytest.approx(
         {"mean": 0.7, "max": 3.15, "range": 5.65}
     )
 
@@ -39,7 +44,7 @@ def test_polar_errors_of_one_dot_by_hand():
     assert np.degrees(rep.dtheta[0]) == pytest.approx(np.degrees(np.arctan2(1.0, 102.0)))
     assert rep.dz[0] * 1e3 == pytest.approx(-1.0)
     assert rep.euclidean[0] * 1e3 == pytest.approx(np.sqrt(4 + 1 + 1))
-    d = rep.to_dict()
+    d = verification_to_dict(rep)
     assert set(d) >= {"r_mm", "theta_deg", "z_mm"}
     assert set(d["r_mm"]) == {"mean", "max", "range"}
     assert d["z_mm"]["max"] == pytest.approx(-1.0)
@@ -132,7 +137,7 @@ def test_arm_verification_before_and_after():
     assert before.table.z_mm.mean == pytest.approx(7.0)
     assert before.table.r_mm.max == pytest.approx(3.0)
     assert np.max(after.euclidean) < 1e-12
-    d = BeforeAfter(before, after).to_dict()
+    d = before_after_to_dict(BeforeAfter(before, after))
     assert d["euclidean_rms_ratio"] < 1e-9
 
 

@@ -10,6 +10,7 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t
+from calbench.io.verification_format import polar_table_to_dict
 from calbench.solve.verify import ErrorSummary, PolarErrorTable
 from calbench.viz.figures import (
     board_tilts_deg,
@@ -85,7 +86,7 @@ def test_table_cells_are_the_seed_numbers():
     # Seed 000 Table 4, uncalibrated and calibrated.
     before = _table([4.92, 3.54, -0.76], [12.47, -5.5, 2.15], [20.5, 7.78, 3.05])
     after = _table([1.71, 1.35, 0.91], [2.56, 3.23, 2.06], [2.75, 2.2, 2.25])
-    fig = verification_table(before, after.to_dict())
+    fig = verification_table(before, polar_table_to_dict(after))
     table = fig["data"][0]
     header, cols = table["header"]["values"], table["cells"]["values"]
     assert header == ["", "Average error (before)", "Average error (after)",

@@ -78,7 +78,7 @@ def calibrate_intrinsics_command(
     written = [str(out)]
     if export is not None:
         export_path = out.with_suffix(".yaml")
-        export_camera(result.camera, export_path, export, rms_px=result.rms_px,
+        export_camera(export_path, result.camera, export, rms_px=result.rms_px,
                       camera_name=out.stem)
         written.append(str(export_path))
     rejected = not_found + [(names[i], reason) for i, reason in result.rejected]

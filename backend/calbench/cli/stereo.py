@@ -130,7 +130,7 @@ def calibrate_stereo_command(
     write_stereo(out, rig_to_dict(cal, names_l, names_r, target))
     written = [str(out)]
     if export == "opencv-yaml":
-        export_stereo_opencv_yaml(cal.stereo, out.with_suffix(".yaml"))
+        export_stereo_opencv_yaml(out.with_suffix(".yaml"), cal.stereo)
         written.append(str(out.with_suffix(".yaml")))
     pair_names = [f"{names_l[i]} / {names_r[i]}" for i in cal.pairs]
     rejected = [(pair_names[i], why) for i, why in cal.stereo.rejected]

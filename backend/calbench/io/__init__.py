@@ -1,1 +1,9 @@
-"""Reading and writing the wire formats of FORMATS.md (dicts and files <-> core dataclasses)."""
+"""Reading and writing the wire formats of FORMATS.md (dicts and files <-> core dataclasses).
+
+One module per document: `*_to_dict` / `*_from_dict` convert, `write_*` / `read_*` do so with
+files. Every writer takes the path first, then the document or the object written:
+`write_camera(path, doc)`, `write_robot(path, model)`, `export_camera(path, camera, kind)`,
+`export_stereo_opencv_yaml(path, rig)`. The result documents the command line writes and the
+API serves live here too (`handeye_format`, `integration_format`, `verification_format`), so
+that both give the same keys.
+"""

@@ -91,7 +91,7 @@ def read_camera(path: str | Path) -> CameraModel:
 
 
 def export_opencv_yaml(
-    camera: CameraModel, path: str | Path, *, rms_px: float | None = None
+    path: str | Path, camera: CameraModel, *, rms_px: float | None = None
 ) -> None:
     """Write OpenCV FileStorage YAML: image_width, image_height, camera_matrix,
     distortion_coefficients (and avg_reprojection_error when given), as OpenCV's calibration
@@ -135,17 +135,17 @@ def ros_camera_info_yaml(camera: CameraModel, camera_name: str = "camera") -> st
 
 
 def export_ros_camera_info(
-    camera: CameraModel, path: str | Path, camera_name: str = "camera"
+    path: str | Path, camera: CameraModel, camera_name: str = "camera"
 ) -> None:
     """Write the ROS camera_info YAML file of a camera (see `ros_camera_info_yaml`)."""
     write_bytes_atomic(path, ros_camera_info_yaml(camera, camera_name).encode("utf-8"))
 
 
-def export_camera(camera: CameraModel, path: str | Path, kind: str, **kwargs: Any) -> None:
+def export_camera(path: str | Path, camera: CameraModel, kind: str, **kwargs: Any) -> None:
     """Write an export of kind "opencv-yaml" or "ros-camera-info"; InvalidInputError otherwise."""
     if kind == "opencv-yaml":
-        export_opencv_yaml(camera, path, rms_px=kwargs.get("rms_px"))
+        export_opencv_yaml(path, camera, rms_px=kwargs.get("rms_px"))
     elif kind == "ros-camera-info":
-        export_ros_camera_info(camera, path, kwargs.get("camera_name", "camera"))
+        export_ros_camera_info(path, camera, kwargs.get("camera_name", "camera"))
     else:
         raise InvalidInputError(f"unknown export format {kind!r}; use one of {', '.join(EXPORTS)}")

@@ -83,7 +83,7 @@ def read_robot(path: str | Path) -> ArmModel:
     return read_document(path, "robot", robot_from_dict)
 
 
-def write_robot(model: ArmModel, path: str | Path) -> None:
+def write_robot(path: str | Path, model: ArmModel) -> None:
     """Write the model as a calbench/robot@1 JSON file (indented, UTF-8, atomically)."""
     write_document(path, robot_to_dict(model))
 

@@ -182,16 +182,16 @@ def read_stereo(path: str | Path) -> StereoRig:
     return read_document(path, "stereo", stereo_from_dict)
 
 
-def export_stereo_opencv_yaml(rig: StereoRig | StereoResult, path: str | Path) -> None:
+def export_stereo_opencv_yaml(path: str | Path, rig: StereoRig | StereoResult) -> None:
     """Write the rig as OpenCV FileStorage YAML (see the module docstring), atomically."""
     F, E = fundamental_from_rig(rig.camera_l, rig.camera_r, rig.T_r_l)
     T = np.asarray(rig.T_r_l)
     with atomic_path(path) as tmp:
-        _write_stereo_yaml(rig, str(tmp), F, E, T)
+        _write_stereo_yaml(str(tmp), rig, F, E, T)
 
 
 def _write_stereo_yaml(
-    rig: StereoRig | StereoResult, path: str, F: np.ndarray, E: np.ndarray, T: np.ndarray
+    path: str, rig: StereoRig | StereoResult, F: np.ndarray, E: np.ndarray, T: np.ndarray
 ) -> None:
     fs = cv2.FileStorage(path, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
     if not fs.isOpened():

@@ -105,18 +105,6 @@ class HandEyeResult:
         d = np.diag(self.cov)
         return float(np.sqrt(d[:3].mean())), float(np.sqrt(d[3:6].mean()))
 
-    def to_dict(self) -> dict:
-        """A JSON-ready summary: both transforms by name, std, residual RMS, outliers."""
-        x_name, z_name = self.frames
-        return {
-            "setup": self.setup, "method": self.method, "refined": self.refined,
-            x_name: self.X.tolist(), z_name: self.Z.tolist(),
-            "std_rotation_rad": self.std_X[0], "std_translation_m": self.std_X[1],
-            "residual_rms_rad": float(np.sqrt(np.mean(self.residual_rot**2))),
-            "residual_rms_m": float(np.sqrt(np.mean(self.residual_trans**2))),
-            "outliers": list(self.outliers), "sigma": list(self.sigma),
-        }
-
 
 def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
     if setup not in _FRAMES:

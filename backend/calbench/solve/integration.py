@@ -5,7 +5,8 @@ stereo rig's world frame) and in the robot base frame (the calibrated arm's tool
 joints recorded with the marker on each dot) give T_b_w by Eq. 16, p_b = T_b_w p_w. The
 rigid fit (`fit_rigid`, SVD) is the answer; the seed's linear 12-parameter fit (Eq. 17) is run
 beside it for comparison when the points span 3D, and its refusal is recorded when they lie
-in one plane (a single plate height makes A_T rank 9 of 12).
+in one plane (a single plate height makes A_T rank 9 of 12). The summary document is
+`io.integration_format.integration_to_dict`'s.
 """
 
 from __future__ import annotations
@@ -52,22 +53,6 @@ class IntegrationResult:
     linear: LinearFit | None
     linear_reason: str | None
     comparison: FitComparison | None
-
-    def to_dict(self) -> dict:
-        """Summary for a report: T_b_w, both fits' RMS and max (metres), the comparison."""
-        out: dict = {
-            "T_b_w": self.T_b_w.tolist(),
-            "rigid": {"rms": self.rigid.rms, "max": float(self.rigid.residuals.max()),
-                      "std_rotation_rad": self.rigid.std_rotation,
-                      "std_translation_m": self.rigid.std_translation},
-            "linear": None if self.linear is None else {
-                "rms": self.linear.rms, "max": float(self.linear.residuals.max()),
-                "rank": self.linear.rank},
-            "linear_reason": self.linear_reason,
-        }
-        if self.comparison is not None:
-            out["comparison"] = dict(vars(self.comparison))
-        return out
 
 
 def _compare(rigid: RigidFit, linear: LinearFit) -> FitComparison:

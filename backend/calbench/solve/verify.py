@@ -1,4 +1,4 @@
-"""Verification on the circular dot array: polar error tables, accuracy and repeatability.
+"""Verification on the circular dot array: polar error tables and accuracy.
 
 Seed 000 §5: a plate with dots on circles about the robot's home axis is set at heights of
 700, 800 and 900 mm; each dot is measured (by the stereo rig, by the arm's kinematic model at
@@ -15,8 +15,9 @@ about the home axis: r (mm), theta (deg) and z (mm), summarised as in Tables 3-5
 convention; the other eight rows fit this one.) Theta is undefined at the centre dot, which is
 left out of the theta statistics. Seed 002 Eq. 11-12 add the Euclidean error Er = |measured -
 nominal|, the accuracy percentage 100 (1 - mean(Er / Eu)) with Eu the distance of the nominal
-point from the measuring frame's origin, and the stability (repeatability) percentage of
-repeated measurements, 100 (1 - mean(|p_k - mean_k p| / |mean_k p|)) (§3.4).
+point from the measuring frame's origin; their stability percentage of repeated
+measurements (§3.4) is `solve.repeatability`'s. The documents of these results are
+`io.verification_format`'s.
 """
 
 from __future__ import annotations
@@ -37,10 +38,6 @@ _PURPLE = np.array([0.267, 0.005, 0.329])
 _YELLOW = np.array([0.993, 0.906, 0.144])
 
 
-def _number(x: float) -> float | None:
-    return None if not np.isfinite(x) else float(x)
-
-
 @dataclass(frozen=True)
 class ErrorSummary:
     """Signed mean, signed value of largest magnitude, and max - min of one error row."""
@@ -58,9 +55,6 @@ class ErrorSummary:
             return cls(float("nan"), float("nan"), float("nan"))
         return cls(float(e.mean()), float(e[np.argmax(np.abs(e))]), float(e.max() - e.min()))
 
-    def to_dict(self) -> dict[str, float | None]:
-        return {"mean": _number(self.mean), "max": _number(self.max), "range": _number(self.range)}
-
 
 @dataclass(frozen=True)
 class PolarErrorTable:
@@ -70,11 +64,6 @@ class PolarErrorTable:
     theta_deg: ErrorSummary
     z_mm: ErrorSummary
     n: int
-
-    def to_dict(self) -> dict[str, dict[str, float | None]]:
-        """FORMATS.md's `verification.hand_eye` shape."""
-        return {"r_mm": self.r_mm.to_dict(), "theta_deg": self.theta_deg.to_dict(),
-                "z_mm": self.z_mm.to_dict()}
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,17 +98,6 @@ class VerificationReport:
     per_height: tuple[tuple[float, PolarErrorTable], ...]
     accuracy_percent: float
     arrows: ErrorArrows
-
-    def to_dict(self) -> dict:
-        """The table in FORMATS.md's shape plus Euclidean, accuracy and per-height keys."""
-        out: dict = self.table.to_dict()
-        e = self.euclidean * 1e3
-        out["euclidean_mm"] = {"mean": float(e.mean()), "max": float(e.max()),
-                               "rms": float(np.sqrt(np.mean(e**2)))}
-        out["accuracy_percent"] = float(self.accuracy_percent)
-        out["n"] = self.table.n
-        out["per_height"] = [{"height_m": h, **t.to_dict()} for h, t in self.per_height]
-        return out
 
 
 def circular_array_points(
@@ -241,46 +219,3 @@ class BeforeAfter:
 
     before: VerificationReport
     after: VerificationReport
-
-    def to_dict(self) -> dict:
-        return {"before": self.before.to_dict(), "after": self.after.to_dict(),
-                "euclidean_rms_ratio": float(
-                    np.sqrt(np.mean(self.after.euclidean**2))
-                    / max(np.sqrt(np.mean(self.before.euclidean**2)), 1e-300))}
-
-
-@dataclass(frozen=True)
-class Repeatability:
-    """Seed 002 §3.4 stability of K repeated measurements of N points.
-
-    stability_percent: 100 (1 - mean relative deviation); mean_mm, max_mm: deviation of each
-    repetition from its point's mean; iso9283_mm: the ISO 9283 pose repeatability l + 3 S_l.
-    """
-
-    stability_percent: float
-    mean_mm: float
-    max_mm: float
-    iso9283_mm: float
-
-
-def repeatability(
-    measurements: ArrayLike, origin: ArrayLike = (0.0, 0.0, 0.0)
-) -> Repeatability:
-    """Stability of repeated measurements (K, N, 3) metres, K >= 2 repetitions of N points;
-    relative deviations are taken against the distance of each mean point from `origin`."""
-    m = np.asarray(measurements, dtype=np.float64)
-    if m.ndim != 3 or m.shape[2] != 3 or m.shape[0] < 2:
-        raise InvalidInputError(
-            f"measurements must have shape (K >= 2 repetitions, N, 3), got {m.shape}"
-        )
-    if not np.all(np.isfinite(m)):
-        raise InvalidInputError("measurements contain NaN or inf")
-    mean = m.mean(axis=0)
-    dev = np.linalg.norm(m - mean, axis=2)
-    eu = np.linalg.norm(mean - np.asarray(origin, dtype=np.float64), axis=1)
-    return Repeatability(
-        stability_percent=float(100.0 * (1.0 - np.mean(dev / eu[None, :]))),
-        mean_mm=float(dev.mean() * 1e3),
-        max_mm=float(dev.max() * 1e3),
-        iso9283_mm=float((dev.mean() + 3.0 * dev.std(ddof=1)) * 1e3),
-    )

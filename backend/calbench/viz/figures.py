@@ -23,6 +23,8 @@ import plotly.graph_objects as go
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
+from calbench.io.verification_format import polar_table_to_dict
+from calbench.solve.verify import PolarErrorTable
 from calbench.viz._plot import TEMPLATE as _TEMPLATE
 from calbench.viz._plot import figure_dict, nice_factor
 from calbench.viz.colors import PLOTLY_COLORSCALE, check_points, check_vector, rgb_css, viridis
@@ -164,7 +166,7 @@ _STATS = (("mean", "Average error"), ("max", "Maximum error"), ("range", "Error 
 
 
 def _table_doc(table: Any, which: str) -> Mapping[str, Mapping[str, float | None]]:
-    doc = table.to_dict() if hasattr(table, "to_dict") else table
+    doc = polar_table_to_dict(table) if isinstance(table, PolarErrorTable) else table
     if not isinstance(doc, Mapping) or any(key not in doc for key, _ in _ROWS):
         raise InvalidInputError(
             f"{which} must be a PolarErrorTable or a mapping with 'r_mm', 'theta_deg' and "
