@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel
@@ -60,17 +61,22 @@ def test_finds_the_fixture_through_clutter_and_occlusion():
     assert det.n_inliers > 500
 
 
-def test_error_is_unbiased_and_consistent_with_the_predicted_std_over_draws():
+def test_error_is_unbiased_and_the_predicted_std_is_the_spread_over_draws():
     rng = np.random.default_rng(1)
+    n = 20
     z = []
-    for _ in range(10):
+    for _ in range(n):
         det = find_sphere_in_depth(_scene(rng, occlude=False), CAMERA, CENTRE + 0.01, RADIUS)
         z.append((det.centre - CENTRE) / det.std)
-    # the mean of 10 unit-variance z-scores has std 0.32: a bias of 1 std (the distance
+    # the mean of 20 unit-variance z-scores has std 0.22: a bias of 1 std (the distance
     # residual gave -1.2 in depth) fails
-    assert np.all(np.abs(np.mean(z, axis=0)) < 3 / np.sqrt(len(z)))
-    # the RMS of 30 unit-variance z-scores is within ~25 % of 1
-    assert np.sqrt(np.mean(np.square(z))) < 1.4
+    assert np.all(np.abs(np.mean(z, axis=0)) < 3 / np.sqrt(n))
+    # two-sided, per axis: if the std is right, the sum of 20 squared z-scores is chi2(20),
+    # so at a family-wise 1 % over the 3 axes the RMS z-score lies in [0.56, 1.48]; a std
+    # twice too large gives 0.5, half as large 2
+    lo, hi = np.sqrt(chi2.ppf([0.01 / 6, 1 - 0.01 / 6], n) / n)
+    rms = np.sqrt(np.mean(np.square(z), axis=0))
+    assert np.all((rms > lo) & (rms < hi)), (lo, hi, rms)
 
 
 def test_free_radius_fit_recovers_the_radius():
