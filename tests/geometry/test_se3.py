@@ -69,3 +69,33 @@ def test_check_transform_names_the_problem() -> None:
     bad[0, 3] = np.nan
     with pytest.raises(InvalidInputError, match="NaN"):
         check_transform(bad)
+
+
+def test_check_transform_accepts_rounded_rigid_transforms() -> None:
+    T = _random_transforms(5, seed=3)
+    rounded = np.round(T, 9)  # what a document written with nine decimals reads back
+    np.testing.assert_array_equal(check_transform(rounded), rounded)
+    np.testing.assert_array_equal(check_transform(rounded[2], "T_r_l"), rounded[2])
+
+
+def test_check_transform_refuses_what_is_not_a_rotation() -> None:
+    scaled = np.eye(4)
+    scaled[:3, :3] *= 1.001
+    with pytest.raises(InvalidInputError, match=r"T_r_l is not a rigid transform: its rotation "
+                       r"is not orthonormal \(\|R\^T R - I\| = 0\.002"):
+        check_transform(scaled, "T_r_l")
+    mirror = np.diag([1.0, 1.0, -1.0, 1.0])
+    with pytest.raises(InvalidInputError, match=r"reflection \(determinant -1\)"):
+        check_transform(mirror)
+    projective = np.eye(4)
+    projective[3, 2] = 0.5
+    with pytest.raises(InvalidInputError, match="its last row is 0 0 0.5 1, not 0 0 0 1"):
+        check_transform(projective)
+
+
+def test_check_transform_names_the_first_bad_pose_of_a_batch() -> None:
+    T = _random_transforms(4, seed=4)
+    T[2, :3, 0] *= -1.0
+    with pytest.raises(InvalidInputError, match=r"T_c_g\[2\] is not a rigid transform"):
+        check_transform(T, "T_c_g")
+

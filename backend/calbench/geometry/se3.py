@@ -2,7 +2,8 @@
 
 `T_a_b` maps points in frame b to frame a: `p_a = T_a_b @ p_b`, so `T_a_b @ T_b_c == T_a_c`.
 Transforms are (4, 4) float64 arrays; batches are (N, 4, 4). Rotation vectors are axis * angle
-in radians; quaternions are scalar-last (x, y, z, w) as scipy gives them.
+in radians, converted by `geometry.so3.exp` and `log`; quaternions are scalar-last (x, y, z, w)
+as scipy gives them.
 """
 
 from __future__ import annotations
@@ -12,15 +13,40 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from calbench.errors import InvalidInputError
+from calbench.geometry import so3
+
+ROTATION_TOL = 1e-6
 
 
 def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
-    """Return `T` as a (4, 4) or (N, 4, 4) float64 array, or raise InvalidInputError."""
+    """Return `T` as a (4, 4) or (N, 4, 4) float64 array of rigid transforms.
+
+    Raises InvalidInputError naming the problem: the shape, a NaN or infinite entry, a rotation
+    block that is not orthonormal (|R^T R - I| beyond ROTATION_TOL, which a matrix written with
+    ten significant digits passes) or is a reflection (determinant -1), or a last row other
+    than 0 0 0 1 (within the same tolerance). For a batch the message gives the first bad index.
+    """
     arr = np.asarray(T, dtype=np.float64)
     if arr.shape[-2:] != (4, 4) or arr.ndim not in (2, 3):
         raise InvalidInputError(f"{name} must be a 4x4 transform, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"{name} contains NaN or infinite values")
+    batch = arr.reshape(-1, 4, 4)
+    R = batch[:, :3, :3]
+    off = np.abs(np.einsum("nij,nik->njk", R, R) - np.eye(3)).max(axis=(1, 2))
+    row = np.abs(batch[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
+    reflected = np.linalg.det(R) < 0
+    bad = (off > ROTATION_TOL) | reflected | (row > ROTATION_TOL)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        where = f"{name}[{i}]" if arr.ndim == 3 else name
+        if off[i] > ROTATION_TOL:
+            detail = f"its rotation is not orthonormal (|R^T R - I| = {off[i]:.3g})"
+        elif reflected[i]:
+            detail = "its rotation is a reflection (determinant -1)"
+        else:
+            detail = f"its last row is {' '.join(f'{v:g}' for v in batch[i, 3])}, not 0 0 0 1"
+        raise InvalidInputError(f"{where} is not a rigid transform: {detail}")
     return arr
 
 
@@ -37,16 +63,13 @@ def from_R_t(R: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
 
 def from_rotvec_t(rotvec: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
     """Build transforms from rotation vectors (..., 3) in rad and translations (..., 3) in m."""
-    rotvec = np.asarray(rotvec, dtype=np.float64)
-    R = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(rotvec.shape[:-1] + (3, 3))
-    return from_R_t(R, t)
+    return from_R_t(so3.exp(rotvec), t)
 
 
 def to_rotvec_t(T: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Split transforms (..., 4, 4) into rotation vectors (..., 3) in rad and translations."""
     T = np.asarray(T, dtype=np.float64)
-    rv = Rotation.from_matrix(T[..., :3, :3].reshape(-1, 3, 3)).as_rotvec()
-    return rv.reshape(T.shape[:-2] + (3,)), T[..., :3, 3].copy()
+    return so3.log(T[..., :3, :3]), T[..., :3, 3].copy()
 
 
 def from_quat_t(quat_xyzw: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
@@ -90,9 +113,7 @@ def transform_points(T_a_b: ArrayLike, points_b: ArrayLike) -> NDArray[np.float6
 
 def rotation_angle(R: ArrayLike) -> NDArray[np.float64]:
     """Rotation angle in rad of rotation matrices (..., 3, 3), robust near 0 and pi."""
-    R = np.asarray(R, dtype=np.float64)
-    rv = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec()
-    return np.linalg.norm(rv, axis=-1).reshape(R.shape[:-2])
+    return np.linalg.norm(so3.log(R), axis=-1)
 
 
 def nearest_rotation(M: ArrayLike) -> NDArray[np.float64]:

@@ -48,8 +48,18 @@ def jr(phi: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.eye(3) - (1 - math.cos(th)) / th**2 * S + (th - math.sin(th)) / th**3 * (S @ S)
 
 
-def exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation matrix (3, 3) of one rotation vector (3,) by Rodrigues' formula."""
+def exp(phi: ArrayLike) -> NDArray[np.float64]:
+    """Rotation matrices (..., 3, 3) of rotation vectors (..., 3) in rad.
+
+    The one rotation-vector-to-matrix path. One vector by Rodrigues' formula in scalar math
+    (6 us; scipy takes 11): the hand-eye and kinematic solvers call it on every evaluation
+    (`bench/bench_handeye.py`, `bench/bench_kinematic.py`). A batch through scipy, which beats
+    a numpy Rodrigues from a few vectors on (10 us for 40, numpy 19).
+    """
+    phi = np.asarray(phi, dtype=np.float64)
+    if phi.shape != (3,):
+        R = Rotation.from_rotvec(phi.reshape(-1, 3)).as_matrix()
+        return R.reshape(phi.shape[:-1] + (3, 3))
     th = math.sqrt(float(phi @ phi))
     S = skew(phi)
     if th < 1e-8:
@@ -57,8 +67,17 @@ def exp(phi: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.eye(3) + math.sin(th) / th * S + (1 - math.cos(th)) / th**2 * (S @ S)
 
 
-def log(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation vectors (N, 3) of rotation matrices (N, 3, 3); scipy near pi."""
+def log(R: ArrayLike) -> NDArray[np.float64]:
+    """Rotation vectors (..., 3) in rad of rotation matrices (..., 3, 3).
+
+    The one matrix-to-rotation-vector path: the angle from the trace, the axis from the
+    antisymmetric part, in numpy (22 us for 20 rotations, scipy 79; the hand-eye residual
+    calls it on every evaluation, `bench/bench_handeye.py`); scipy within 1e-3 rad of pi, where
+    the antisymmetric part vanishes.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
     c = np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
     th = np.arccos(c)
     v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
@@ -69,4 +88,4 @@ def log(R: NDArray[np.float64]) -> NDArray[np.float64]:
     near_pi = th > np.pi - 1e-3
     if np.any(near_pi):
         phi[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
-    return phi
+    return phi.reshape(shape + (3,))

@@ -32,7 +32,6 @@ from calbench.vision.stereo.epipolar import (
     essential_from_fundamental,
     fundamental_8point,
     fundamental_from_rig,
-    ideal_pixels,
 )
 from calbench.vision.stereo.pairs import (
     AGREE_DEG,
@@ -67,6 +66,8 @@ from calbench.vision.stereo.rig import (
 from calbench.vision.stereo.triangulation import (
     Triangulation,
     check_points_2d,
+    ideal_from_normalised,
+    ideal_pixels,
     normalised_points,
     triangulate_ideal,
     triangulate_linear,
@@ -108,6 +109,7 @@ __all__ = [
     "fit_parallel_focal",
     "fundamental_8point",
     "fundamental_from_rig",
+    "ideal_from_normalised",
     "ideal_pixels",
     "intrinsics_vector",
     "normalised_points",

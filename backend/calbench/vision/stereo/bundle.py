@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calbench.errors import DegenerateDataError, SolverError
-from calbench.geometry.se3 import from_rotvec_t, invert
+from calbench.geometry.se3 import from_rotvec_t, invert, to_rotvec_t
 from calbench.vision._schur_lm import (
     NormalEquations,
     schur_complement,
@@ -150,12 +150,6 @@ def _levenberg_marquardt(pb: _Problem, a, b, max_iterations: int = 100):
     return a, b, res, ne
 
 
-def _rotvec_t(T: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(rotvec, t) (6,) of T (4, 4) by `cv2.Rodrigues`: the same as se3.to_rotvec_t at a
-    fraction of scipy's per-call cost."""
-    return np.concatenate([cv2.Rodrigues(np.ascontiguousarray(T[:3, :3]))[0].ravel(), T[:3, 3]])
-
-
 def _inversion_jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
     """d(rotvec, t of inv(T)) / d(rotvec, t of T) at p (6,): inv(T) has rotvec -r and
     translation -R(r)^T t, differentiated through `cv2.Rodrigues`' Jacobian."""
@@ -194,10 +188,10 @@ def refine_stereo(
         n_intr=n_intr,
     )
     # the state holds T_l_r, which enters the left projections directly
-    a0 = [_rotvec_t(invert(T_r_l))]
+    a0 = [np.concatenate(to_rotvec_t(invert(T_r_l)))]
     if n_intr:
         a0 += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
-    b0 = np.array([_rotvec_t(T) for T in T_r_w])
+    b0 = np.concatenate(to_rotvec_t(np.asarray(T_r_w)), axis=1)
     try:
         a, b, res, ne = _levenberg_marquardt(pb, np.concatenate(a0), b0)
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):

@@ -41,10 +41,11 @@ from calbench.vision.stereo.epipolar import (
     essential_from_fundamental,
     fundamental_8point,
     fundamental_from_rig,
-    ideal_pixels,
 )
 from calbench.vision.stereo.triangulation import (
     check_points_2d,
+    ideal_from_normalised,
+    ideal_pixels,
     normalised_points,
     triangulate_ideal,
 )
@@ -185,11 +186,6 @@ def _solve_pnp(camera: CameraModel, obj: ArrayLike, uv: ArrayLike, flags: int):
     return from_rotvec_t(rvec.ravel(), tvec.ravel())
 
 
-def _ideal(camera: CameraModel, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Ideal pixels (N, 2) of normalised coordinates x (N, 2), as `ideal_pixels` gives them."""
-    return x @ camera.K[:2, :2].T + camera.K[:2, 2]
-
-
 def _normalised(camera: CameraModel, uv: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
     """Normalised coordinates (sum N_v, 2) of every view's pixels, undistorted in one call."""
     return normalised_points(camera, np.vstack(uv))
@@ -218,7 +214,7 @@ def _linear_stereo(
     """The seed's linear estimate of T_r_l: 8-point F, E, SVD with cheirality, metric scale.
 
     x_l, x_r: the normalised coordinates of all views' pixels, stacked (`_normalised`)."""
-    q_l, q_r = _ideal(camera_l, x_l), _ideal(camera_r, x_r)
+    q_l, q_r = ideal_from_normalised(camera_l, x_l), ideal_from_normalised(camera_r, x_r)
     fit = fundamental_8point(q_l, q_r, ransac=ransac)
     E = essential_from_fundamental(fit.F, camera_l.K, camera_r.K)
     T_r_l, n_front = decompose_essential(E, x_l[fit.inliers], x_r[fit.inliers])
@@ -344,7 +340,7 @@ def calibrate_stereo(
     per_view = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
     if rejected or refine_intrinsics:  # other views or other cameras than the start's
         x_l, x_r = _normalised(cam_l, views.uv_l), _normalised(cam_r, views.uv_r)
-    q_l, q_r = _ideal(cam_l, x_l), _ideal(cam_r, x_r)
+    q_l, q_r = ideal_from_normalised(cam_l, x_l), ideal_from_normalised(cam_r, x_r)
     epi = epipolar_errors(F, q_l, q_r)
     X = triangulate_ideal(cam_l.K, cam_r.K, invert(T_r_l), q_l, q_r)
     on_board = np.vstack(

@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.vision.camera import CameraModel, undistort_points
+from calbench.vision.detect.gray import to_gray
 from calbench.vision.stereo.rectify import Rectification, rectify_stereo
 
 
@@ -46,7 +47,7 @@ def _check_image(image: ArrayLike, camera: CameraModel, name: str) -> NDArray[np
             f"{name} image must be uint8 (H, W) or (H, W, 3) with (W, H) = {(w, h)} of its "
             f"camera, got {img.dtype} {img.shape}"
         )
-    return img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)  # type: ignore[return-value]
+    return to_gray(img)
 
 
 def _right_disparity(

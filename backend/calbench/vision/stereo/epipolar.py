@@ -29,7 +29,6 @@ from calbench.geometry.so3 import skew
 from calbench.vision.camera import CameraModel
 from calbench.vision.stereo.triangulation import (
     check_points_2d,
-    normalised_points,
     triangulate_linear,
 )
 
@@ -152,8 +151,3 @@ def epipolar_errors(F: ArrayLike, q_l: ArrayLike, q_r: ArrayLike) -> NDArray[np.
     d_l = alg / np.linalg.norm(line_l[:, :2], axis=1)
     d_r = alg / np.linalg.norm(line_r[:, :2], axis=1)
     return np.sqrt((d_l**2 + d_r**2) / 2.0)
-
-
-def ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
-    """Undistorted pixels (N, 2) of distorted pixels (N, 2) under the same K."""
-    return normalised_points(camera, points_px) @ camera.K[:2, :2].T + camera.K[:2, 2]

@@ -63,9 +63,16 @@ def normalised_points(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.f
     return undistort_points(camera, pts)
 
 
-def _ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
-    xy = normalised_points(camera, points_px)
-    return xy @ camera.K[:2, :2].T + camera.K[:2, 2]
+def ideal_from_normalised(camera: CameraModel, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Ideal pixels (N, 2) of normalised image coordinates x (N, 2): K alone, no distortion.
+
+    For a caller that needs both, so that the pixels are undistorted once."""
+    return x @ camera.K[:2, :2].T + camera.K[:2, 2]
+
+
+def ideal_pixels(camera: CameraModel, points_px: ArrayLike) -> NDArray[np.float64]:
+    """Undistorted pixels (N, 2) of distorted pixels (N, 2) under the same K."""
+    return ideal_from_normalised(camera, normalised_points(camera, points_px))
 
 
 def _solve_normal(Jt: NDArray[np.float64], rt: NDArray[np.float64], eps: float):
@@ -182,8 +189,8 @@ def triangulate_points(
     if method not in ("linear", "optimal"):
         raise InvalidInputError(f"method must be 'linear' or 'optimal', got {method!r}")
     T_l_r = invert(check_transform(T_r_l, "T_r_l"))
-    u_l = _ideal_pixels(camera_l, points_l)
-    u_r = _ideal_pixels(camera_r, points_r)
+    u_l = ideal_pixels(camera_l, points_l)
+    u_r = ideal_pixels(camera_r, points_r)
     if len(u_l) != len(u_r):
         raise InvalidInputError(
             f"points_l and points_r must pair up row by row, got {len(u_l)} and {len(u_r)}"
