@@ -73,8 +73,8 @@ def make_huey(settings: Settings, *, engine: Engine | None = None, name: str = "
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         huey = SqliteHuey(name=name, filename=str(settings.queue_file), results=False)
     runtime = _Runtime(settings, engine, _heartbeat_interval(settings.job_stale_after_s))
-    huey.calbench_runtime = runtime  # type: ignore[attr-defined]
-    huey.calbench_task = huey.task(name=TASK_NAME)(  # type: ignore[attr-defined]
+    huey.calbench_runtime = runtime
+    huey.calbench_task = huey.task(name=TASK_NAME)(
         lambda job_id: run_job(
             runtime.get_engine(),
             job_id,
@@ -125,7 +125,7 @@ def submit(
             step_name=step_name,
         )
     try:
-        huey.calbench_task(job_id)  # type: ignore[attr-defined]
+        huey.calbench_task(job_id)
     except Exception as exc:  # the queue's own errors (Redis down, disk full) vary by backend
         _finish(engine, job_id, None, state="failed", error=f"could not queue the job: {exc}")
         raise StorageError(f"could not queue job {job_id}: {exc}") from exc
@@ -182,10 +182,10 @@ def recover_interrupted(
         rows = conn.execute(
             select(JOBS.c.id, JOBS.c.worker, JOBS.c.heartbeat_at).where(JOBS.c.state == "running")
         ).all()
-    dead = [
-        job_id
-        for job_id, worker, beat in rows
-        if beat is None or beat < cutoff or _dead_local_worker(worker)
+    dead: list[str] = [
+        str(row.id)
+        for row in rows
+        if row.heartbeat_at is None or row.heartbeat_at < cutoff or _dead_local_worker(row.worker)
     ]
     if not dead:
         return []
@@ -324,7 +324,7 @@ def _finish(
             db.add(result)
             db.flush()
             values.update(result_id=result.id, progress=1.0, message="done")
-        updated = db.execute(update(JOBS).where(ours).values(**values)).rowcount
+        updated = db.connection().execute(update(JOBS).where(ours).values(**values)).rowcount
         if updated != 1:
             log.warning("job %s was no longer ours; its final state %s is dropped", job_id, state)
             db.rollback()

@@ -77,7 +77,8 @@ def list_modules_with_versions(session: Session) -> list[tuple[Module, int | Non
         .outerjoin(latest, latest.c.module_id == Module.id)
         .order_by(col(Module.harvester), col(Module.position), col(Module.id))
     )
-    return [(module, version) for module, version in session.execute(query).all()]
+    rows: list[tuple[Module, int | None]] = [tuple(row) for row in session.execute(query).all()]  # type: ignore[misc]
+    return rows
 
 
 def publish(

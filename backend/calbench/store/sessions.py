@@ -58,6 +58,7 @@ def create_session(
     )
     session.add(cal)
     session.flush()  # gives cal.id for the steps, still in the one transaction
+    assert cal.id is not None
     for position, name in enumerate(steps):
         state = states.get(name, "locked")
         session.add(Step(session_id=cal.id, name=name, position=position, state=state))

@@ -8,6 +8,7 @@ test that the migrated schema equals the models.
 from __future__ import annotations
 
 from alembic import context
+from sqlalchemy import Connection
 from sqlmodel import SQLModel
 
 import calbench.store.models  # noqa: F401  (registers the tables on SQLModel.metadata)
@@ -15,7 +16,7 @@ import calbench.store.models  # noqa: F401  (registers the tables on SQLModel.me
 config = context.config
 
 
-def _run(connection) -> None:  # type: ignore[no-untyped-def]
+def _run(connection: Connection) -> None:
     context.configure(
         connection=connection,
         target_metadata=SQLModel.metadata,
