@@ -38,8 +38,8 @@ Boards (`--board`): `chessboard` counts inner corners with `--cols` and `--rows`
 square side `--square` in metres. `dotgrid` is the kiwifruit grid of dots (13 x 17 dots, 50 mm
 apart).
 
-The server commands (`serve`, `demo`, `worker`, `user`, `token`) are added to this page by the
-generator as they land.
+The server's own commands (`serve`, `demo`) come with the server; the generator adds every
+command to this page as it lands.
 """
 
 
