@@ -17,6 +17,7 @@ import pytest
 from calbench.errors import InvalidInputError
 from calbench.io import schemas
 from calbench.io.camera_format import camera_from_dict, camera_to_dict
+from calbench.io.configurations_format import configurations_from_dict
 from calbench.io.kinematic_format import dataset_from_dict, dataset_to_dict, result_from_dict
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.io.stereo_format import stereo_from_dict, stereo_to_dict
@@ -31,16 +32,11 @@ READERS: dict[str, Callable[[Any], Any]] = {
     "calbench/stereo@1": stereo_from_dict,
     "calbench/kinematic-dataset@1": dataset_from_dict,
     "calbench/kinematic-result@1": result_from_dict,
+    "calbench/configurations@1": configurations_from_dict,
 }
-try:  # the configurations reader is arriving in io/ while these docs are written
-    from calbench.io.configurations_format import configurations_from_dict
-
-    READERS["calbench/configurations@1"] = configurations_from_dict
-except ImportError:  # pragma: no cover
-    pass
 # formats that no io reader reads (the simulator's truth is written above io, never read):
 # their examples are checked against the schema only
-SCHEMA_ONLY = {"calbench/configurations@1", "calbench/sim-truth@1"} - set(READERS)
+SCHEMA_ONLY = {"calbench/sim-truth@1"}
 PLACEHOLDER = re.compile(r"(calbench/[a-z-]+@\d+)")
 
 
@@ -133,11 +129,7 @@ def test_what_calbench_writes_fits_the_schemas() -> None:
 
 def test_sim_truth_as_written_fits_its_schema() -> None:
     from calbench.hardware.sim import build_modules
-
-    try:
-        from calbench.hardware.sim.truth_format import truth_to_dict
-    except ImportError:  # pragma: no cover - before the move out of cli/sim.py
-        from calbench.cli.sim import truth_to_dict  # type: ignore[attr-defined,no-redef]
+    from calbench.hardware.sim.truth_format import truth_to_dict
 
     for preset in ("kiwifruit", "robonaut", "rvm1"):
         module = build_modules(preset, 0, speed_factor=1e6)["m1"]

@@ -23,13 +23,13 @@ from typing import Any
 
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import CAMERA_FORMAT
+from calbench.io.configurations_format import FORMAT as CONFIGURATIONS_FORMAT
 from calbench.io.kinematic_format import DATASET_FORMAT, RESULT_FORMAT, VARIANTS
 from calbench.io.robot_format import _NAMED_TYPES
 from calbench.io.robot_format import FORMAT as ROBOT_FORMAT
 from calbench.io.stereo_format import STEREO_FORMAT
 
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
-CONFIGURATIONS_FORMAT = "calbench/configurations@1"
 # written by the simulator (`calbench sim dataset`), which sits above io and cannot be imported
 SIM_TRUTH_FORMAT = "calbench/sim-truth@1"
 DOCS = "docs/formats.md"
