@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle, to_rotvec_t
@@ -144,19 +145,78 @@ def test_bundle_reaches_the_opencv_stereo_calibrate_optimum() -> None:
 
 
 def test_predicted_std_matches_the_spread_over_seeds() -> None:
-    baselines, rotvecs, predicted_b, predicted_rv = [], [], [], []
-    for seed in range(24):
+    n = 100
+    baselines, rotvecs, ts, predicted_b, predicted_rv, predicted_t = [], [], [], [], [], []
+    for seed in range(n):
         obj, L, R, _ = synthetic_views(np.random.default_rng(100 + seed), n_views=5, noise_px=0.3)
         res = calibrate_stereo(obj, L, R, CAM_L, CAM_R, init="pnp")
         baselines.append(res.baseline)
         rotvecs.append(to_rotvec_t(res.T_r_l)[0])
+        ts.append(res.T_r_l[:3, 3])
         predicted_b.append(res.std["baseline"])
         predicted_rv.append(res.std["rotvec"])
-    ratio_b = np.std(baselines, ddof=1) / np.mean(predicted_b)
-    ratio_rv = np.std(rotvecs, axis=0, ddof=1) / np.mean(predicted_rv, axis=0)
-    # 24 samples: the sample std is within about +-30 % of the truth at 2 sigma
-    assert 0.6 < ratio_b < 1.5
-    assert np.all((ratio_rv > 0.6) & (ratio_rv < 1.5))
+        predicted_t.append(res.std["t"])
+    ratio = np.concatenate([
+        [np.std(baselines, ddof=1) / np.mean(predicted_b)],
+        np.std(rotvecs, axis=0, ddof=1) / np.mean(predicted_rv, axis=0),
+        np.std(ts, axis=0, ddof=1)[1:] / np.mean(predicted_t, axis=0)[1:],  # x is the baseline
+    ])
+    # (n - 1) s^2 / std^2 ~ chi2(n - 1) for each of the 6 figures (baseline, rotvec, t y and
+    # z); at a family-wise 1 % (0.083 % each, two-sided) chi2(99) gives [0.78, 1.23]
+    a = 0.01 / len(ratio)
+    lo, hi = np.sqrt(chi2.ppf([a / 2, 1 - a / 2], n - 1) / (n - 1))
+    assert np.all((ratio > lo) & (ratio < hi)), (lo, hi, ratio)
+
+
+def test_epipolar_rms_is_opencvs_distance_to_the_epilines_of_the_returned_f() -> None:
+    obj, L, R, _ = synthetic_views(np.random.default_rng(3), n_views=8, noise_px=0.2)
+    res = calibrate_stereo(obj, L, R, CAM_L, CAM_R)
+    # undistorted by OpenCV, the epilines of F^T (OpenCV's x_r^T F x_l = 0) by OpenCV
+    q_l = cv2.undistortPoints(np.vstack(L)[:, None], CAM_L.K, CAM_L.dist, P=CAM_L.K)
+    q_r = cv2.undistortPoints(np.vstack(R)[:, None], CAM_R.K, CAM_R.dist, P=CAM_R.K)
+    line_r = cv2.computeCorrespondEpilines(q_l, 1, res.F.T).reshape(-1, 3)  # a^2 + b^2 = 1
+    line_l = cv2.computeCorrespondEpilines(q_r, 2, res.F.T).reshape(-1, 3)
+    d_r = np.sum(line_r[:, :2] * q_r.reshape(-1, 2), axis=1) + line_r[:, 2]
+    d_l = np.sum(line_l[:, :2] * q_l.reshape(-1, 2), axis=1) + line_l[:, 2]
+    expected = np.sqrt(np.mean((d_l**2 + d_r**2) / 2))
+    # equal up to OpenCV's iterative undistortion (~1e-7 px)
+    assert res.epipolar_rms_px == pytest.approx(expected, rel=1e-5)
+    # and the size the noise gives: about sqrt(2) x 0.2 px, a little less after the fit
+    assert 0.25 < expected < 0.30
+
+
+def _ideal(K: np.ndarray, T: np.ndarray, obj: np.ndarray) -> np.ndarray:
+    x = obj @ T[:3, :3].T + T[:3, 3]
+    return x[:, :2] / x[:, 2:] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+
+
+def _triangulate(P_l: np.ndarray, P_r: np.ndarray, q_l: np.ndarray, q_r: np.ndarray):
+    X = cv2.triangulatePoints(P_l, P_r, q_l.T, q_r.T)
+    return (X[:3] / X[3]).T
+
+
+def test_triangulation_rms_is_what_the_pixel_noise_predicts() -> None:
+    noise = 0.2
+    obj, L, R, T_true = synthetic_views(np.random.default_rng(3), n_views=8, noise_px=noise)
+    res = calibrate_stereo(obj, L, R, CAM_L, CAM_R)
+    # first-order error of OpenCV's triangulation (right-camera frame) at the true pixels:
+    # E|dX|^2 = noise^2 |J|_F^2 with J = dX / d(u_l, v_l, u_r, v_r) by central differences
+    P_r, P_l = CAM_R.K @ np.eye(4)[:3], CAM_L.K @ invert(T_R_L)[:3]
+    var = []
+    for o, T in zip(obj, T_true, strict=True):
+        u_l, u_r = _ideal(CAM_L.K, invert(T_R_L) @ T, o), _ideal(CAM_R.K, T, o)
+        J = np.zeros((len(o), 3, 4))
+        for k in range(4):
+            d = np.zeros(4)
+            d[k] = 1e-4
+            J[:, :, k] = (_triangulate(P_l, P_r, u_l + d[:2], u_r + d[2:])
+                          - _triangulate(P_l, P_r, u_l - d[:2], u_r - d[2:])) / 2e-4
+        var.append(noise**2 * np.sum(J**2, axis=(1, 2)))
+    predicted = np.sqrt(np.mean(np.concatenate(var)))
+    assert 1e-3 < predicted < 2e-3  # mostly depth: z^2 sqrt(2) noise / (f b) = 1.3 mm at 0.75 m
+    # 504 points with a depth-dominated error: the RMS is within 3.3 x 1/sqrt(2 x 504) = 10 %
+    # of its expectation; 5 % more for the board poses' own error and the linearisation
+    assert res.triangulation_rms_m == pytest.approx(predicted, rel=0.15)
 
 
 def test_a_mislabelled_pair_is_rejected_and_the_rig_still_recovered() -> None:
