@@ -55,3 +55,44 @@ class StereoCamera(Protocol):
     image_size: tuple[int, int]
 
     def capture(self) -> StereoFrame: ...
+
+
+@dataclass(frozen=True)
+class DotReading:
+    """A marker dot drawn on the constraint plate and read off it (seed 000 §4.3): the joint
+    readings (n,) rad with the marker pressed, the dot's deviation dx, dy (m) from its target
+    dot in the plate tool's frame (read under the magnifier) and the dial gauge's compression
+    (m) along the tool's z."""
+
+    joints: NDArray[np.float64]
+    dx: float
+    dy: float
+    dial: float
+
+
+@runtime_checkable
+class Fixture(Protocol):
+    """The technician's hands at the measurement rig of seed 000 §4, for a rig that can be
+    driven without a person (the simulator, an automated plate). A real module has none: there
+    the technician mounts, tilts and reads, and the pages say what to do.
+
+    Targets are "checkerboard", "dotgrid" or "circular" (the verification array); heights are
+    the plate's height above the robot base in metres.
+    """
+
+    def mount(self, target: str, *, height: float) -> None:
+        """Put `target` on the plate, level, at `height`."""
+        ...
+
+    def present_view(self, k: int, n: int) -> None:
+        """Tilt and shift the board with the ball head to the k-th of n views that together
+        cover both cameras' fields (k = 0 .. n-1)."""
+        ...
+
+    def mark_dots(
+        self, xy_g: NDArray[np.float64], *, model: object, T_b_w: NDArray[np.float64]
+    ) -> list[DotReading | None]:
+        """Drive the marker, through the Robot and with the arm `model` and `T_b_w` the
+        controller believes, onto each target dot xy_g (N, 2) m of the mounted tool, touch
+        off, mark and read each dot; None for a dot the arm cannot reach."""
+        ...

@@ -1,0 +1,133 @@
+"""The modules' hardware through the server that owns it: the overview card, the live stereo
+frame with detections, the robot's joints, a move (checked against the limits before anything
+moves), the emergency stop, and the simulator's truth and power cycle (simulator only)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+from fastapi import APIRouter, Response
+from pydantic import BaseModel, Field
+
+from calbench.api.deps import DbDep, StateDep
+from calbench.api.security import role
+from calbench.errors import InvalidInputError, NotFoundError
+from calbench.hardware.sim import get_module
+from calbench.hardware.sim.truth_format import truth_to_dict
+from calbench.store import modules as module_repo
+from calbench.store import sessions as session_repo
+from calbench.vision.stereo import target_points
+from calbench.viz.overlay import draw_detections
+from calbench.workflow.targets import default_target
+
+router = APIRouter(prefix="/api/v1", tags=["hardware"])
+
+
+@router.get("/modules/{module_id}/status", **role("read"))
+def status(module_id: str, db: DbDep) -> dict[str, Any]:
+    """The overview card: published version and age, the last daily check's drift and
+    whether a full calibration is due, and the open session."""
+    module = module_repo.get_module(db, module_id=module_id)
+    if module is None:
+        raise NotFoundError(f"module {module_id!r} does not exist")
+    pub = module_repo.current_publication(db, module_id=module_id)
+    daily = None
+    for p in module_repo.publication_history(db, module_id=module_id):
+        if "daily" in p.document:
+            daily = p.document["daily"]
+            break
+    open_sessions = [s for s in session_repo.list_sessions(db, module_id=module_id)
+                     if s.state == "open"]
+    age = None if pub is None else (datetime.now(UTC) - pub.published_at).total_seconds()
+    return {
+        "id": module.id, "name": module.name, "position": module.position,
+        "harvester": module.harvester,
+        "calibration_version": None if pub is None else pub.version,
+        "published_at": None if pub is None else pub.document["published_at"],
+        "age_s": age, "kind": None if pub is None else pub.document.get("kind"),
+        "drift_m": None if daily is None else daily["drift_m"],
+        "drift_threshold_m": None if daily is None else daily["threshold_m"],
+        "full_due": pub is None or bool(daily and daily["full_due"]),
+        "open_session": None if not open_sessions else open_sessions[0].id,
+        "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
+    }
+
+
+@router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)
+def frame(module_id: str, state: StateDep,
+          target: Literal["checkerboard", "dotgrid", "none"] = "checkerboard") -> Response:
+    """The module's stereo frame now, left and right side by side, with the detections drawn
+    (green when the whole board is found, red otherwise) as JPEG."""
+    rig = state.rig(module_id)
+    shot = rig.camera.capture()
+    halves = []
+    for image in (shot.left, shot.right):
+        image = image.copy()
+        if target != "none":
+            got = target_points(image, default_target(target))
+            image = draw_detections(image, np.zeros((0, 2)) if got is None else got[1],
+                                    got is not None)
+        halves.append(image)
+    ok, data = cv2.imencode(".jpg", np.hstack(halves), [cv2.IMWRITE_JPEG_QUALITY, 80])
+    assert ok
+    return Response(data.tobytes(), media_type="image/jpeg", headers={"Cache-Control": "no-store"})
+
+
+@router.get("/modules/{module_id}/robot", **role("read"))
+def robot(module_id: str, state: StateDep) -> dict[str, Any]:
+    """The robot's joint names, limits (rad) and readings (rad)."""
+    r = state.rig(module_id).robot
+    return {"joint_names": list(r.joint_names), "lower": np.asarray(r.lower).tolist(),
+            "upper": np.asarray(r.upper).tolist(), "joints": r.read_joints().tolist()}
+
+
+class Move(BaseModel):
+    joints: list[float] = Field(..., min_length=1, max_length=16)
+
+
+@router.post("/modules/{module_id}/robot/move", **role("technician"))
+def move(module_id: str, body: Move, state: StateDep) -> dict[str, Any]:
+    """Move the robot to the joints (rad); refused before any motion outside the limits."""
+    rig = state.rig(module_id)
+    rig.move_to(body.joints)
+    return {"joints": rig.robot.read_joints().tolist()}
+
+
+@router.post("/estop", **role("technician"))
+def estop(state: StateDep) -> dict[str, Any]:
+    """Stop every robot of this server at once."""
+    for rig in state.rigs.values():
+        rig.stop()
+    return {"stopped": sorted(state.rigs)}
+
+
+def _sim(module_id: str, state) -> Any:
+    """The simulated module behind `module_id`; NotFoundError when it is real hardware."""
+    state.rig(module_id)
+    with state.db() as db:
+        module = module_repo.get_module(db, module_id=module_id)
+    hardware = {} if module is None else module.hardware
+    if hardware.get("robot", {}).get("adapter") != "sim":
+        raise NotFoundError(f"module {module_id!r} is not simulated")
+    cfg = hardware["robot"]
+    return get_module(cfg["preset"], int(cfg.get("seed", 0)), cfg.get("module", module_id))
+
+
+@router.get("/sim/modules/{module_id}/truth", **role("technician"))
+def truth(module_id: str, state: StateDep) -> dict[str, Any]:
+    """The simulator's ground truth in the shape of the published calibration document."""
+    return truth_to_dict(_sim(module_id, state).truth())
+
+
+@router.post("/sim/modules/{module_id}/power-cycle", **role("technician"))
+def power_cycle(module_id: str, state: StateDep) -> dict[str, Any]:
+    """Power the simulated module off and on: its encoders get new offsets (rad)."""
+    sim = _sim(module_id, state)
+    with state.rig(module_id).lock:
+        offsets = sim.power_cycle()
+    if not np.all(np.isfinite(offsets)):
+        raise InvalidInputError("the simulator gave non-finite offsets")
+    return {"encoder_offsets": offsets.tolist()}

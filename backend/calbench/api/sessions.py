@@ -1,0 +1,334 @@
+"""The technician API of sessions: start one, read it and its steps, capture, run a step's
+automatic sequence, enter the marker readings, solve, redo, and publish. Thin routes: each
+parses, calls the workflow, and returns its answer."""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, File, Query, Response, UploadFile
+from pydantic import BaseModel, Field
+
+from calbench import jobs
+from calbench.api.deps import DbDep, StateDep, UserDep
+from calbench.api.security import role
+from calbench.errors import InvalidInputError, NotFoundError
+from calbench.hardware.protocols import StereoFrame
+from calbench.io.images import decode_image
+from calbench.store import modules as module_repo
+from calbench.store import results as result_repo
+from calbench.store import sessions as session_repo
+from calbench.store.blobs import check_sha
+from calbench.workflow import capture, inputs, publish, sessions
+from calbench.workflow.checks import check_views, coverage_cells
+
+router = APIRouter(prefix="/api/v1", tags=["sessions"])
+FileDep = Annotated[UploadFile, File()]
+
+
+class SessionCreate(BaseModel):
+    kind: Literal["full", "daily"]
+
+
+def session_view(db, session_id: int) -> dict[str, Any]:
+    """A session with its steps (state, message, what they need and capture)."""
+    steps = sessions.refresh(db, session_id)
+    cal, proc = sessions.get_session(db, session_id)
+    out = []
+    for step in steps:
+        spec = proc.step(step.name)
+        n = len(session_repo.list_captures(db, session_id=session_id, step_name=step.name,
+                                           include_dropped=False))
+        out.append({"name": step.name, "title": spec.title, "state": step.state,
+                    "message": step.message, "needs": list(spec.needs), "capture": spec.capture,
+                    "target": spec.target, "min_captures": spec.min_captures, "captures": n,
+                    "result_id": step.result_id, "job_id": step.data.get("job_id"),
+                    "sequence_job_id": step.data.get("sequence_job_id")})
+    return {"id": cal.id, "module_id": cal.module_id, "kind": cal.kind, "title": proc.title,
+            "state": cal.state, "created_by": cal.created_by, "base_version": cal.base_version,
+            "created_at": cal.created_at.isoformat(), "steps": out}
+
+
+@router.post("/modules/{module_id}/sessions", status_code=201, **role("technician"))
+def start(module_id: str, body: SessionCreate, db: DbDep, user: UserDep) -> dict[str, Any]:
+    """Start a full calibration or a daily check of the module."""
+    cal = sessions.start_session(db, module_id=module_id, kind=body.kind, user=user.name)
+    assert cal.id is not None
+    return session_view(db, cal.id)
+
+
+@router.get("/sessions", **role("read"))
+def list_sessions(db: DbDep, module_id: str | None = None) -> list[dict[str, Any]]:
+    """Sessions, newest first (of one module with ?module_id=)."""
+    rows = session_repo.list_sessions(db, module_id=module_id)
+    return [{"id": s.id, "module_id": s.module_id, "kind": s.kind, "state": s.state,
+             "created_by": s.created_by, "created_at": s.created_at.isoformat()} for s in rows]
+
+
+@router.get("/sessions/{session_id}", **role("read"))
+def get_session(session_id: int, db: DbDep) -> dict[str, Any]:
+    """A session and its steps."""
+    return session_view(db, session_id)
+
+
+def _capture_view(c) -> dict[str, Any]:
+    meta = {k: v for k, v in c.meta.items() if k != "detections"}
+    found = {side: {"found": d.get("found"), "n": d.get("n")}
+             for side, d in c.meta.get("detections", {}).items()}
+    return {"seq": c.seq, "created_at": c.created_at.isoformat(), "joints": c.joints,
+            "images": sorted(c.images), "found": found, "meta": meta, "dropped": c.dropped}
+
+
+@router.get("/sessions/{session_id}/steps/{name}", **role("read"))
+def get_step(session_id: int, name: str, db: DbDep) -> dict[str, Any]:
+    """A step: state, instructions, what is missing, its captures, readings and result."""
+    sessions.refresh(db, session_id)
+    _, spec, step = sessions.get_step(db, session_id, name)
+    caps = session_repo.list_captures(db, session_id=session_id, step_name=name)
+    kept = [c for c in caps if c.dropped is None]
+    view: dict[str, Any] = {
+        "name": name, "title": spec.title, "instructions": spec.instructions,
+        "state": step.state, "message": step.message, "needs": list(spec.needs),
+        "capture": spec.capture, "target": spec.target, "min_captures": spec.min_captures,
+        "captures": [_capture_view(c) for c in caps],
+        "missing": check_views([c for c in kept if c.images], spec)
+        if spec.capture in ("views", "pose") else [],
+        "measurements": [{"key": m.key, "dx": m.dx, "dy": m.dy, "source": m.source}
+                         for m in session_repo.list_measurements(db, session_id=session_id,
+                                                                 step_name=name)],
+        "result": sessions.result_document(db, step), "result_id": step.result_id,
+        "job_id": step.data.get("job_id"),
+    }
+    view["coverage"] = _coverage(kept)
+    return view
+
+
+def _coverage(caps) -> dict[str, Any]:
+    out = {}
+    for side in ("left", "right"):
+        points: list[Any] = []
+        size = None
+        for c in caps:
+            d = c.meta.get("detections", {}).get(side, {})
+            if d.get("found"):
+                points += d["points"]
+                size = c.meta.get("image_size")
+        out[side] = {"cells": coverage_cells(points, size).tolist() if size else None,
+                     "image_size": size, "points": points[:5000]}
+    return out
+
+
+@router.post("/sessions/{session_id}/steps/{name}/captures", status_code=201,
+             **role("technician"))
+def capture_now(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+    """Capture the module's stereo frame now into the step."""
+    cal, _ = sessions.get_session(db, session_id)
+    c = capture.capture_now(db, state.blobs, state.rig(cal.module_id), session_id, name)
+    return _capture_view(c)
+
+
+@router.post("/sessions/{session_id}/steps/{name}/captures/upload", status_code=201,
+             **role("technician"))
+async def upload(session_id: int, name: str, db: DbDep, state: StateDep, left: FileDep,
+                 right: FileDep) -> dict[str, Any]:
+    """A capture from uploaded left and right images (PNG or JPEG)."""
+    limit = state.settings.max_upload_bytes
+    images = []
+    for part in (left, right):
+        data = await part.read(limit + 1)
+        if len(data) > limit:
+            raise InvalidInputError(f"{part.filename}: larger than the {limit} byte upload limit")
+        images.append(decode_image(data, part.filename or "upload"))
+    _, spec, _ = sessions.require_open(db, session_id, name)
+    c = capture.store_frame(db, state.blobs, session_id, spec,
+                            StereoFrame(images[0], images[1], 0.0), {"uploaded": True})
+    return _capture_view(c)
+
+
+@router.get("/sessions/{session_id}/steps/{name}/captures/{seq}/{side}.png",
+            **role("read"), response_class=Response)
+def capture_image(session_id: int, name: str, seq: int, side: Literal["left", "right"],
+                  db: DbDep, state: StateDep) -> Response:
+    """A stored image of a capture, as captured (PNG)."""
+    for c in session_repo.list_captures(db, session_id=session_id, step_name=name):
+        if c.seq == seq and side in c.images:
+            return Response(state.blobs.get(check_sha(c.images[side])), media_type="image/png")
+    raise NotFoundError(f"step {name} of session {session_id} has no {side} image {seq}")
+
+
+@router.delete("/sessions/{session_id}/steps/{name}/captures/{seq}", **role("technician"))
+def drop(session_id: int, name: str, seq: int, db: DbDep,
+         reason: str = Query(..., min_length=1, max_length=200)) -> dict[str, Any]:
+    """Drop a capture from the solve; it is kept with the reason."""
+    sessions.require_open(db, session_id, name)
+    for c in session_repo.list_captures(db, session_id=session_id, step_name=name):
+        if c.seq == seq:
+            assert c.id is not None
+            got = session_repo.drop_capture(db, capture_id=c.id, reason=reason)
+            return _capture_view(got)
+    raise NotFoundError(f"step {name} of session {session_id} has no capture {seq}")
+
+
+@router.post("/sessions/{session_id}/steps/{name}/run", status_code=202, **role("technician"))
+def run(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+    """Run the step's automatic sequence on the module's fixture (present the board in its
+    views, or drive the marker over the dots): a job in this server, which owns the robot."""
+    cal, spec, _ = sessions.require_open(db, session_id, name)
+    rig = state.rig(cal.module_id)
+    base, dots = _sequence_plan(db, cal, name)
+
+    def work(ctx: jobs.JobContext) -> None:
+        with state.db() as job_db:
+            capture.run_sequence(job_db, state.blobs, rig, session_id, name, ctx.progress,
+                                 base=base, dots=dots)
+
+    job_id = state.run_hardware_job(kind=f"sequence:{name}", session_id=session_id,
+                                    step_name=name, inputs={"step": name, "dots": dots},
+                                    work=work)
+    step = session_repo.get_step(db, session_id=session_id, name=name)
+    assert step is not None
+    session_repo.update_step(db, session_id=session_id, name=name,
+                             data={**step.data, "sequence_job_id": job_id})
+    return {"job_id": job_id}
+
+
+def _sequence_plan(db, cal, name: str) -> tuple[dict[str, Any] | None, list | None]:
+    """What a sequence drives with: the session's own results for verification; the current
+    calibration and the last full calibration's dots for a daily check."""
+    if name == "verification":
+        results = sessions.step_results(db, cal.id)
+        if "kinematic" not in results or "integration" not in results:
+            raise InvalidInputError("verification drives with the calibration: solve the "
+                                    "kinematic and integration steps first")
+        return {"robot": results["kinematic"]["robot"],
+                "T_b_w": results["integration"]["T_b_w"]}, None
+    if cal.kind == "daily":
+        base = module_repo.get_publication(db, module_id=cal.module_id,
+                                           version=cal.base_version or 0)
+        if base is None:
+            raise NotFoundError("the calibration this daily check started from is gone")
+        return {"robot": base.document["robot"], "T_b_w": base.document["T_b_w"]}, \
+            _replayed_dots(db, base.session_id)
+    return None, None
+
+
+def _replayed_dots(db, full_session_id: int | None) -> list[dict[str, Any]] | None:
+    """The dots of the full calibration's kinematic step (the prerecorded configurations)."""
+    if full_session_id is None:
+        return None
+    caps = session_repo.list_captures(db, session_id=full_session_id, step_name="kinematic",
+                                      include_dropped=False)
+    dots = [{"height": c.meta["height"], "dot": c.meta["dot"], "xy_g": c.meta["xy_g"]}
+            for c in caps if "xy_g" in c.meta]
+    return dots[::3] or None
+
+
+class Reading(BaseModel):
+    key: str = Field(..., min_length=1, max_length=32)
+    dx: float = Field(..., ge=-0.1, le=0.1, description="m")
+    dy: float = Field(..., ge=-0.1, le=0.1, description="m")
+
+
+@router.put("/sessions/{session_id}/steps/{name}/measurements", **role("technician"))
+def put_readings(session_id: int, name: str, body: list[Reading], db: DbDep,
+                 user: UserDep) -> dict[str, Any]:
+    """Enter or correct marker deviations (metres) by dot key (the capture's `c001`...)."""
+    sessions.require_open(db, session_id, name)
+    _check_keys(db, session_id, name, [r.key for r in body])
+    session_repo.put_measurements(db, session_id=session_id, step_name=name,
+                                  values=[(r.key, r.dx, r.dy) for r in body],
+                                  source="technician", created_by=user.name)
+    return {"stored": len(body)}
+
+
+def _check_keys(db, session_id: int, name: str, keys: list[str]) -> None:
+    known = {capture.dot_key(c.seq) for c in session_repo.list_captures(
+        db, session_id=session_id, step_name=name) if c.joints is not None}
+    unknown = [k for k in keys if k not in known]
+    if unknown:
+        some = ", ".join(sorted(known)[:5]) + (" ..." if len(known) > 5 else "")
+        raise InvalidInputError(f"no marker dot {unknown[0]} in step {name} (known: {some})")
+
+
+@router.get("/sessions/{session_id}/steps/{name}/measurements.csv", **role("read"),
+            response_class=Response)
+def readings_csv(session_id: int, name: str, db: DbDep) -> Response:
+    """The readings as CSV: key, dx_mm, dy_mm, source."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(["key", "dx_mm", "dy_mm", "source"])
+    for m in session_repo.list_measurements(db, session_id=session_id, step_name=name):
+        writer.writerow([m.key, f"{m.dx * 1e3:.3f}", f"{m.dy * 1e3:.3f}", m.source])
+    return Response(out.getvalue(), media_type="text/csv")
+
+
+@router.post("/sessions/{session_id}/steps/{name}/measurements.csv", **role("technician"))
+async def import_csv(session_id: int, name: str, db: DbDep, user: UserDep,
+                     file: FileDep) -> dict[str, Any]:
+    """Import readings from CSV (columns key, dx_mm, dy_mm; a header row)."""
+    sessions.require_open(db, session_id, name)
+    text = (await file.read(1_000_001)).decode("utf-8", errors="replace")
+    values = []
+    for i, row in enumerate(csv.DictReader(io.StringIO(text)), start=2):
+        try:
+            values.append((row["key"].strip(), float(row["dx_mm"]) / 1e3,
+                           float(row["dy_mm"]) / 1e3))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise InvalidInputError(f"CSV line {i}: needs key, dx_mm, dy_mm ({exc})") from exc
+    _check_keys(db, session_id, name, [v[0] for v in values])
+    session_repo.put_measurements(db, session_id=session_id, step_name=name, values=values,
+                                  source="csv", created_by=user.name)
+    return {"stored": len(values)}
+
+
+@router.post("/sessions/{session_id}/steps/{name}/solve", status_code=202, **role("technician"))
+def solve(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+    """Solve the step from its captures: a job (follow it with /events or /jobs/{id})."""
+    cal, spec, _ = sessions.require_open(db, session_id, name)
+    if not spec.solver:
+        raise InvalidInputError(f"step {name} is not solved on its own: solve the next step")
+    module = module_repo.get_module(db, module_id=cal.module_id)
+    assert module is not None, "a session's module is never deleted"
+    job_inputs = inputs.solver_inputs(db, session_id, name, hardware=module.hardware)
+    job_id = jobs.submit(state.engine, state.huey, kind=spec.solver, inputs=job_inputs,
+                         session_id=session_id, step_name=name)
+    sessions.mark_solving(db, session_id, name, job_id)
+    return {"job_id": job_id}
+
+
+@router.post("/sessions/{session_id}/steps/{name}/redo", **role("technician"))
+def redo(session_id: int, name: str, db: DbDep) -> dict[str, Any]:
+    """Back to capturing; the steps that used this one become stale."""
+    stale = sessions.redo(db, session_id, name)
+    return {"stale": stale, "session": session_view(db, session_id)}
+
+
+@router.get("/sessions/{session_id}/publish", **role("read"))
+def preview(session_id: int, db: DbDep) -> dict[str, Any]:
+    """The document publishing would make, and its difference from the current version."""
+    cal, _ = sessions.get_session(db, session_id)
+    doc = publish.publication_document(db, session_id)
+    current = module_repo.current_publication(db, module_id=cal.module_id)
+    return {"document": doc,
+            "difference": publish.difference(None if current is None else current.document, doc),
+            "current_version": None if current is None else current.version}
+
+
+@router.post("/sessions/{session_id}/publish", status_code=201, **role("technician"))
+def do_publish(session_id: int, db: DbDep, user: UserDep) -> dict[str, Any]:
+    """Publish the session as the module's next calibration version."""
+    pub = publish.publish_session(db, session_id, user.name)
+    return {"module_id": pub.module_id, "version": pub.version,
+            "published_at": pub.document["published_at"]}
+
+
+@router.get("/results/{result_id}", **role("read"))
+def get_result(result_id: int, db: DbDep) -> dict[str, Any]:
+    """A solver's result: its document, inputs hash, solver version and options."""
+    r = result_repo.get_result(db, result_id=result_id)
+    if r is None:
+        raise NotFoundError(f"result {result_id} does not exist")
+    return {"id": r.id, "kind": r.kind, "document": r.document, "inputs_hash": r.inputs_hash,
+            "solver_version": r.solver_version, "options": r.options, "job_id": r.job_id}

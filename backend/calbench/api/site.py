@@ -1,0 +1,57 @@
+"""The modules a server runs: `--sim N` simulated kiwifruit modules of one harvester (the
+simulator's `harvester` preset, sharing its world frame), opened through the `sim` adapters,
+with the simulator's fixture playing the technician's hands; their rows in the store carry the
+adapter settings and what a site knows before calibrating (the nominal arm, nominal T_b_w and
+the plate's reference pose). The api owns the adapters; the workflow sees protocols only."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlmodel import Session
+
+from calbench.errors import InvalidInputError
+from calbench.hardware.registry import open_adapter
+from calbench.hardware.sim import get_module
+from calbench.hardware.sim.fixture import SimFixture
+from calbench.io.robot_format import robot_to_dict
+from calbench.store import modules as module_repo
+from calbench.workflow.rig import ModuleRig, rig_from_settings
+
+SIM_PRESET = "harvester"
+SIM_SPEED = 200.0
+"""Simulated arm motion runs this many times faster than real time (a demo calibrates four
+modules in a minute or two; the joint limits and the sequence of moves are those of a real
+run)."""
+
+
+def sim_settings(module_id: str, seed: int) -> dict[str, Any]:
+    """The stored hardware settings of simulated harvester module `module_id`."""
+    spec = get_module(SIM_PRESET, seed, module_id).spec
+    adapter = {"adapter": "sim", "preset": SIM_PRESET, "seed": seed, "module": module_id,
+               "speed_factor": SIM_SPEED}
+    return {
+        "robot": adapter, "camera": {k: v for k, v in adapter.items() if k != "speed_factor"},
+        "nominal": {"robot": robot_to_dict(spec.nominal), "T_b_w": spec.T_b_w_nominal.tolist()},
+        "plate": {"T_w_ref": spec.T_w_ref.tolist(), "h_ref": spec.h_ref,
+                  "heights": list(spec.plate_heights)},
+    }
+
+
+def open_sim_modules(db: Session, n: int, seed: int = 0) -> dict[str, ModuleRig]:
+    """Store and open `n` (1-4) simulated modules m1..mn; their rigs by id."""
+    if not 1 <= n <= 4:
+        raise InvalidInputError(f"--sim takes 1 to 4 modules (a harvester has four), got {n}")
+    rigs = {}
+    for k in range(n):
+        module_id = f"m{k + 1}"
+        settings = sim_settings(module_id, seed)
+        module_repo.upsert_module(
+            db, module_id=module_id, name=f"module {k + 1}", harvester="simulated harvester",
+            position=k, hardware=settings, board={"checkerboard": "9x6 80 mm", "dotgrid": "17x13"},
+        )
+        robot = open_adapter(settings["robot"]["adapter"], "robot", settings["robot"])
+        camera = open_adapter(settings["camera"]["adapter"], "camera", settings["camera"])
+        fixture = SimFixture(get_module(SIM_PRESET, seed, module_id), seed)
+        rigs[module_id] = rig_from_settings(module_id, settings, robot, camera, fixture)
+    return rigs

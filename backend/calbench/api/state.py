@@ -1,0 +1,109 @@
+"""What one server process holds: the settings, the database engine, the blob store, the job
+queue and its embedded workers, the module rigs it owns, the signing key, and the caches of
+the hot paths. Built by `create_app` at start-up and reached as `request.app.state.calbench`."""
+
+from __future__ import annotations
+
+import hashlib
+import threading
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from huey import Huey
+from sqlalchemy import Engine, select
+from sqlmodel import Session
+
+from calbench import jobs
+from calbench.api.security import LoginLimiter, Principal, TokenCache
+from calbench.errors import NotFoundError
+from calbench.settings import Settings
+from calbench.store.blobs import BlobStore
+from calbench.store.models import ApiToken, Job, utcnow
+from calbench.store.results import create_job, get_job, update_job
+from calbench.workflow.rig import ModuleRig
+
+_TOKENS = ApiToken.__table__  # type: ignore[attr-defined]
+
+
+@dataclass
+class AppState:
+    """The server's state (module docstring)."""
+
+    settings: Settings
+    engine: Engine
+    blobs: BlobStore
+    huey: Huey
+    secret: bytes
+    rigs: dict[str, ModuleRig] = field(default_factory=dict)
+    tokens: TokenCache = field(default_factory=TokenCache)
+    limiter: LoginLimiter = field(default_factory=lambda: LoginLimiter(5))
+    consumer: Any = None
+    viewer: Any = None
+    threads: list[threading.Thread] = field(default_factory=list)
+
+    def db(self) -> Session:
+        return Session(self.engine)
+
+    def rig(self, module_id: str) -> ModuleRig:
+        if module_id not in self.rigs:
+            raise NotFoundError(f"module {module_id!r} has no hardware in this server")
+        return self.rigs[module_id]
+
+    def token_principal(self, token: str) -> Principal | None:
+        """The principal of a bearer token (cached for a second; see api/security.py)."""
+        key = hashlib.sha256(token.encode()).hexdigest()
+        hit, who = self.tokens.get(key)
+        if hit:
+            return who
+        with self.engine.connect() as conn:
+            row = conn.execute(
+                select(_TOKENS.c.role, _TOKENS.c.label, _TOKENS.c.revoked_at)
+                .where(_TOKENS.c.token_hash == key)
+            ).first()
+        who = None if row is None or row[2] is not None else Principal(row[1] or "token", row[0])
+        self.tokens.put(key, who)
+        return who
+
+    def run_hardware_job(
+        self, *, kind: str, session_id: int | None, step_name: str | None,
+        inputs: dict[str, Any], work: Callable[[jobs.JobContext], Any],
+    ) -> str:
+        """Run `work` (a sequence that moves this server's hardware) in a thread of this
+        process as a job row with progress, like a solver job; returns the job id. Its
+        progress calls beat the heartbeat, so a sequence reports at least every
+        `job_stale_after_s` seconds."""
+        job_id = uuid.uuid4().hex
+        with self.db() as db:
+            create_job(db, job_id=job_id, kind=kind, inputs=inputs,
+                       inputs_hash=jobs.inputs_hash(inputs), session_id=session_id,
+                       step_name=step_name)
+            update_job(db, job_id=job_id, state="running", started_at=utcnow(),
+                       worker=jobs.worker_id(), heartbeat_at=utcnow())
+        thread = threading.Thread(target=self._hardware_job, args=(job_id, work),
+                                  name=f"hardware-{job_id[:8]}", daemon=True)
+        self.threads.append(thread)
+        thread.start()
+        return job_id
+
+    def _hardware_job(self, job_id: str, work: Callable[[jobs.JobContext], Any]) -> None:
+        ctx = jobs.JobContext(self.engine, job_id, self.blobs)
+        state, error, message = "done", None, "done"
+        try:
+            work(ctx)
+        except jobs.JobCancelled:
+            state, message = "cancelled", "cancelled"
+        except Exception as exc:  # a hardware sequence's failure ends its job, with the reason
+            state, error, message = "failed", str(exc), str(exc)
+        done = {"progress": 1.0} if state == "done" else {}
+        with self.db() as db:
+            update_job(db, job_id=job_id, state=state, error=error, message=message[:500],
+                       finished_at=utcnow(), **done)
+
+    def job(self, job_id: str) -> Job:
+        with self.db() as db:
+            job = get_job(db, job_id=job_id)
+        if job is None:
+            raise NotFoundError(f"job {job_id} does not exist")
+        return job

@@ -1,0 +1,183 @@
+"""Captures: stereo frames of a board and marker dots, from the module's hardware or uploads.
+
+A frame is stored as two lossless PNG blobs with what the detector saw in each image (found,
+the pixels: the coverage map and the live feedback come from these). A marker dot is stored as
+a capture holding the joint readings, the target dot and the plate's pose, and a measurement
+holding the deviation read off the plate. `run_sequence` is a step's automatic sequence on a
+rig with a Fixture (the simulator): present the board in n views, or drive the marker over the
+dots at each plate height; it runs in the server process (it moves hardware) and reports its
+progress like a solver job.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from sqlmodel import Session
+
+from calbench.errors import ConflictError, InvalidInputError
+from calbench.geometry.se3 import compose, invert
+from calbench.hardware.protocols import StereoFrame
+from calbench.io.images import encode_png
+from calbench.io.robot_format import robot_from_dict
+from calbench.store import sessions as session_repo
+from calbench.store.blobs import BlobStore
+from calbench.store.models import Capture
+from calbench.vision.stereo import target_points
+from calbench.vision.targets import CircularDotArray, DotGrid
+from calbench.workflow import sessions
+from calbench.workflow.procedures import StepSpec
+from calbench.workflow.rig import ModuleRig
+from calbench.workflow.targets import default_target
+
+Progress = Callable[[float, str], None]
+
+
+def detection_summary(frame: StereoFrame, target_kind: str) -> dict[str, Any]:
+    """What the detector found in each image: {"left": {"found", "n", "points"}, ...}."""
+    target = default_target(target_kind)
+    out: dict[str, Any] = {}
+    for side, image in (("left", frame.left), ("right", frame.right)):
+        got = target_points(image, target)
+        out[side] = {
+            "found": got is not None,
+            "n": 0 if got is None else len(got[1]),
+            "points": [] if got is None else np.round(got[1], 2).tolist(),
+        }
+    return out
+
+
+def store_frame(
+    db: Session, blobs: BlobStore, session_id: int, spec: StepSpec, frame: StereoFrame,
+    meta: dict[str, Any] | None = None,
+) -> Capture:
+    """Store a stereo frame as a capture of the step, with its detections in `meta`."""
+    if frame.left.shape != frame.right.shape:
+        raise InvalidInputError(
+            f"the left image is {frame.left.shape[1]}x{frame.left.shape[0]} and the right "
+            f"{frame.right.shape[1]}x{frame.right.shape[0]}: a stereo pair has one size"
+        )
+    images = {"left": blobs.put(encode_png(frame.left)),
+              "right": blobs.put(encode_png(frame.right))}
+    found = detection_summary(frame, spec.target) if spec.target in ("checkerboard", "dotgrid") \
+        else {}
+    capture = session_repo.add_capture(
+        db, session_id=session_id, step_name=spec.name, images=images, t=frame.t,
+        meta={**(meta or {}), "detections": found,
+              "image_size": [int(frame.left.shape[1]), int(frame.left.shape[0])]},
+    )
+    sessions.mark_capturing(db, session_id, spec.name)
+    return capture
+
+
+def capture_now(db: Session, blobs: BlobStore, rig: ModuleRig, session_id: int,
+                name: str) -> Capture:
+    """Capture the module's stereo frame now into an open board step."""
+    _, spec, _ = sessions.require_open(db, session_id, name)
+    if spec.capture not in ("views", "pose"):
+        raise ConflictError(f"step {name} captures marker dots, not images: run it instead")
+    with rig.lock:
+        frame = rig.camera.capture()
+    return store_frame(db, blobs, session_id, spec, frame)
+
+
+def run_sequence(
+    db: Session, blobs: BlobStore, rig: ModuleRig, session_id: int, name: str,
+    progress: Progress, *, base: dict[str, Any] | None = None,
+    dots: Sequence[dict[str, Any]] | None = None,
+) -> int:
+    """The step's automatic sequence with the rig's Fixture; returns the captures made.
+
+    base: the published calibration a daily check drives with (robot, T_b_w); dots: the
+    targets of the dots to drive (a daily check replays the full calibration's), else the
+    step's own choice.
+    """
+    _, spec, _ = sessions.require_open(db, session_id, name)
+    if rig.fixture is None:
+        raise ConflictError(
+            f"module {rig.module_id} has no automatic fixture: the technician presents the "
+            "board and marks the dots; capture each view and enter the readings"
+        )
+    if spec.capture in ("views", "pose"):
+        return _present_views(db, blobs, rig, session_id, spec, progress)
+    if spec.capture == "dots":
+        return _mark(db, rig, session_id, spec, progress, base, dots)
+    raise ConflictError(f"step {name} captures nothing; solve it")
+
+
+def _present_views(db, blobs, rig: ModuleRig, session_id: int, spec: StepSpec,
+                   progress: Progress) -> int:
+    fixture = rig.fixture
+    assert fixture is not None
+    with rig.lock:
+        fixture.mount(spec.target, height=rig.plate.h_ref)
+        for k in range(spec.views):
+            progress(k / spec.views, f"view {k + 1} of {spec.views}: tilting the board")
+            if spec.capture == "views":
+                fixture.present_view(k, spec.views)
+            store_frame(db, blobs, session_id, spec, rig.camera.capture(), {"view": k})
+    return spec.views
+
+
+def dot_targets(spec: StepSpec, heights: Sequence[float], seed: int) -> list[dict[str, Any]]:
+    """The dots a step drives the marker to: `spec.views` dots of its board per height, spread
+    over the board (a shuffled grid), as {"height", "dot", "xy_g"}."""
+    target = DotGrid() if spec.target == "dotgrid" else CircularDotArray()
+    xy = target.object_points()[:, :2]
+    rng = np.random.default_rng(seed)
+    out = []
+    for h in heights:
+        for i in rng.permutation(len(xy))[: spec.views]:
+            out.append({"height": float(h), "dot": int(i), "xy_g": xy[i].tolist()})
+    return out
+
+
+def _mark(db, rig: ModuleRig, session_id: int, spec: StepSpec, progress: Progress,
+          base: dict[str, Any] | None, dots: Sequence[dict[str, Any]] | None) -> int:
+    targets = list(dots) if dots is not None else dot_targets(spec, rig.plate.heights, session_id)
+    runs = [("nominal", robot_from_dict(rig.nominal), rig.T_b_w_nominal)]
+    if base is not None:
+        runs = [("current", robot_from_dict(base["robot"]), np.asarray(base["T_b_w"]))]
+    if spec.name == "verification":
+        assert base is not None, "verification drives with the calibration under test"
+        runs = [("before", robot_from_dict(rig.nominal), rig.T_b_w_nominal),
+                ("after", robot_from_dict(base["robot"]), np.asarray(base["T_b_w"]))]
+    made, total = 0, len(targets) * len(runs)
+    fixture = rig.fixture
+    assert fixture is not None
+    with rig.lock:
+        for which, model, T_b_w in runs:
+            for h in sorted({t["height"] for t in targets}):
+                fixture.mount(spec.target, height=h)
+                at_h = [t for t in targets if t["height"] == h]
+                progress(made / total, f"marking {len(at_h)} dots at {h * 1e3:.0f} mm ({which})")
+                T_w_g = rig.plate.T_w_g(h)
+                T_b_g = compose(T_b_w, T_w_g)
+                readings = fixture.mark_dots(np.array([t["xy_g"] for t in at_h]), model=model,
+                                             T_b_w=compose(T_b_g, invert(T_w_g)))
+                for t, r in zip(at_h, readings, strict=True):
+                    made += 1
+                    if r is not None:
+                        _store_dot(db, session_id, spec, t, r, T_w_g, which)
+    sessions.mark_capturing(db, session_id, spec.name)
+    return made
+
+
+def _store_dot(db, session_id: int, spec: StepSpec, target: dict[str, Any], reading,
+               T_w_g, which: str) -> None:
+    capture = session_repo.add_capture(
+        db, session_id=session_id, step_name=spec.name, joints=reading.joints.tolist(),
+        meta={**target, "T_w_g": np.asarray(T_w_g).tolist(), "dial": reading.dial,
+              "model": which},
+    )
+    session_repo.put_measurements(
+        db, session_id=session_id, step_name=spec.name, source="sim",
+        values=[(dot_key(capture.seq), reading.dx, reading.dy)],
+    )
+
+
+def dot_key(seq: int) -> str:
+    """The measurement key of marker dot capture `seq` (the table's row name)."""
+    return f"c{seq:03d}"

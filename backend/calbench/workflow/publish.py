@@ -1,0 +1,147 @@
+"""Publishing a session: the calibration document of FORMATS.md from its steps' results, its
+difference from the current version, and the daily check's verdict.
+
+A full calibration publishes the stereo rig, T_w_r, the calibrated arm, T_b_w and the
+verification table. A daily check publishes the current calibration with its joint offsets
+replaced, and only when it is better on the held-out dots; its drift (how far the published
+calibration's held-out error is from the noise the full calibration measured) tells whether a
+full calibration is due.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlmodel import Session
+
+from calbench.errors import ConflictError
+from calbench.geometry.se3 import rotation_angle
+from calbench.store import modules as module_repo
+from calbench.store import sessions as session_repo
+from calbench.store.models import Publication
+from calbench.workflow import sessions
+
+DRIFT_FACTOR = 3.0
+"""A daily check finds a full calibration due when the current calibration's held-out error
+exceeds this many times the full calibration's own fit RMS (its measured noise), unless the
+module sets its own threshold."""
+
+
+def _full_document(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    missing = [n for n in ("stereo", "camera-to-world", "kinematic", "integration")
+               if n not in results]
+    if missing:
+        raise ConflictError(f"solve {', '.join(missing)} before publishing")
+    kin = results["kinematic"]
+    doc: dict[str, Any] = {
+        "stereo": {k: v for k, v in results["stereo"].items() if k != "per_view"},
+        "T_w_r": results["camera-to-world"]["T_w_r"],
+        "robot": kin["robot"],
+        "T_b_w": results["integration"]["T_b_w"],
+        "kind": "full",
+        "noise_m": kin["fit"]["rms"],
+        "T_b_w_std": results["integration"]["std"],
+        "T_b_w_cov": results["integration"]["cov"],
+    }
+    for side in ("left", "right"):
+        doc["stereo"][side] = {k: v for k, v in doc["stereo"][side].items()
+                               if k not in ("per_view", "corners_px")}
+    if "verification" in results:
+        ver = results["verification"]
+        doc["verification"] = {"hand_eye": ver["after"]["table"],
+                               "before": ver["before"]["table"]}
+    return doc
+
+
+def _daily_document(base: Publication, result: dict[str, Any]) -> dict[str, Any]:
+    doc = {k: v for k, v in base.document.items()
+           if k not in ("module_id", "version", "published_at")}
+    doc["robot"] = result["robot"]
+    doc["kind"] = "daily"
+    doc["daily"] = daily_verdict(base, result)
+    return doc
+
+
+def daily_verdict(base: Publication, result: dict[str, Any],
+                  threshold: float | None = None) -> dict[str, Any]:
+    """Held-out errors before and after, the drift (the current calibration's held-out RMS),
+    the threshold and whether a full calibration is due."""
+    held = result["heldout"]
+    noise = float(base.document.get("noise_m") or held["after_rms_m"])
+    limit = threshold if threshold is not None else DRIFT_FACTOR * noise
+    return {
+        "heldout_before_m": held["before_rms_m"], "heldout_after_m": held["after_rms_m"],
+        "drift_m": held["before_rms_m"], "threshold_m": limit,
+        "better": held["after_rms_m"] < held["before_rms_m"],
+        "full_due": held["after_rms_m"] > limit,
+        "offset_change_rad": result["offset_change_rad"],
+    }
+
+
+def publication_document(db: Session, session_id: int) -> dict[str, Any]:
+    """The document the session would publish now."""
+    cal, _ = sessions.get_session(db, session_id)
+    results = sessions.step_results(db, session_id)
+    if cal.kind == "full":
+        return _full_document(results)
+    if "offsets" not in results:
+        raise ConflictError("solve the joint offsets before publishing")
+    base = module_repo.get_publication(db, module_id=cal.module_id, version=cal.base_version or 0)
+    if base is None:
+        raise ConflictError("the calibration this daily check started from is gone")
+    module = module_repo.get_module(db, module_id=cal.module_id)
+    doc = _daily_document(base, results["offsets"])
+    doc["daily"] = daily_verdict(base, results["offsets"],
+                                 None if module is None else module.drift_threshold)
+    return doc
+
+
+def difference(current: dict[str, Any] | None, new: dict[str, Any]) -> dict[str, Any]:
+    """What changes from the current version: focal lengths (px), baseline (mm), T_w_r and
+    T_b_w (mm, deg), and the arm's parameters (per name, m or rad)."""
+    if current is None:
+        return {"first_version": True}
+    out: dict[str, Any] = {"first_version": False}
+    for key in ("T_w_r", "T_b_w"):
+        if key in current and key in new:
+            a, b = np.asarray(current[key]), np.asarray(new[key])
+            out[key] = {"translation_mm": float(1e3 * np.linalg.norm(a[:3, 3] - b[:3, 3])),
+                        "rotation_deg": float(np.degrees(rotation_angle(a[:3, :3].T @ b[:3, :3])))}
+    if "stereo" in current and "stereo" in new:
+        out["focal_px"] = {side: float(np.asarray(new["stereo"][side]["K"])[0, 0]
+                                       - np.asarray(current["stereo"][side]["K"])[0, 0])
+                           for side in ("left", "right")}
+    out["robot"] = _robot_difference(current.get("robot", {}), new.get("robot", {}))
+    return out
+
+
+def _robot_difference(a: dict[str, Any], b: dict[str, Any]) -> dict[str, float]:
+    out = {}
+    for i, (ja, jb) in enumerate(zip(a.get("joints", []), b.get("joints", []), strict=False)):
+        for key in ("theta_offset", "d", "a", "alpha"):
+            if key in ja and key in jb and ja[key] != jb[key]:
+                out[f"joints[{i}].{key}"] = float(jb[key] - ja[key])
+    for key, value in b.get("parameters", {}).items():
+        if key in a.get("parameters", {}) and a["parameters"][key] != value:
+            out[key] = float(value - a["parameters"][key])
+    return out
+
+
+def publish_session(db: Session, session_id: int, user: str) -> Publication:
+    """Publish the session as the module's next version; a daily check only when it is
+    better than the current calibration on the held-out dots (ConflictError otherwise)."""
+    cal, _ = sessions.get_session(db, session_id)
+    if cal.state != "open":
+        raise ConflictError(f"session {session_id} is {cal.state}")
+    doc = publication_document(db, session_id)
+    if cal.kind == "daily" and not doc["daily"]["better"]:
+        raise ConflictError(
+            "the new offsets are no better than the current calibration on the held-out dots "
+            f"({doc['daily']['heldout_after_m'] * 1e3:.2f} mm against "
+            f"{doc['daily']['heldout_before_m'] * 1e3:.2f} mm): not published"
+        )
+    publication = module_repo.publish(db, module_id=cal.module_id, document=doc,
+                                      published_by=user, session_id=session_id)
+    session_repo.set_session_state(db, session_id=session_id, state="published")
+    return publication

@@ -1,0 +1,152 @@
+"""Sessions and their steps: start one, read its state, redo a step, follow its jobs.
+
+A step's state moves locked -> ready (its needs are done) -> capturing (it has captures) ->
+solving (a job runs) -> done or failed; a step whose need was redone is stale. The state is
+kept in the store and re-derived from the step's latest job whenever a session is read
+(`refresh`), so a job finished by a worker in another process, or interrupted by a crash,
+shows up however the server learns of it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlmodel import Session
+
+from calbench.errors import ConflictError, NotFoundError
+from calbench.store import modules as module_repo
+from calbench.store import results as result_repo
+from calbench.store import sessions as session_repo
+from calbench.store.models import CalSession, Step
+from calbench.workflow.procedures import Procedure, StepSpec, procedure
+
+OPEN_STATES = ("ready", "capturing", "failed", "stale")
+
+
+def start_session(db: Session, *, module_id: str, kind: str, user: str) -> CalSession:
+    """A new session of `kind` on the module; a daily check needs a published calibration to
+    check against (ConflictError otherwise)."""
+    proc = procedure(kind)
+    if module_repo.get_module(db, module_id=module_id) is None:
+        raise NotFoundError(f"module {module_id!r} does not exist")
+    base = module_repo.current_publication(db, module_id=module_id)
+    if kind == "daily" and base is None:
+        raise ConflictError(
+            f"module {module_id} has no published calibration: run a full calibration first"
+        )
+    states = {s.name: "ready" for s in proc.steps if not s.needs}
+    return session_repo.create_session(
+        db, module_id=module_id, kind=kind, steps=[s.name for s in proc.steps],
+        created_by=user, base_version=None if base is None else base.version, states=states,
+    )
+
+
+def get_session(db: Session, session_id: int) -> tuple[CalSession, Procedure]:
+    cal = session_repo.get_session(db, session_id=session_id)
+    if cal is None:
+        raise NotFoundError(f"session {session_id} does not exist")
+    return cal, procedure(cal.kind)
+
+
+def get_step(db: Session, session_id: int, name: str) -> tuple[CalSession, StepSpec, Step]:
+    """The session, the step's spec and its row; NotFoundError / InvalidInputError naming it."""
+    cal, proc = get_session(db, session_id)
+    spec = proc.step(name)
+    step = session_repo.get_step(db, session_id=session_id, name=name)
+    assert step is not None, "a session's steps are made with it"
+    return cal, spec, step
+
+
+def require_open(db: Session, session_id: int, name: str) -> tuple[CalSession, StepSpec, Step]:
+    """The step, which must be open for captures (ConflictError saying what it waits for)."""
+    refresh(db, session_id)
+    cal, spec, step = get_step(db, session_id, name)
+    if cal.state != "open":
+        raise ConflictError(f"session {session_id} is {cal.state}; start a new one")
+    if step.state == "locked":
+        raise ConflictError(
+            f"step {name} needs {', '.join(spec.needs)} done first (it is locked)"
+        )
+    if step.state == "solving":
+        raise ConflictError(f"step {name} is being solved; wait for its job or cancel it")
+    return cal, spec, step
+
+
+def refresh(db: Session, session_id: int) -> list[Step]:
+    """Sync every step with its latest job and unlock the steps whose needs are done."""
+    _, proc = get_session(db, session_id)
+    steps = {s.name: s for s in session_repo.list_steps(db, session_id=session_id)}
+    for spec in proc.steps:
+        step = steps[spec.name]
+        if step.state == "solving":
+            _sync_with_job(db, session_id, step)
+        if step.state == "locked" and all(steps[n].state == "done" for n in spec.needs):
+            session_repo.update_step(db, session_id=session_id, name=spec.name, state="ready",
+                                     message="")
+    return session_repo.list_steps(db, session_id=session_id)
+
+
+def _sync_with_job(db: Session, session_id: int, step: Step) -> None:
+    job_id = step.data.get("job_id")
+    job = None if job_id is None else result_repo.get_job(db, job_id=job_id)
+    if job is None or job.state in ("queued", "running"):
+        return
+    if job.state == "done":
+        session_repo.update_step(db, session_id=session_id, name=step.name, state="done",
+                                 result_id=job.result_id, message="")
+    else:
+        why = job.error or f"the job was {job.state}"
+        session_repo.update_step(db, session_id=session_id, name=step.name, state="failed",
+                                 message=why)
+
+
+def mark_solving(db: Session, session_id: int, name: str, job_id: str) -> None:
+    step = session_repo.get_step(db, session_id=session_id, name=name)
+    assert step is not None
+    session_repo.update_step(db, session_id=session_id, name=name, state="solving",
+                             message="", data={**step.data, "job_id": job_id})
+
+
+def mark_capturing(db: Session, session_id: int, name: str) -> None:
+    step = session_repo.get_step(db, session_id=session_id, name=name)
+    if step is not None and step.state in ("ready", "stale", "failed", "done"):
+        session_repo.update_step(db, session_id=session_id, name=name, state="capturing",
+                                 result_id=None)
+
+
+def redo(db: Session, session_id: int, name: str) -> list[str]:
+    """Back to capturing (its captures are kept; drop what should not count); every step
+    that used its result becomes stale. Returns the names of the stale steps."""
+    cal, spec, step = get_step(db, session_id, name)
+    if cal.state != "open":
+        raise ConflictError(f"session {session_id} is {cal.state}; start a new one")
+    if step.state in ("locked", "solving"):
+        raise ConflictError(f"step {name} is {step.state}; it cannot be redone now")
+    session_repo.update_step(db, session_id=session_id, name=name, state="capturing",
+                             result_id=None, message="redone")
+    _, proc = get_session(db, session_id)
+    stale = []
+    for dependent in proc.dependents(name):
+        row = session_repo.get_step(db, session_id=session_id, name=dependent)
+        if row is not None and row.state != "locked":
+            session_repo.update_step(db, session_id=session_id, name=dependent, state="stale",
+                                     message=f"{name} was redone: solve this step again")
+            stale.append(dependent)
+    return stale
+
+
+def result_document(db: Session, step: Step) -> dict[str, Any] | None:
+    if step.result_id is None:
+        return None
+    result = result_repo.get_result(db, result_id=step.result_id)
+    return None if result is None else dict(result.document)
+
+
+def step_results(db: Session, session_id: int) -> dict[str, dict[str, Any]]:
+    """The result documents of the session's done steps, by step name."""
+    out = {}
+    for step in refresh(db, session_id):
+        doc = result_document(db, step) if step.state == "done" else None
+        if doc is not None:
+            out[step.name] = doc
+    return out

@@ -1,0 +1,312 @@
+"""The step solvers that jobs run: stored inputs in, a result document out.
+
+Each solver is `solve(inputs, ctx) -> dict`: `inputs` is plain JSON (images named by their
+blob hash, joint readings, technician readings, earlier results), `ctx.blobs.get(sha)` gives an
+image's bytes and `ctx.progress(fraction, message)` reports progress (and raises when the job
+was cancelled). Nothing here touches hardware or the database, so a result is recomputed bit
+for bit from its inputs, in the server or in a worker on another machine. The documents are
+io's (`camera@1`, `stereo@1`, `kinematic-result@1`) plus the evidence the pages plot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from calbench.errors import DegenerateDataError
+from calbench.geometry.rigid import fit_rigid
+from calbench.geometry.se3 import compose, invert, transform_points
+from calbench.io.camera_format import camera_from_dict, camera_to_dict
+from calbench.io.images import decode_image
+from calbench.io.kinematic_format import result_to_dict
+from calbench.io.robot_format import robot_from_dict, robot_to_dict
+from calbench.io.stereo_format import stereo_from_dict, stereo_to_dict
+from calbench.io.verification_format import polar_table_to_dict
+from calbench.solve.kinematic import calibrate, evaluate
+from calbench.solve.kinematic_model import KinematicDataset
+from calbench.solve.verify import verify_points
+from calbench.vision.intrinsics import calibrate_intrinsics, corrected_centroids
+from calbench.vision.stereo import (
+    board_pose,
+    calibrate_stereo,
+    stereo_views,
+    target_points,
+    target_symmetries,
+    triangulate_points,
+)
+from calbench.vision.targets import Checkerboard, DotGrid
+from calbench.workflow.targets import target_from_dict
+
+
+class Blobs(Protocol):
+    def get(self, sha: str) -> bytes: ...
+
+
+class Context(Protocol):
+    """What a solver gets from the job that runs it."""
+
+    blobs: Blobs
+
+    def progress(self, fraction: float, message: str) -> None: ...
+
+
+Solver = Callable[[Mapping[str, Any], Context], dict[str, Any]]
+
+PRESS = 0.004
+"""The marker spring's compression aimed at when touching off, m: a verification dot's z error
+is the dial's reading minus this."""
+
+
+def _detect_side(
+    inputs: Mapping[str, Any], ctx: Context, side: str, target: Checkerboard | DotGrid,
+    start: float, span: float,
+) -> tuple[tuple[int, int], list[Any]]:
+    """(image size, per capture (object points, pixels) or None) for one camera."""
+    caps = inputs["captures"]
+    size, found = (0, 0), []
+    for k, cap in enumerate(caps):
+        ctx.progress(start + span * k / len(caps),
+                     f"finding the {target_from_dict_name(inputs)} in {side} view {cap['seq']}")
+        image = decode_image(ctx.blobs.get(cap[side]), f"view {cap['seq']} ({side})")
+        size = (image.shape[1], image.shape[0])
+        found.append(target_points(image, target))
+    return size, found
+
+
+def target_from_dict_name(inputs: Mapping[str, Any]) -> str:
+    return str(inputs["target"].get("kind", "board"))
+
+
+def _camera_doc(side: str, size, found, seqs: list[int]) -> dict[str, Any]:
+    ok = [i for i, d in enumerate(found) if d is not None]
+    if len(ok) < 3:
+        raise DegenerateDataError(
+            f"the board was found in only {len(ok)} {side} views; capture at least 15, the whole "
+            "board inside the image"
+        )
+    result = calibrate_intrinsics([found[i][0] for i in ok], [found[i][1] for i in ok], size)
+    names = [f"view {seqs[i]}" for i in ok]
+    missed = [(f"view {seqs[i]}", "board not found") for i, d in enumerate(found) if d is None]
+    doc = camera_to_dict(result.camera, result=result, view_names=names, rejected_before=missed)
+    doc["per_view"] = [
+        {"view": names[j], "rms_px": float(rms)}
+        for j, rms in zip(result.used, result.per_view_rms, strict=True)
+    ]
+    doc["corners_px"] = [np.round(found[i][1], 2).tolist() for i in ok]
+    return doc
+
+
+def solve_intrinsics(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """Both cameras' intrinsics from the checkerboard views (seed 000 §4.1): per camera the
+    views in which it saw the whole board; {"left": camera@1, "right": camera@1} with the
+    per-view RMS and the corners (for the coverage map)."""
+    target = target_from_dict(inputs["target"])
+    seqs = [int(c["seq"]) for c in inputs["captures"]]
+    out: dict[str, Any] = {}
+    for j, side in enumerate(("left", "right")):
+        size, found = _detect_side(inputs, ctx, side, target, 0.45 * j, 0.4)
+        ctx.progress(0.45 * j + 0.4, f"calibrating the {side} camera")
+        out[side] = _camera_doc(side, size, found, seqs)
+    return out
+
+
+def _corrected(camera, found, dot_radius: float) -> list[Any]:
+    """Dot centroids moved onto the images of the dots' centres at each view's pose."""
+    out = []
+    for d in found:
+        if d is None:
+            out.append(None)
+            continue
+        obj, uv = d
+        T_c_g = board_pose(camera, obj, uv)
+        out.append((obj, corrected_centroids(camera, T_c_g, obj, uv, dot_radius)))
+    return out
+
+
+def solve_stereo(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """The rig from dot-grid (or checkerboard) pairs (seed 000 §4.2) with the intrinsics of
+    the intrinsics step held fixed (they come from many more views than the rig's); dot
+    centroids corrected for perspective and distortion. A stereo@1 document."""
+    target = target_from_dict(inputs["target"])
+    docs = inputs["intrinsics"]
+    cams = {side: camera_from_dict(docs[side]) for side in ("left", "right")}
+    found = {}
+    for j, side in enumerate(("left", "right")):
+        _, dets = _detect_side(inputs, ctx, side, target, 0.4 * j, 0.4)
+        if isinstance(target, DotGrid):
+            dets = _corrected(cams[side], dets, target.dot_radius)
+        found[side] = dets
+    sv = stereo_views(found["left"], found["right"], cams["left"], cams["right"],
+                      target_symmetries(target.cols, target.rows))
+    if len(sv.pairs) < 3:
+        raise DegenerateDataError(
+            f"the board was seen whole by both cameras in only {len(sv.pairs)} views; need 3"
+        )
+    ctx.progress(0.85, "calibrating the rig")
+    res = calibrate_stereo(sv.object_points, sv.image_points_l, sv.image_points_r,
+                           cams["left"], cams["right"])
+    doc = stereo_to_dict(res, left=docs["left"], right=docs["right"])
+    seqs = [int(c["seq"]) for c in inputs["captures"]]
+    doc["per_view"] = [
+        {"view": f"view {seqs[sv.pairs[i]]}", "rms_px": float(r)}
+        for i, r in zip(range(len(res.per_view_rms_px)), res.per_view_rms_px, strict=True)
+    ]
+    return doc
+
+
+def solve_camera_to_world(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """T_w_r from one view of the dot grid at its reference setting (the world frame is the
+    board's centre, T_w_g given): the dots triangulated by the rig in the right camera frame,
+    then the rigid fit of the board's points onto them gives T_r_g, and T_w_r = T_w_g T_g_r."""
+    target = target_from_dict(inputs["target"])
+    rig = stereo_from_dict(inputs["stereo"])
+    cap = inputs["capture"]
+    ctx.progress(0.1, "finding the dot grid in both images")
+    dets = {}
+    for side, camera in (("left", rig.camera_l), ("right", rig.camera_r)):
+        image = decode_image(ctx.blobs.get(cap[side]), f"view {cap['seq']} ({side})")
+        d = target_points(image, target)
+        if d is None:
+            raise DegenerateDataError(
+                f"the {inputs['target'].get('kind')} was not found whole in the {side} image"
+            )
+        if isinstance(target, DotGrid):
+            d = _corrected(camera, [d], target.dot_radius)[0]
+        dets[side] = d
+    obj = target.object_points()
+    uv = {side: _by_object_point(obj, *dets[side]) for side in dets}
+    tri = triangulate_points(rig.camera_l, rig.camera_r, rig.T_r_l, uv["left"], uv["right"])
+    fit = fit_rigid(obj, tri.points_r)
+    T_w_r = compose(np.asarray(inputs["T_w_g"], dtype=np.float64), invert(fit.T_dst_src))
+    return {"T_w_r": T_w_r.tolist(), "fit_rms_m": float(fit.rms), "n_points": len(obj)}
+
+
+def _by_object_point(
+    obj: NDArray[np.float64], found_obj: NDArray[np.float64], uv: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The pixels of `uv` reordered to the order of `obj` (a detection may come in another
+    of the target's symmetric orders: matched by the object points it reports)."""
+    index = {tuple(np.round(p, 6)): i for i, p in enumerate(found_obj)}
+    missing = [p for p in obj if tuple(np.round(p, 6)) not in index]
+    if missing:
+        raise DegenerateDataError(f"{len(missing)} dots of the grid were not found")
+    return np.array([uv[index[tuple(np.round(p, 6))]] for p in obj])
+
+
+def marked_points_w(samples: list[Mapping[str, Any]]) -> NDArray[np.float64]:
+    """World positions (N, 3) of marker dots: each sample's target dot xy_g plus its read
+    deviation, at the dial's depth, through the plate's pose T_w_g at the time."""
+    out = []
+    for s in samples:
+        p_g = np.array([s["xy_g"][0] + s["dx"], s["xy_g"][1] + s["dy"], s["dial"]])
+        out.append(transform_points(np.asarray(s["T_w_g"], dtype=np.float64), p_g[None, :])[0])
+    return np.array(out).reshape(-1, 3)
+
+
+def _dataset(inputs: Mapping[str, Any], samples, robot_doc) -> KinematicDataset:
+    return KinematicDataset(
+        robot=robot_from_dict(robot_doc),
+        joints=np.array([s["joints"] for s in samples], dtype=np.float64),
+        points=marked_points_w(samples),
+        T_measurement_base=np.asarray(inputs["T_w_b"], dtype=np.float64),
+        ids=tuple(str(s["id"]) for s in samples),
+        measurement_frame="world",
+    )
+
+
+def solve_kinematic(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """The arm's geometry from the marker dots (seed 000 §4.3): LM on the xyz residuals of the
+    marked dots in the world frame, the full variant (every identifiable parameter and the
+    base pose T_w_b, the prior given). A kinematic-result@1 document."""
+    ctx.progress(0.1, f"calibrating the arm on {len(inputs['samples'])} marker dots")
+    dataset = _dataset(inputs, inputs["samples"], inputs["robot"])
+    result = calibrate(dataset, inputs.get("variant", "full"))
+    doc = result_to_dict(result)
+    doc["residuals_mm"] = (result.evaluation.errors * 1e3).tolist()
+    doc["ids"] = list(dataset.ids)
+    return doc
+
+
+def solve_integration(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """T_b_w from the marked dots (seed 000 §4.4): their world positions and the calibrated
+    arm's tool points at their joints, fitted rigidly (SVD); with the fit's std."""
+    ctx.progress(0.2, "fitting world to base")
+    model = robot_from_dict(inputs["kinematic"]["robot"])
+    samples = inputs["samples"]
+    q = np.array([s["joints"] for s in samples], dtype=np.float64)
+    fit = fit_rigid(marked_points_w(samples), model.tool_points(q))
+    std = np.sqrt(np.diag(fit.cov))
+    return {
+        "T_b_w": fit.T_dst_src.tolist(),
+        "rms_m": float(fit.rms),
+        "n": len(samples),
+        "std": {"rotvec_rad": std[:3].tolist(), "t_m": std[3:].tolist()},
+        "cov": fit.cov.tolist(),
+        "residuals_mm": (fit.residuals * 1e3).tolist(),
+    }
+
+
+def _errors(samples: list[Mapping[str, Any]], centre_w: NDArray[np.float64]) -> dict[str, Any]:
+    measured = marked_points_w(samples)
+    nominal = marked_points_w([{**s, "dx": 0.0, "dy": 0.0, "dial": PRESS} for s in samples])
+    report = verify_points(measured, nominal, centre_xy=centre_w[:2], origin=centre_w)
+    return {
+        "table": polar_table_to_dict(report.table),
+        "target_mm": (nominal * 1e3).tolist(),
+        "measured_mm": (measured * 1e3).tolist(),
+        "dz_mm": (report.dz * 1e3).tolist(),
+        "n": int(len(samples)),
+    }
+
+
+def solve_verification(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """Kinematic and hand-eye accuracy on the circular array (seed 000 §5, Tables 4-5): the
+    arm driven to each dot in the world with the nominal model ("before") and with the
+    calibration ("after"); the marks' r, theta and z errors against the array's dots."""
+    ctx.progress(0.3, "summarising the verification marks")
+    centre = np.asarray(inputs["centre_w"], dtype=np.float64)
+    out = {}
+    for which in ("before", "after"):
+        samples = [s for s in inputs["samples"] if s["model"] == which]
+        if len(samples) < 3:
+            raise DegenerateDataError(f"only {len(samples)} verification dots marked {which}")
+        out[which] = _errors(samples, centre)
+    return out
+
+
+def solve_daily_offsets(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
+    """The daily calibration (seed 001): the joint offsets alone against the current
+    calibration, fitted on the even dots and judged on the odd ones (Experiment 3's protocol),
+    beside the current calibration's error on the same held-out dots."""
+    samples = inputs["samples"]
+    train, held = samples[0::2], samples[1::2]
+    if len(train) < 3 or len(held) < 3:
+        raise DegenerateDataError(f"a daily check needs at least 6 marked dots, got {len(samples)}")
+    ctx.progress(0.2, f"fitting the joint offsets on {len(train)} dots")
+    result = calibrate(_dataset(inputs, train, inputs["robot"]), "offsets")
+    held_out = _dataset(inputs, held, inputs["robot"])
+    before = evaluate(held_out.robot, held_out).fit
+    after = evaluate(result.robot, held_out).fit
+    nominal = held_out.robot
+    change = result.robot.parameters[nominal.offset_parameter_indices] - nominal.parameters[
+        nominal.offset_parameter_indices]
+    doc = result_to_dict(result)
+    doc["heldout"] = {"before_rms_m": float(before.rms), "after_rms_m": float(after.rms),
+                      "n": len(held)}
+    doc["offset_change_rad"] = change.tolist()
+    doc["robot_before"] = robot_to_dict(nominal)
+    return doc
+
+
+SOLVERS: dict[str, Solver] = {
+    "intrinsics": solve_intrinsics,
+    "stereo": solve_stereo,
+    "camera-to-world": solve_camera_to_world,
+    "kinematic": solve_kinematic,
+    "integration": solve_integration,
+    "verification": solve_verification,
+    "daily-offsets": solve_daily_offsets,
+}
