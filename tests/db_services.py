@@ -67,3 +67,15 @@ def redis_url_or_skip() -> str:
 def unique_name(prefix: str) -> str:
     """A name no other test run uses (huey queue names on a shared Redis)."""
     return f"{prefix}-{uuid.uuid4().hex[:12]}"
+
+
+def truncate_all(engine: object) -> None:
+    """Empty every table of the models (identities restarted), keeping the schema and its
+    Alembic revision: a PostgreSQL schema migrated once serves many tests."""
+    from sqlalchemy import Engine
+    from sqlmodel import SQLModel
+
+    assert isinstance(engine, Engine)
+    names = ", ".join(f'"{t.name}"' for t in SQLModel.metadata.sorted_tables)
+    with engine.begin() as conn:
+        conn.exec_driver_sql(f"TRUNCATE TABLE {names} RESTART IDENTITY CASCADE")

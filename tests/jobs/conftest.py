@@ -20,7 +20,7 @@ from calbench.settings import Settings
 from calbench.store import init_db, make_engine
 from calbench.store.models import JOB_FINAL_STATES, Job
 from calbench.store.results import get_job
-from db_services import postgres_schema_url, redis_url_or_skip, unique_name
+from db_services import postgres_schema_url, redis_url_or_skip, truncate_all, unique_name
 
 sys.path.insert(0, str(Path(__file__).parent))
 import job_solvers  # noqa: E402,F401  (registers the test solvers)
@@ -55,6 +55,16 @@ class Stack:
         raise AssertionError(f"job {job_id} still {self.job(job_id).state}")
 
 
+@pytest.fixture(scope="session")
+def postgres_url() -> Iterator[str]:
+    """One migrated PostgreSQL schema for the session's tests (emptied after each)."""
+    with postgres_schema_url() as url:
+        engine = make_engine(url)
+        init_db(engine)
+        engine.dispose()
+        yield url
+
+
 @pytest.fixture(params=["sqlite", "postgresql+redis"])
 def stack(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Stack]:
     if request.param == "sqlite":
@@ -62,17 +72,21 @@ def stack(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Stack]:
         yield from _stack(settings)
         return
     redis_url = redis_url_or_skip()
-    with postgres_schema_url() as db_url:
-        settings = Settings(
-            data_dir=tmp_path, database_url=db_url, queue_url=redis_url, job_stale_after_s=3.0
-        )
-        yield from _stack(settings, name=unique_name("calbench-test"))
+    db_url = request.getfixturevalue("postgres_url")
+    settings = Settings(
+        data_dir=tmp_path,
+        database_url=db_url,
+        queue_url=redis_url,
+        queue_name=unique_name("calbench-test"),
+        job_stale_after_s=3.0,
+    )
+    yield from _stack(settings)
 
 
-def _stack(settings: Settings, name: str = "calbench") -> Iterator[Stack]:
+def _stack(settings: Settings) -> Iterator[Stack]:
     engine = make_engine(settings.db_url)
-    init_db(engine)
-    huey = make_huey(settings, engine=engine, name=name)
+    init_db(engine)  # a no-op on the migrated PostgreSQL schema
+    huey = make_huey(settings, engine=engine)
     stack = Stack(settings, engine, huey)
     try:
         yield stack
@@ -80,4 +94,6 @@ def _stack(settings: Settings, name: str = "calbench") -> Iterator[Stack]:
         if stack.consumer is not None:
             stack.consumer.stop(timeout=5)
         huey.flush()
+        if engine.dialect.name == "postgresql":
+            truncate_all(engine)
         engine.dispose()

@@ -12,22 +12,30 @@ from sqlalchemy import Engine
 from sqlmodel import Session
 
 from calbench.store import auth, init_db, make_engine
-from db_services import postgres_schema_url
+from db_services import postgres_schema_url, truncate_all
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def engine(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Engine]:
-    if request.param == "sqlite":
-        eng = make_engine(f"sqlite:///{tmp_path / 'calbench.db'}")
-        init_db(eng)
-        yield eng
-        eng.dispose()
-        return
+@pytest.fixture(scope="session")
+def postgres_engine() -> Iterator[Engine]:
+    """One migrated PostgreSQL schema for the session's tests (emptied after each)."""
     with postgres_schema_url() as url:
         eng = make_engine(url)
         init_db(eng)
         yield eng
         eng.dispose()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def engine(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Engine]:
+    if request.param == "postgresql":
+        eng = request.getfixturevalue("postgres_engine")
+        yield eng
+        truncate_all(eng)
+        return
+    eng = make_engine(f"sqlite:///{tmp_path / 'calbench.db'}")
+    init_db(eng)
+    yield eng
+    eng.dispose()
 
 
 @pytest.fixture

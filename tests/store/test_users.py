@@ -74,3 +74,14 @@ def test_token_verify_and_revoke(db: Session) -> None:
 def test_token_role_checked(db: Session) -> None:
     with pytest.raises(InvalidInputError, match="scheduler, technician"):
         create_token(db, role="admin")
+
+
+def test_public_views_hold_no_secrets(db: Session) -> None:
+    from calbench.store.models import ApiTokenPublic, UserPublic
+
+    user = create_user(db, name="ana", password="long enough", role="viewer")
+    shown = UserPublic.model_validate(user, from_attributes=True).model_dump()
+    assert set(shown) == {"id", "name", "role", "created_at"}
+    _, token = create_token(db, role="technician")
+    shown = ApiTokenPublic.model_validate(token, from_attributes=True).model_dump()
+    assert "token_hash" not in shown and shown["role"] == "technician"

@@ -235,3 +235,48 @@ class Publication(SQLModel, table=True):
     published_by: str = ""
     published_at: datetime = _now_field()
     session_id: int | None = Field(default=None, foreign_key="calsession.id")
+
+
+# What the API may show of the rows that hold secrets or bulk: no password or token hashes,
+# no job inputs (they can be large; GET .../jobs/{id}/inputs serves them on their own).
+
+
+class UserPublic(SQLModel):
+    """A user as the API shows it: never the password hash."""
+
+    id: int
+    name: str
+    role: str
+    created_at: datetime
+
+
+class ApiTokenPublic(SQLModel):
+    """A token as the API shows it: never the token nor its hash."""
+
+    id: int
+    role: str
+    label: str
+    created_at: datetime
+    revoked_at: datetime | None
+    last_used_at: datetime | None
+
+
+class JobPublic(SQLModel):
+    """A job as a page follows it: state, progress, message, times, result, error."""
+
+    id: str
+    session_id: int | None
+    step_name: str | None
+    kind: str
+    state: str
+    progress: float
+    message: str
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    heartbeat_at: datetime | None
+    worker: str | None
+    cancel_requested: bool
+    inputs_hash: str
+    result_id: int | None
+    error: str | None
