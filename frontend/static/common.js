@@ -151,16 +151,14 @@ function stateClass(state) { return "state-" + String(state || "locked").toLower
 
 function pill(text, kind = "") { return el("span", { class: "pill " + kind }, text); }
 
-/* The viser 3D view in an iframe: <body data-viser-port> from the settings, or health's
- * viser_url / viser_port; the host is the one the page came from. */
+/* The viser 3D view in an iframe, on the port /health names, on the host the page came from. */
 async function viserUrl() {
   try {
     const h = await api("/health", { noRedirect: true });
     if (h && h.viser_url) return h.viser_url;
     if (h && h.viser_port) return `${location.protocol}//${location.hostname}:${h.viser_port}/`;
-  } catch (_) { /* fall back on the page's data */ }
-  const port = document.body.dataset.viserPort;
-  return port ? `${location.protocol}//${location.hostname}:${port}/` : null;
+  } catch (_) { /* no 3D view */ }
+  return null;
 }
 
 async function mountViser(slot, title = "3D view") {

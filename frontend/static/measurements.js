@@ -1,13 +1,28 @@
-/* The marker deviations per dot: a table to type them in (mm on the screen, metres in the
- * API), CSV export (GET .../measurements.csv) and import (PUT .../measurements.csv). */
+/* The marker deviations per dot: one row per marker dot the arm drew (a capture with joints,
+ * key c001...), typed in mm on the screen and sent in metres (PUT .../measurements), with CSV
+ * export (GET .../measurements.csv) and import (POST .../measurements.csv, a file). */
 "use strict";
 
 const Measurements = (() => {
-  let path = null, rows = [], editable = false;
+  let path = null, rows = [], editable = false, after = null;
 
-  function listOf(doc) {
-    if (Array.isArray(doc)) return doc;
-    return doc.measurements || doc.dots || doc.items || [];
+  const dotKey = (seq) => "c" + String(seq).padStart(3, "0");
+
+  function dotLabel(c) {
+    const m = c.meta || {};
+    const parts = [];
+    if (m.dot != null) parts.push(`dot ${m.dot}`);
+    if (m.height != null) parts.push(`at ${Math.round(m.height * (m.height < 10 ? 1000 : 1))} mm`);
+    if (m.model) parts.push(m.model === "before" ? "nominal arm" : "calibrated arm");
+    return parts.join(" ") || `capture ${c.seq}`;
+  }
+
+  function rowsOf(doc) {
+    const read = new Map((doc.measurements || []).map((m) => [m.key, m]));
+    return (doc.captures || []).filter((c) => c.joints && !c.dropped).map((c) => {
+      const key = dotKey(c.seq), m = read.get(key) || {};
+      return { key, label: dotLabel(c), dx: m.dx ?? null, dy: m.dy ?? null, source: m.source || "" };
+    });
   }
 
   function mmInput(value, key, axis) {
@@ -26,16 +41,19 @@ const Measurements = (() => {
       const cells = editable
         ? [el("td", {}, mmInput(dx, m.key, "dx")), el("td", {}, mmInput(dy, m.key, "dy"))]
         : [el("td", {}, dx == null ? "–" : dx.toFixed(2)), el("td", {}, dy == null ? "–" : dy.toFixed(2))];
-      const label = m.label || m.key;
-      return el("tr", { dataset: { key: m.key } }, el("td", {}, label), ...cells, el("td", { class: "muted" }, m.source || ""));
+      return el("tr", { dataset: { key: m.key } }, el("td", {}, `${m.key} · ${m.label}`), ...cells,
+        el("td", { class: "muted" }, m.source));
     }));
-    if (!rows.length) body.append(el("tr", {}, el("td", { colspan: 4, class: "muted" }, "No dots yet: drive the arm to the dots first.")));
+    if (!rows.length) body.append(el("tr", {}, el("td", { colspan: 4, class: "muted" }, "No marker dots yet: drive the arm to the dots first.")));
+    const save = document.getElementById("measurements-save");
+    if (save) save.disabled = !editable || !rows.length;
   }
 
-  async function load(stepPath, _doc, canEdit) {
+  function show(stepPath, doc, canEdit, onChange) {
     path = stepPath;
     editable = canEdit;
-    rows = listOf(await api(`${path}/measurements`));
+    after = onChange;
+    rows = rowsOf(doc);
     render();
   }
 
@@ -50,17 +68,17 @@ const Measurements = (() => {
   }
 
   async function save(button) {
-    const measurements = edited();
-    await act(button, () => api(`${path}/measurements`, { method: "PUT", json: { measurements } }),
-      `${measurements.length} deviations saved.`);
-    rows = listOf(await api(`${path}/measurements`));
-    render();
+    const readings = edited();
+    await act(button, () => api(`${path}/measurements`, { method: "PUT", json: readings }),
+      `${readings.length} deviations saved.`);
+    if (after) await after();
   }
 
   async function exportCsv(button) {
     const res = await act(button, () => api(`${path}/measurements.csv`, { raw: true }));
     const blob = await res.blob();
-    const a = el("a", { href: URL.createObjectURL(blob), download: `session-${path.split("/")[2]}-${path.split("/").pop()}-deviations.csv` });
+    const parts = path.split("/");
+    const a = el("a", { href: URL.createObjectURL(blob), download: `session-${parts[2]}-${parts[4]}-deviations.csv` });
     document.body.append(a);
     a.click();
     a.remove();
@@ -69,22 +87,22 @@ const Measurements = (() => {
   async function importCsv(input) {
     const file = input.files && input.files[0];
     if (!file) return;
-    const text = await file.text();
-    await act(null, () => api(`${path}/measurements.csv`, { method: "PUT", body: text, headers: { "Content-Type": "text/csv" } }),
-      `Imported ${file.name}.`);
-    input.value = "";
-    rows = listOf(await api(`${path}/measurements`));
-    render();
+    const form = new FormData();
+    form.append("file", file, file.name);
+    try {
+      const out = await act(null, () => api(`${path}/measurements.csv`, { method: "POST", body: form }));
+      toast(`Imported ${out.stored} deviations from ${file.name}.`, "ok");
+    } finally {
+      input.value = "";
+    }
+    if (after) await after();
   }
 
-  const wireUp = () => {
-    const s = document.getElementById("measurements-save");
-    if (s) s.addEventListener("click", (e) => save(e.currentTarget));
-    const x = document.getElementById("csv-export");
-    if (x) x.addEventListener("click", (e) => exportCsv(e.currentTarget));
-    const i = document.getElementById("csv-import");
-    if (i) i.addEventListener("change", () => importCsv(i));
-  };
-  wireUp();
-  return { load, save, edited };
+  const s = document.getElementById("measurements-save");
+  if (s) s.addEventListener("click", (e) => save(e.currentTarget));
+  const x = document.getElementById("csv-export");
+  if (x) x.addEventListener("click", (e) => exportCsv(e.currentTarget));
+  const i = document.getElementById("csv-import");
+  if (i) i.addEventListener("change", () => importCsv(i));
+  return { show, edited };
 })();

@@ -12,19 +12,15 @@ function placeName(status, index) {
 }
 
 function driftFacts(status) {
-  const daily = status.last_daily || status.last_daily_check || status.daily || null;
-  const drift = mmOf(daily, "drift") ?? mmOf(status, "last_daily_drift") ?? mmOf(status, "drift");
-  const threshold = mmOf(daily, "threshold") ?? mmOf(status, "drift_threshold") ?? mmOf(status, "threshold");
-  const when = daily && (daily.at || daily.finished_at || daily.created_at);
-  return { drift, threshold, when };
+  return { drift: mmOf(status, "drift"), threshold: mmOf(status, "drift_threshold") };
 }
 
 function moduleCard(mod, status, index) {
   const version = status.version ?? status.calibration_version ?? mod.calibration_version;
-  const { drift, threshold, when } = driftFacts(status);
-  const due = !!(status.full_due ?? status.full_calibration_due);
-  const dueReason = status.full_due_reason || status.due_reason || "";
-  const active = status.active_session || null;
+  const { drift, threshold } = driftFacts(status);
+  const due = !!status.full_due;
+  const dueReason = version == null ? "no calibration published" : drift != null && threshold != null && drift > threshold ? "the drift is above its limit" : "";
+  const active = status.open_session ?? null;
 
   let driftText = "no daily check yet", driftKind = "";
   if (drift != null) {
@@ -35,24 +31,23 @@ function moduleCard(mod, status, index) {
     el("dt", {}, "Version"), el("dd", { class: "num", dataset: { field: "version" } }, version == null ? "none published" : `v${version}`),
     el("dt", {}, "Age"), el("dd", { class: "num", dataset: { field: "age" } }, version == null ? "–" : fmtAge(status.age_s)),
     el("dt", {}, "Last daily drift"), el("dd", { dataset: { field: "drift" } }, pill(driftText, driftKind),
-      threshold != null ? el("span", { class: "muted" }, ` (limit ${fmtMM(threshold, 1)})`) : null,
-      when ? el("div", { class: "muted" }, fmtTime(when)) : null),
+      threshold != null ? el("span", { class: "muted" }, ` limit ${fmtMM(threshold, 1)}`) : null),
     el("dt", {}, "Full calibration"), el("dd", { dataset: { field: "due" } },
       due ? pill("due", "bad") : pill("not due", "ok"), dueReason ? el("div", { class: "muted" }, dueReason) : null),
   );
-  if (status.lab_test || status.labtest) {
-    const lab = status.lab_test || status.labtest;
-    facts.append(el("dt", {}, "Lab test"), el("dd", {}, lab.passed === false ? pill("failed", "bad") : lab.passed ? pill("passed", "ok") : pill(lab.state || "–")));
+  const he = status.hand_eye;
+  if (he && he.r_mm) {
+    facts.append(el("dt", {}, "Hand-eye error"), el("dd", { class: "num", dataset: { field: "hand-eye" } },
+      `r ${fmtMM(he.r_mm.mean)}`, he.z_mm ? `, z ${fmtMM(he.z_mm.mean)}` : ""));
   }
 
   const card = el("article", { class: "card module-card", dataset: { moduleId: mod.id } },
     el("div", { class: "head" }, el("h2", {}, mod.name || mod.id), el("span", { class: "place" }, placeName(status, index))),
     facts,
   );
-  if (active) {
-    const sid = active.id ?? active.session_id ?? active;
-    card.append(el("p", {}, pill(`${active.kind || "session"} in progress`, "info"), " ",
-      el("a", { href: `/sessions/${sid}`, class: "resume" }, "Open the session")));
+  if (active != null) {
+    card.append(el("p", {}, pill(`session ${active} open`, "info"), " ",
+      el("a", { href: `/sessions/${active}`, class: "resume" }, "Continue it")));
   }
   if (canWrite()) {
     const full = el("button", { type: "button", class: "start-full", onclick: (e) => start(e.currentTarget, mod.id, "full") }, "Full calibration");

@@ -62,15 +62,19 @@ function sentences(text) {
   return String(text || "").split(/(?<=[.!?])\s+(?=[A-Z])/).filter(Boolean);
 }
 
-function renderChecks(checks) {
+function renderChecks(doc) {
   const list = $("step-checks");
   list.replaceChildren();
-  if (!checks) return;
-  const items = Array.isArray(checks) ? checks
-    : Object.entries(checks).map(([k, v]) => (typeof v === "object" ? { name: k, ...v } : { name: k, ok: !!v, message: String(v) }));
-  for (const c of items) {
-    if (typeof c === "string") list.append(el("li", {}, c));
-    else list.append(el("li", { class: c.ok ? "ok" : "" }, c.message || c.text || c.name));
+  const missing = doc.missing || [];
+  for (const m of missing) list.append(el("li", {}, typeof m === "string" ? m : m.message || m.name));
+  const n = captureList(doc).filter((c) => !c.dropped).length;
+  if ((doc.capture === "views" || doc.capture === "pose") && !missing.length && n) {
+    list.append(el("li", { class: "ok" }, `${n} views kept: enough to solve.`));
+  }
+  if (doc.capture === "dots") {
+    const dots = captureList(doc).filter((c) => !c.dropped && c.joints);
+    const read = (doc.measurements || []).length;
+    if (dots.length) list.append(el("li", { class: read >= dots.length ? "ok" : "" }, `${read} of ${dots.length} marker dots read.`));
   }
 }
 
@@ -94,23 +98,22 @@ async function loadStep() {
   st.className = "pill " + ({ done: "ok", failed: "bad", stale: "warn", solving: "info", capturing: "info", ready: "info" }[doc.state] || "");
   $("step-message").textContent = doc.message || "";
   $("step-instructions").replaceChildren(el("ol", {}, sentences(doc.instructions).map((t) => el("li", {}, t))));
-  renderChecks(doc.checks ?? doc.missing);
+  renderChecks(doc);
 
   const views = spec.capture === "views" || spec.capture === "pose";
   const dots = spec.capture === "dots";
   $("live-card").classList.toggle("hidden", !views);
-  $("coverage-card").classList.toggle("hidden", !(views && spec.target === "checkerboard") && !doc.coverage);
+  $("coverage-card").classList.toggle("hidden", !views);
   $("captures-card").classList.toggle("hidden", !views);
   $("measurements-card").classList.toggle("hidden", !dots);
   setButtons(doc, spec);
   if (views) startLive(spec.target); else stopLive();
   if (views) renderCaptures(doc);
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
-  if (dots) Measurements.load(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state));
+  if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
   renderResults(doc).catch((e) => toast("Plots: " + e.message, "error"));
   renderOverlay(doc);
-  const job = doc.job || (doc.job_id ? { id: doc.job_id } : null);
-  if (job && job.id && (!W.job || W.job.id !== job.id)) followJob(job);
+  pickJob(doc).catch(() => {});
   renderPublish().catch(() => {});
 }
 
@@ -208,7 +211,9 @@ async function capture(button, how = "manual") {
   try {
     const cap = await act(button, () => api(stepPath(W.current) + "/captures", { method: "POST", json: {} }));
     const n = cap && cap.seq != null ? ` ${cap.seq}` : "";
-    const note = cap && cap.meta && cap.meta.found === false ? " (the board was not found in it)" : "";
+    const f = (cap && cap.found) || {};
+    const missed = ["left", "right"].filter((side) => f[side] && !f[side].found);
+    const note = missed.length ? ` (the ${missed.join(" and ")} camera did not see the whole board)` : "";
     toast(`${how === "auto" ? "Auto-captured" : "Captured"} view${n}${note}.`, "ok");
     await refresh();
   } finally {
@@ -225,6 +230,12 @@ function captureList(doc) {
   return [];
 }
 
+function seenText(c) {
+  const f = c.found || {};
+  if (!f.left && !f.right) return "";
+  return " · " + ["left", "right"].map((side) => `${side[0].toUpperCase()} ${f[side] && f[side].found ? "✓" : "✗"}`).join(" ");
+}
+
 function renderCaptures(doc) {
   const caps = captureList(doc);
   const kept = caps.filter((c) => !c.dropped);
@@ -234,7 +245,7 @@ function renderCaptures(doc) {
   box.replaceChildren(...shown.map((c) => {
     const thumb = el("figure", { class: "capture-thumb" + (c.dropped ? " dropped" : ""), dataset: { seq: c.seq } },
       el("img", { loading: "lazy", alt: `capture ${c.seq}`, src: `/api/v1${stepPath(W.current)}/captures/${c.seq}/left.png` }),
-      el("figcaption", { class: "seq" }, `view ${c.seq}` + (c.dropped ? ` · dropped: ${c.dropped}` : c.meta && c.meta.found === false ? " · not found" : "")));
+      el("figcaption", { class: "seq" }, `view ${c.seq}` + (c.dropped ? ` · dropped: ${c.dropped}` : seenText(c))));
     if (canWrite() && !c.dropped && CAPTURING.includes(doc.state)) {
       thumb.append(el("button", {
         type: "button", class: "small danger", title: "Drop this view",
@@ -246,30 +257,35 @@ function renderCaptures(doc) {
   if (caps.length > shown.length) box.append(el("p", { class: "muted" }, `and ${caps.length - shown.length} earlier views`));
 }
 
-/* The coverage map and tilt spread: the step document's figures when it has them, otherwise
- * viz.figures computed from the captures' detected corners and board tilts. */
+/* The coverage of the views, per camera (viz.figures.coverage_map of the step's detected
+ * points), and the spread of board tilts when the step document gives the views' tilts. */
 async function renderCoverage(doc) {
   const cov = doc.coverage || {};
-  let map = cov.coverage || cov.map || cov.coverage_map || null;
-  let tilts = cov.tilts || cov.tilt || cov.tilt_spread || null;
-  const kept = captureList(doc).filter((c) => !c.dropped && c.meta);
-  if (!map) {
-    const corners = kept.map((c) => c.meta.corners_px || (c.meta.corners && (c.meta.corners.left || c.meta.corners))).filter((x) => Array.isArray(x) && x.length);
-    const size = doc.image_size || (kept[0] && kept[0].meta.image_size);
-    if (size && corners.length) map = await figure("coverage_map", { image_size: size, corners_px_list: corners });
+  const sides = [["left", "coverage-plot", "coverage-hint"], ["right", "tilt-plot", "tilt-hint"]];
+  let tilts = cov.tilts_deg || null;
+  if (tilts && tilts.length) sides[1] = null;
+  for (const entry of sides) {
+    if (!entry) continue;
+    const [side, plot, hint] = entry;
+    const c = cov[side] || {};
+    const title = document.querySelector(`#${plot}`).previousElementSibling;
+    title.textContent = `Corners over the ${side} image`;
+    if (c.image_size && c.points && c.points.length) {
+      const map = await figure("coverage_map", { image_size: c.image_size, corners_px_list: [c.points] });
+      await drawFigure(plot, map.figure);
+      $(hint).textContent = map.hint;
+    } else {
+      Plotly.purge($(plot));
+      $(plot).dataset.rendered = "";
+      $(hint).textContent = `No view yet in which the ${side} camera saw the whole board.`;
+    }
   }
-  const res = doc.result && (doc.result.document || doc.result);
-  if (!map && res && res.left && res.left.corners_px && res.left.corners_px.length) {
-    map = await figure("coverage_map", { image_size: res.left.image_size, corners_px_list: res.left.corners_px });
+  if (tilts && tilts.length) {
+    const t = await figure("tilt_spread", { tilts_deg: tilts });
+    document.querySelector("#tilt-plot").previousElementSibling.textContent = "Board tilts";
+    await drawFigure("tilt-plot", t.figure);
+    $("tilt-hint").textContent = t.hint;
   }
-  if (!tilts) {
-    const t = kept.map((c) => c.meta.tilt_deg || c.meta.tilts_deg).filter((x) => Array.isArray(x) && x.length === 2);
-    if (t.length) tilts = await figure("tilt_spread", { tilts_deg: t });
-  }
-  $("coverage-hint").textContent = map ? map.hint || "" : "No views yet: capture the board all over the image.";
-  $("tilt-hint").textContent = tilts ? tilts.hint || "" : "No views yet: tilt the board with the ball head between views.";
-  if (map) await drawFigure("coverage-plot", map.figure || map); else Plotly.purge($("coverage-plot"));
-  if (tilts) await drawFigure("tilt-plot", tilts.figure || tilts); else Plotly.purge($("tilt-plot"));
 }
 
 /* ---------- jobs and events ---------- */
@@ -282,9 +298,31 @@ function showProgress(job) {
   $("progress").dataset.progress = String(p);
   $("progress-label").textContent = `${job.kind ? job.kind + ": " : ""}${job.state || "queued"}` +
     (job.message ? ` · ${job.message}` : "") + (job.state === "running" ? ` · ${Math.round(p * 100)} %` : "") +
-    (job.error ? ` · ${job.error.message || job.error}` : "");
+    (job.error && job.error !== job.message ? ` · ${job.error}` : "");
   const cancel = $("cancel-job");
   if (cancel) cancel.classList.toggle("hidden", FINAL_JOB.includes(job.state));
+}
+
+/* The step's job to show: a running one (the solve or the automatic sequence), else the
+ * latest of the two; a reload in the middle of a job picks its progress up again. */
+async function pickJob(doc) {
+  const meta = W.session.steps.find((s) => s.name === W.current) || {};
+  const ids = [doc.job_id, meta.sequence_job_id].filter(Boolean);
+  if (!ids.length) { W.job = null; resetProgress(); return; }
+  if (W.job && ids.includes(W.job.id) && !FINAL_JOB.includes(W.job.state)) return;
+  const got = (await Promise.all(ids.map((id) => api(`/jobs/${id}`).catch(() => null)))).filter(Boolean);
+  if (!got.length) return;
+  got.sort((a, b) => (FINAL_JOB.includes(a.state) - FINAL_JOB.includes(b.state)) || String(b.created_at).localeCompare(String(a.created_at)));
+  W.job = got[0];
+  showProgress(W.job);
+}
+
+function resetProgress() {
+  $("progress").firstElementChild.style.width = "0";
+  $("progress").dataset.state = "";
+  $("progress-label").textContent = "No job for this step yet.";
+  const cancel = $("cancel-job");
+  if (cancel) cancel.classList.add("hidden");
 }
 
 async function followJob(job) {
@@ -296,11 +334,13 @@ async function followJob(job) {
 }
 
 function onJobEvent(ev) {
-  if (W.job && ev.id !== W.job.id && !FINAL_JOB.includes(W.job.state)) return;
-  W.job = { ...(W.job && W.job.id === ev.id ? W.job : {}), ...ev };
+  if (ev.step_name && ev.step_name !== W.current) return;
+  const mine = W.job && ev.id === W.job.id;
+  if (!mine && FINAL_JOB.includes(ev.state)) return; // an old job of the session
+  W.job = { ...(mine ? W.job : {}), ...ev };
   showProgress(W.job);
   if (FINAL_JOB.includes(ev.state)) {
-    if (ev.state === "failed") toast(`The job failed: ${ev.message || (ev.error && ev.error.message) || ""}`, "error", 10000);
+    if (ev.state === "failed") toast(`The job failed: ${ev.error || ev.message || ""}`, "error", 10000);
     if (ev.state === "done") toast("The job is done.", "ok");
     refresh();
   }
@@ -510,32 +550,17 @@ function overlaySvg(src, o) {
 
 /* ---------- publish ---------- */
 
-function flatten(obj, prefix = "", out = {}) {
-  if (obj && typeof obj === "object" && !Array.isArray(obj)) {
-    for (const [k, v] of Object.entries(obj)) flatten(v, prefix ? `${prefix}.${k}` : k, out);
-  } else if (Array.isArray(obj) && obj.every((x) => typeof x === "number") && obj.length <= 16) {
-    obj.forEach((v, i) => { out[`${prefix}[${i}]`] = v; });
-  } else if (Array.isArray(obj) && obj.every((x) => Array.isArray(x)) && obj.length <= 4) {
-    obj.forEach((row, i) => flatten(row, `${prefix}[${i}]`, out));
-  } else out[prefix] = obj;
-  return out;
-}
-
-function shown(key, v) {
-  if (typeof v !== "number") return v == null ? "–" : String(v).slice(0, 60);
-  if (/(_m|\bt\b|\[\d\]\[3\])(\.|\[|$)/.test(key) || /_m$/.test(key)) return `${(v * 1000).toFixed(3)} mm`;
-  if (/_rad/.test(key)) return `${(v * 180 / Math.PI).toFixed(4)}°`;
-  return Math.abs(v) >= 100 ? v.toFixed(2) : v.toPrecision(5);
-}
-
-function diffTable(pub) {
-  if (Array.isArray(pub.diff) && pub.diff.length && pub.diff[0].path) {
-    return pub.diff.map((d) => [d.path, d.current ?? d.old ?? d.before, d.new ?? d.after ?? d.value]);
+function differenceRows(d) {
+  const rows = [];
+  for (const [key, label] of [["T_w_r", "Cameras in the world (T_w_r)"], ["T_b_w", "World to robot base (T_b_w)"]]) {
+    if (d[key]) rows.push([label, `${d[key].translation_mm.toFixed(2)} mm, ${d[key].rotation_deg.toFixed(3)}°`]);
   }
-  const now = flatten(pub.current || {}), next = flatten(pub.document || {});
-  const skip = /^(version|published_at|published_by|module_id)$|format$/;
-  return Object.keys({ ...now, ...next }).filter((k) => !skip.test(k) && JSON.stringify(now[k]) !== JSON.stringify(next[k]))
-    .map((k) => [k, now[k], next[k]]);
+  if (d.focal_px) rows.push(["Focal length, left / right", `${d.focal_px.left.toFixed(2)} / ${d.focal_px.right.toFixed(2)} px`]);
+  for (const [name, delta] of Object.entries(d.robot || {})) {
+    const angle = /theta|alpha|offset/i.test(name);
+    rows.push([`Arm: ${name}`, angle ? fmtDeg(delta, 4) : fmtMM(delta * 1000, 3)]);
+  }
+  return rows;
 }
 
 async function renderPublish() {
@@ -546,16 +571,25 @@ async function renderPublish() {
     if (button) button.disabled = true;
     return;
   }
-  const rows = diffTable(pub);
-  const cur = pub.current_version ?? (pub.current && pub.current.version);
-  box.replaceChildren(
-    el("p", {}, cur == null ? "No version is published yet: this will be version 1." : `Difference from the current version ${cur}:`),
-    el("p", {}, pub.summary || ""),
-    el("div", { class: "scroll" }, el("table", { class: "data", id: "publish-table" },
-      el("thead", {}, el("tr", {}, el("th", {}, "value"), el("th", {}, "current"), el("th", {}, "new"))),
-      el("tbody", {}, rows.slice(0, 200).map(([k, a, b]) => el("tr", {}, el("td", {}, k),
-        el("td", { class: "diff-del" }, shown(k, a)), el("td", { class: "diff-add" }, shown(k, b))))))));
-  if (button) button.disabled = pub.ready === false || W.session.state === "published";
+  const d = pub.difference || {};
+  const cur = pub.current_version;
+  const daily = pub.document && pub.document.daily;
+  const parts = [el("p", {}, d.first_version || cur == null ? "No version is published yet: this will be version 1."
+    : `Publishing makes version ${cur + 1}. What changes from the current version ${cur}:`)];
+  if (daily) {
+    parts.push(el("p", {}, `Drift found ${fmtMM(mmOf(daily, "drift"))} (limit ${fmtMM(mmOf(daily, "threshold"), 1)}); `,
+      daily.better ? pill("better than the current calibration", "ok") : pill("not better than the current calibration", "bad")));
+  }
+  const rows = differenceRows(d);
+  if (rows.length) {
+    parts.push(el("table", { class: "data", id: "publish-table" },
+      el("thead", {}, el("tr", {}, el("th", {}, "what"), el("th", {}, "change"))),
+      el("tbody", {}, rows.map(([k, v]) => el("tr", {}, el("td", {}, k), el("td", { class: "num" }, v))))));
+  } else {
+    parts.push(el("table", { class: "data", id: "publish-table" }, el("tbody", {}, el("tr", {}, el("td", { class: "muted" }, d.first_version ? "Everything is new." : "Nothing changes.")))));
+  }
+  box.replaceChildren(...parts);
+  if (button) button.disabled = W.session.state !== "open" || (daily && daily.better === false);
 }
 
 /* ---------- wiring ---------- */

@@ -50,15 +50,8 @@ templates = Jinja2Templates(directory=str(FRONTEND_DIR / "templates"))
 router = APIRouter(include_in_schema=False)
 
 
-def _viser_port(request: Request) -> int | None:
-    settings = getattr(request.app.state, "settings", None)
-    return getattr(settings, "viser_port", None)
-
-
 def _page(request: Request, template: str, **context: Any) -> HTMLResponse:
-    return templates.TemplateResponse(
-        request, template, {"viser_port": _viser_port(request), **context}
-    )
+    return templates.TemplateResponse(request, template, context)
 
 
 @router.get("/login", response_class=HTMLResponse)

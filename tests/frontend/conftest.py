@@ -1,0 +1,133 @@
+"""The browser tests' fixtures: the real app on a free port (simulated modules, a temporary
+data directory, two users), and headless Debian chromium driven by Playwright.
+
+They skip, saying why, when /usr/bin/chromium or the playwright package is missing
+(`apt-get install chromium`; `pip install playwright`, never `playwright install`).
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
+README_IMAGES = Path(__file__).resolve().parents[2] / "docs" / "images"
+PASSWORD = "orchard-2026"
+USERS = {"tech": "technician", "viewer": "viewer"}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(frozen=True)
+class Server:
+    url: str
+    settings: object
+
+
+@pytest.fixture(scope="session")
+def playwright_api():
+    if not CHROMIUM.exists():
+        pytest.skip(f"browser tests need Debian's chromium at {CHROMIUM} "
+                    "(apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api", reason="browser tests need playwright")
+    with sync_api.sync_playwright() as p:
+        yield p
+
+
+@pytest.fixture(scope="session")
+def browser(playwright_api):
+    b = playwright_api.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+    yield b
+    b.close()
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator[Server]:
+    """The workbench with four simulated modules, serving on a free port until the session ends."""
+    import uvicorn
+    from sqlmodel import Session
+
+    from calbench.api.app import create_app
+    from calbench.settings import Settings
+    from calbench.store import init_db, make_engine
+    from calbench.store.users import create_user
+
+    data_dir = tmp_path_factory.mktemp("calbench-data")
+    port = _free_port()
+    settings = Settings(data_dir=data_dir, sim=4, port=port, viser_port=_free_port(),
+                        embedded_workers=1, login_attempts_per_minute=100)
+    engine = make_engine(settings.db_url)
+    init_db(engine)
+    with Session(engine) as db:
+        for name, role in USERS.items():
+            create_user(db, name=name, password=PASSWORD, role=role)
+    engine.dispose()
+    app = create_app(settings)
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    srv = uvicorn.Server(config)
+    thread = threading.Thread(target=srv.run, name="calbench-test-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not srv.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.05)
+    yield Server(f"http://127.0.0.1:{port}", settings)
+    srv.should_exit = True
+    thread.join(timeout=30)
+
+
+@pytest.fixture()
+def context(browser):
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    ctx.set_default_timeout(30_000)
+    yield ctx
+    ctx.close()
+
+
+def log_in(page, server: Server, name: str) -> None:
+    """Log in through the form and land on the overview."""
+    page.goto(server.url + "/login")
+    page.fill("#name", name)
+    page.fill("#password", PASSWORD)
+    page.click("#login-submit")
+    page.wait_for_url(server.url + "/")
+    page.wait_for_selector("body[data-loaded='1']")
+
+
+def screenshot(page, name: str, *, readme: bool = False, full_page: bool = True, **kwargs) -> Path:
+    """A screenshot in tests/artifacts/ (and docs/images/ for the README's chosen ones)."""
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    page.screenshot(path=str(path), full_page=full_page, **kwargs)
+    if readme:
+        README_IMAGES.mkdir(parents=True, exist_ok=True)
+        (README_IMAGES / f"{name}.png").write_bytes(path.read_bytes())
+    return path
+
+
+@pytest.fixture()
+def login():
+    """log_in(page, server, name) as a fixture."""
+    return log_in
+
+
+@pytest.fixture()
+def shoot():
+    """screenshot(page, name, readme=False, ...) as a fixture."""
+    return screenshot

@@ -1,0 +1,188 @@
+"""The workbench's pages in real headless Chromium against the real app with simulated modules.
+
+A technician logs in, sees the four modules, starts a full calibration of m1 and steps through
+it in the wizard to publishing: capture from the live view, a reload in the middle of a step
+comes back to it, the automatic sequence and the solvers report their progress over the
+server-sent events, the results are drawn as plotly figures, the 3D view loads in its iframe.
+A viewer sees the same pages without a single control, and the API refuses them anyway.
+Screenshots go to tests/artifacts/ and the README's to docs/images/.
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+JOB_TIMEOUT_MS = 240_000
+
+
+def _watch_errors(page) -> list[str]:
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    return errors
+
+
+def test_a_visitor_is_sent_to_the_log_in_page(context, server, login, shoot) -> None:
+    page = context.new_page()
+    page.goto(server.url + "/")
+    page.wait_for_url(re.compile(r".*/login\?next=%2F$"))
+    page.fill("#name", "tech")
+    page.fill("#password", "not the password")
+    page.click("#login-submit")
+    page.wait_for_selector("#login-error:not(.hidden)")
+    assert "Wrong name or password" in page.inner_text("#login-error")
+
+
+def test_overview_shows_the_four_modules_with_their_state(context, server, login, shoot) -> None:
+    page = context.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "tech")
+    cards = page.locator(".module-card")
+    assert cards.count() == 4
+    ids = [cards.nth(i).get_attribute("data-module-id") for i in range(4)]
+    modules = page.request.get(server.url + "/api/v1/modules").json()
+    assert sorted(ids) == sorted(m["id"] for m in modules)
+    for i in range(4):
+        card = cards.nth(i)
+        assert card.locator("[data-field=version]").inner_text()
+        assert card.locator("[data-field=due]").inner_text() in {"due", "not due"} or card.locator(
+            "[data-field=due] .pill").count() == 1
+        assert card.locator("button.start-full").count() == 1
+        assert card.locator("button.start-daily").count() == 1
+    assert page.inner_text("#user-role") == "technician"
+    assert not errors, errors
+
+
+def test_a_viewer_sees_everything_and_no_controls(context, server, login, shoot) -> None:
+    page = context.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "viewer")
+    assert page.locator(".module-card").count() == 4
+    assert page.locator("button.start-full, button.start-daily").count() == 0
+    assert page.inner_text("#user-role") == "viewer"
+    shoot(page, "overview-viewer")
+    # The API refuses a viewer whatever the page shows.
+    answer = page.request.post(server.url + "/api/v1/modules/m1/sessions",
+                               data={"kind": "full"})
+    assert answer.status == 403
+    assert not errors, errors
+
+
+def _wait_job_done(page) -> None:
+    page.wait_for_function(
+        "() => ['done', 'failed', 'cancelled', 'interrupted']"
+        ".includes(document.getElementById('progress').dataset.state)",
+        timeout=JOB_TIMEOUT_MS,
+    )
+    state = page.get_attribute("#progress", "data-state")
+    assert state == "done", page.inner_text("#progress-label")
+
+
+def _step_state(page, name: str) -> str:
+    return page.get_attribute(f"#steps li[data-step='{name}']", "data-state") or ""
+
+
+def _wait_step_state(page, name: str, states: tuple[str, ...]) -> None:
+    page.wait_for_function(
+        "([name, states]) => { const li = document.querySelector(`#steps li[data-step='${name}']`);"
+        " return li && states.includes(li.dataset.state); }",
+        arg=[name, list(states)], timeout=JOB_TIMEOUT_MS,
+    )
+
+
+@pytest.mark.timeout(1500)
+def test_full_calibration_through_the_wizard(context, server, login, shoot) -> None:
+    page = context.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "tech")
+    shoot(page, "overview", readme=True)
+    page.locator(".module-card[data-module-id='m1'] button.start-full").click()
+    page.wait_for_url(re.compile(r".*/sessions/\d+$"))
+    page.wait_for_selector("body[data-loaded='1']")
+    sid = int(page.url.rsplit("/", 1)[1])
+    session = page.request.get(f"{server.url}/api/v1/sessions/{sid}").json()
+    names = [s["name"] for s in session["steps"]]
+    assert page.locator("#steps li").count() == len(names)
+    assert [page.locator("#steps li").nth(i).get_attribute("data-step")
+            for i in range(len(names))] == names
+    first = names[0]
+    assert _step_state(page, first) == session["steps"][0]["state"]
+
+    # The live view refreshes, and Capture adds a view.
+    page.wait_for_function("() => Number(document.getElementById('live-img').dataset.frames"
+                           " || 0) >= 2", timeout=60_000)
+    step_url = f"{server.url}/api/v1/sessions/{sid}/steps/{first}"
+    before = len(page.request.get(step_url).json()["captures"])
+    page.click("#btn-capture")
+    page.wait_for_function(
+        "(n) => document.querySelectorAll('#captures .capture-thumb').length > n", arg=before,
+        timeout=60_000)
+    assert len(page.request.get(step_url).json()["captures"]) == before + 1
+
+    # A reload in the middle of the step comes back to it with its captures.
+    page.reload()
+    page.wait_for_selector("body[data-loaded='1']")
+    assert page.get_attribute("#steps li.current", "data-step") == first
+    assert page.locator("#captures .capture-thumb").count() == before + 1
+
+    for name in names:
+        page.evaluate("(n) => { location.hash = 'step=' + n; }", name)
+        page.wait_for_function("(n) => document.querySelector('#steps li.current')"
+                               "?.dataset.step === n", arg=name)
+        _wait_step_state(page, name, ("ready", "capturing", "done", "stale"))
+        page.wait_for_timeout(300)
+        run = page.locator("#btn-run:not(.hidden)")
+        if run.count() and run.is_enabled():
+            run.click()
+            _wait_job_done(page)
+        solve = page.locator("#btn-solve:not(.hidden)")
+        if solve.count():
+            page.wait_for_function("() => !document.getElementById('btn-solve').disabled")
+            solve.click()
+            _wait_job_done(page)
+        _wait_step_state(page, name, ("done",))
+        if name == first:
+            page.wait_for_selector("#results-plots .js-plotly-plot .main-svg")
+            page.wait_for_selector("#coverage-plot .main-svg")
+            shoot(page, "wizard", readme=True)
+
+    # Plots of the verification: the error arrows and the before / after table.
+    page.wait_for_selector("#results-plots .js-plotly-plot .main-svg")
+    plots = page.locator("#results-plots .js-plotly-plot")
+    assert plots.count() >= 1
+    shoot(page, "plots", readme=True)
+
+    # Publish, showing the difference from the current version.
+    page.wait_for_selector("#publish-table")
+    page.wait_for_function("() => !document.getElementById('btn-publish').disabled")
+    page.click("#btn-publish")
+    page.wait_for_selector("#toast.ok")
+    assert "Published version" in page.inner_text("#toast")
+    calib = page.request.get(f"{server.url}/api/v1/modules/m1/calibration")
+    assert calib.status == 200 and calib.json()["version"] >= 1
+    assert not errors, errors
+
+
+def test_the_3d_view_loads_in_its_iframe(context, server, login, shoot) -> None:
+    page = context.new_page()
+    login(page, server, "tech")
+    page.wait_for_selector("#viser-slot-frame")
+    frame = page.frame_locator("#viser-slot-frame")
+    frame.locator("canvas").first.wait_for(timeout=60_000)
+    page.wait_for_timeout(3000)  # viser's first frames
+    page.locator("#viser-slot").scroll_into_view_if_needed()
+    shoot(page, "viser", readme=True, full_page=False)
+
+
+def test_history_draws_the_drift_chart(context, server, login, shoot) -> None:
+    page = context.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "viewer")
+    page.goto(server.url + "/modules/m1/history")
+    page.wait_for_selector("body[data-loaded='1']")
+    assert page.locator("#versions tbody tr").count() >= 1
+    shoot(page, "history")
+    assert not errors, errors
