@@ -16,6 +16,7 @@ from calbench.io.kinematic_format import (
     result_to_dict,
     write_json,
 )
+from calbench.io.urdf import write_urdf
 from calbench.solve.kinematic import calibrate, evaluate
 
 
@@ -24,13 +25,22 @@ def calibrate_kinematic(
     dataset: Annotated[Path, typer.Argument(help="calbench/kinematic-dataset@1 JSON file")],
     out: Annotated[Path, typer.Option("--out", help="where to write the result JSON")],
     variant: Annotated[str, typer.Option(help="full | offsets")] = "full",
+    export: Annotated[str | None, typer.Option(
+        "--export", help="urdf: also write the calibrated arm as URDF, --out with .urdf")] = None,
 ) -> None:
     """Calibrate an arm from joint readings and measured tool points."""
     if variant not in VARIANTS:
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
+    if export not in (None, "urdf"):
+        raise InvalidInputError(f"--export must be 'urdf', got {export!r}")
     data = read_kinematic_dataset(dataset)
     before = evaluate(data.robot, data)
     result = calibrate(data, variant)
+    if export == "urdf":  # first: an arm URDF cannot express leaves no result either
+        closed = result.camera_chain is not None
+        write_urdf(out.with_suffix(".urdf"), result.robot,
+                   root=None if closed else data.measurement_frame,
+                   T_root_base=None if closed else result.T_measurement_base)
     write_json(out, result_to_dict(result))
     fit = result.fit
     typer.echo(f"kinematic calibration ({result.variant}) of {data.robot.name}: "
@@ -41,6 +51,8 @@ def calibrate_kinematic(
     if result.unidentifiable:
         typer.echo(f"  held at nominal (unidentifiable): {', '.join(result.unidentifiable)}")
     typer.echo(f"  solve {result.solve_seconds * 1e3:.1f} ms; result written to {out}")
+    if export == "urdf":
+        typer.echo(f"  URDF written to {out.with_suffix('.urdf')}")
 
 
 @evaluate_app.command("kinematic")
