@@ -1,5 +1,7 @@
-"""Test-wide set-up: the tests folder is importable (for `shared_data`), and where the real data
-sets are missing, the test modules that read them are skipped, saying where they were looked for."""
+"""Test-wide set-up: the tests folder is importable (for `shared_data` and `dh_reference`), and
+the `shared_data` fixture, which a test that reads the real data sets asks for: where they are
+missing, that test alone is skipped, saying where they were looked for (every synthetic test of
+the same module still runs)."""
 
 import sys
 from pathlib import Path
@@ -11,13 +13,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from shared_data import SHARED_DATA  # noqa: E402
 
 
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if SHARED_DATA.is_dir():
-        return
-    skip = pytest.mark.skip(
-        reason=f"real data sets not found at {SHARED_DATA} (set CALBENCH_SHARED_DATA)"
-    )
-    for item in items:
-        module = getattr(item, "module", None)
-        if module is not None and getattr(module, "SHARED_DATA", None) is SHARED_DATA:
-            item.add_marker(skip)
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The real data sets' folder; skips the requesting test when it is not there."""
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"real data sets not found at {SHARED_DATA} (set CALBENCH_SHARED_DATA)")
+    return SHARED_DATA

@@ -73,6 +73,7 @@ def test_a_command_line_that_does_not_parse_exits_2_with_one_line(
     assert re.search(message, _one_error_line(capsys))
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_a_nan_dataset_exits_2_and_leaves_the_existing_result_byte_identical(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -88,6 +89,7 @@ def test_a_nan_dataset_exits_2_and_leaves_the_existing_result_byte_identical(
     assert out.read_bytes() == PREVIOUS and sorted(tmp_path.iterdir()) == [out, bad]
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_a_write_failure_exits_2_and_leaves_the_existing_result_byte_identical(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -103,6 +105,7 @@ def test_a_write_failure_exits_2_and_leaves_the_existing_result_byte_identical(
     assert out.read_bytes() == PREVIOUS and sorted(tmp_path.iterdir()) == [out]
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_a_crash_while_serialising_leaves_the_existing_result_byte_identical(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -118,6 +121,7 @@ def test_a_crash_while_serialising_leaves_the_existing_result_byte_identical(
     assert out.read_bytes() == PREVIOUS and sorted(tmp_path.iterdir()) == [out]
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_a_successful_run_replaces_the_result_and_prints_a_short_summary(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -143,6 +147,7 @@ def test_an_intrinsics_run_on_a_missing_image_leaves_the_existing_camera_file(
     assert out.read_bytes() == PREVIOUS
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_an_output_directory_that_does_not_exist_exits_2_with_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -19,6 +19,9 @@ ARGS = ["calibrate", "intrinsics", "--board", "chessboard", "--cols", "9", "--ro
         "--square", "0.025"]
 
 
+pytestmark = pytest.mark.usefixtures("shared_data")  # every test reads the real set
+
+
 def run(argv: list[str]) -> int:
     with pytest.raises(SystemExit) as exc:
         main(argv)

@@ -13,6 +13,9 @@ from shared_data import SHARED_DATA
 ROSI = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_dataset.json"
 
 
+pytestmark = pytest.mark.usefixtures("shared_data")  # every test reads the real set
+
+
 def _run(argv: list[str]) -> int:
     with pytest.raises(SystemExit) as exc:
         main(argv)

@@ -242,6 +242,7 @@ def test_written_stereo_keys_are_formats_md_plus_the_documented_extras(tmp_path:
     assert (back.rms_px, back.epipolar_rms_px) == (0.3, 0.2)
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_written_dataset_and_result_keys_are_formats_md_plus_the_documented_extras(
     tmp_path: Path,
 ) -> None:

@@ -16,6 +16,7 @@ from shared_data import SHARED_DATA
 REAL_JPEG = SHARED_DATA / "opencv-stereo-chessboard-9x6/left01.jpg"
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_reads_jpeg_and_png_as_bgr(tmp_path: Path) -> None:
     image = read_image(REAL_JPEG)
     assert image.shape == (480, 640, 3) and image.dtype == np.uint8
@@ -30,6 +31,7 @@ def test_missing_file_is_named(tmp_path: Path) -> None:
         read_image(tmp_path / "nope.png")
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_truncated_jpeg_is_refused(tmp_path: Path) -> None:
     data = REAL_JPEG.read_bytes()
     cut = tmp_path / "cut.jpg"

@@ -34,10 +34,11 @@ ROSI = SHARED_DATA / "rosi-kinematic-2axis-positioner/calbench_kinematic_dataset
 
 
 @pytest.fixture(scope="module")
-def doc() -> dict:
+def doc(shared_data) -> dict:
     return json.loads(ROSI.read_text())
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_the_real_positioner_file_loads_all_205_samples() -> None:
     data = read_kinematic_dataset(ROSI)
     assert data.n_samples == 205
@@ -64,6 +65,7 @@ def test_dataset_round_trip_keeps_samples_weights_and_camera_chain() -> None:
     assert back.robot == data.robot
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_result_round_trip_predicts_the_same_points(tmp_path: Path) -> None:
     data = read_kinematic_dataset(ROSI)
     result = calibrate(data, "full")

@@ -149,6 +149,7 @@ def test_bad_input_is_refused_with_a_clear_message():
         calibrate_hand_eye(H_axis, B)
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_camodocal_eye_to_hand_flags_pair_36_and_matches_the_references():
     T_base_ee, T_cam_tag = read_camodocal_pairs()
     published = read_camodocal_reference()

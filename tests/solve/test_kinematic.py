@@ -239,6 +239,7 @@ def test_evaluate_of_a_result_reproduces_its_fit(robonaut) -> None:
     np.testing.assert_allclose(again.residuals, result.evaluation.residuals, atol=1e-12)
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_full_calibration_fits_the_real_positioner_as_well_as_the_reference() -> None:
     doc = json.loads((ROSI / "calbench_kinematic_dataset.json").read_text())
     ref = json.loads((ROSI / "reference_results.json").read_text())
