@@ -207,6 +207,7 @@ def _reference(folder: str) -> dict:
     return doc["opencv-python-headless 5.1.0.95"]
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_real_opencv_left_camera_matches_reference() -> None:
     ref = _reference("opencv-stereo-chessboard-9x6")["all14"]["left"]
     objs, imgs, size = _real_views("opencv-stereo-chessboard-9x6/left*.jpg", Checkerboard(9, 6, 1))
@@ -218,6 +219,7 @@ def test_real_opencv_left_camera_matches_reference() -> None:
     assert 0.1 < result.rms_px <= ref["rms"] and len(result.used) == 14
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_real_learning_opencv_12x12_matches_reference() -> None:
     ref = _reference("learning-opencv-chessboard-12x12")
     board = Checkerboard(12, 12, 1)
@@ -255,6 +257,7 @@ def test_calibrates_rendered_views_end_to_end() -> None:
     assert np.all(np.abs(err) < 4 * std), (err, std)
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_real_rosi_circle_grid_matches_reference() -> None:
     from calbench.vision.detect import canonical_order
     from calbench.vision.targets import DotGrid
