@@ -49,16 +49,16 @@ def median_us(fn, q: np.ndarray) -> float:
 def main() -> None:
     chain = robonaut_arm_nominal()
     q = np.random.default_rng(0).uniform(chain.lower, chain.upper, size=(BATCH, 7))
-    err = np.abs(chain.forward(q) - naive_forward(chain, q)).max()
+    err = np.abs(chain.link_transforms(q) - naive_forward(chain, q)).max()
     naive = median_us(lambda x: naive_forward(chain, x), q)
-    pose = median_us(chain.forward, q)
+    pose = median_us(chain.link_transforms, q)
     point = median_us(chain.tool_points, q)
     jac = median_us(chain.tool_jacobian_parameters, q)
     print(f"7-DOF FK, batches of {BATCH}, median of {REPEATS} (max |difference| {err:.1e})")
-    print(f"  naive batched 4x4 chain     {naive:6.3f} us/config   (baseline)")
-    print(f"  DHChain.forward (T_b_n)     {pose:6.3f} us/config   {naive / pose:4.1f}x faster")
-    print(f"  DHChain.tool_points         {point:6.3f} us/config   {naive / point:4.1f}x faster")
-    print(f"  tool_jacobian_parameters    {jac:6.3f} us/config   (N, 3, 31)")
+    print(f"  naive batched 4x4 chain         {naive:6.3f} us/config   (baseline)")
+    print(f"  DHChain.link_transforms (T_b_n) {pose:6.3f} us/config   {naive / pose:4.1f}x faster")
+    print(f"  DHChain.tool_points             {point:6.3f} us/config   {naive / point:4.1f}x faster")
+    print(f"  tool_jacobian_parameters        {jac:6.3f} us/config   (N, 3, 31)")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ def test_forward_matches_slow_4x4_chain(convention: str, slow_dh) -> None:
     q = np.random.default_rng(1).normal(size=(20, 7))
     rows = [(j.theta_offset, j.d, j.a, j.alpha) for j in chain.joints]
     slow = slow_dh(rows, convention, q)
-    np.testing.assert_allclose(chain.forward(q), slow, atol=1e-13)
+    np.testing.assert_allclose(chain.link_transforms(q), slow, atol=1e-13)
     expected_tool = slow[:, :3, :3] @ chain.tool + slow[:, :3, 3]
     np.testing.assert_allclose(chain.tool_points(q), expected_tool, atol=1e-13)
     frames = chain.frame_transforms(q)

@@ -37,22 +37,22 @@ def ethz_streams():
 
 
 def test_ethz_pose_streams_time_offset_and_hand_eye(ethz_streams):
-    (t_hand, T_base_hand), (t_eye, T_target_cam) = ethz_streams
+    (t_hand, T_b_t), (t_eye, T_g_c) = ethz_streams
     ref = json.loads((ETHZ / "reference_opencv_results.json").read_text())
     ref = ref["opencv-python-headless 5.1.0.95"]
     park = ref["hand_eye"]["PARK_best_offset"]
     step = np.arange(0, len(t_eye), ref["step"])
-    t_cam, T_cam_target = t_eye[step], invert(T_target_cam[step])
-    offset = estimate_time_offset(t_hand, T_base_hand, t_cam, T_cam_target)
+    t_cam, T_c_g = t_eye[step], invert(T_g_c[step])
+    offset = estimate_time_offset(t_hand, T_b_t, t_cam, T_c_g)
     assert offset.offset == pytest.approx(ref["best_time_offset_s"], abs=0.01)
     used = offset.used
     assert offset.scatter < park["pos_spread_rms_mm"] * 1e-3 * 1.05
-    H = interpolate_poses(t_cam[used] + offset.offset, t_hand, T_base_hand)
-    res = calibrate_hand_eye(H, T_cam_target[used])
+    H = interpolate_poses(t_cam[used] + offset.offset, t_hand, T_b_t)
+    res = calibrate_hand_eye(H, T_c_g[used])
     R_ref = Rotation.from_quat(park["quat_hand_cam_xyzw"]).as_matrix()
     assert np.degrees(rotation_angle(res.X[:3, :3] @ R_ref.T)) < 1.0
     assert np.linalg.norm(res.X[:3, 3] - park["t_hand_cam_m"]) < 0.005
-    scatter_pos, _ = pose_scatter(H @ res.X @ T_cam_target[used])
+    scatter_pos, _ = pose_scatter(H @ res.X @ T_c_g[used])
     # the refinement weighs pairs by their noise, not by this scatter: within 5 % of PARK's
     assert scatter_pos < park["pos_spread_rms_mm"] * 1e-3 * 1.05
     assert np.linalg.norm(res.Z[:3, 3] - park["target_in_base_m"]) < 0.005

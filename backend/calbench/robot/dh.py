@@ -208,8 +208,6 @@ class DHChain:
         frames = self._sweep(as_joint_batch(q, self.n_joints), keep=False)
         return _to_matrices(frames.rot[0], frames.org[0])
 
-    forward = link_transforms
-
     def frame_transforms(self, q: ArrayLike) -> NDArray[np.float64]:
         """T_b_k of every frame k = 0..n, (n+1, N, 4, 4), frame 0 being the base."""
         frames = self._sweep(as_joint_batch(q, self.n_joints), keep=True)

@@ -165,8 +165,6 @@ class KiwifruitArm(NamedParameterArm):
         out[:, 3, 3] = 1.0
         return out
 
-    forward = link_transforms
-
     # --- Jacobians ----------------------------------------------------------------------------
     def _jacobians(self, q: NDArray[np.float64]):
         """(d Q / d theta1, d Q / d theta2, d Q / d theta3, d Q / d parameters), analytic."""

@@ -103,8 +103,6 @@ class RVM1Arm(NamedParameterArm):
         out[:, 3, 3] = 1.0
         return out
 
-    forward = link_transforms
-
     # --- Jacobians ----------------------------------------------------------------------------
     def _columns(self, q: NDArray[np.float64]):
         """d Q / d (theta1, a, b, c) and d Q / d (L1, L2, L3), each a list of (N, 3)."""

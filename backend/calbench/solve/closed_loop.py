@@ -1,7 +1,7 @@
 """Closed-loop hand-eye calibration (seed 001): train on part of a data set, test on the rest.
 
 The data set carries the arm and the camera (neck) chain: each sample's fixture centre is
-measured in the camera frame and predicted as inv(T_root_camera(c_i)) @ T_root_tool(q_i)
+measured in the camera frame and predicted as T_e_b(c_i) @ T_b_n(q_i) @ tool
 (kinematic_model.py). 'full' frees the identifiable parameters of both chains, 'daily' (=
 'offsets') the joint offsets of both. Experiment 3 of seed 001: calibrate on the first half
 of the configurations, report the mean error on them and on the half not used for training.

@@ -121,7 +121,7 @@ def evaluate(
     model: a KinematicResult (its robot, base pose and camera chain are used) or an arm model
     with T_measurement_base (default: the data set's prior) and camera_chain (default: the
     data set's). Predictions follow FORMATS.md: T_measurement_base @ T_b_n(q) @ tool, or
-    inv(T_root_camera(c)) @ T_b_n(q) @ tool in a closed loop.
+    T_e_b(c) @ T_b_n(q) @ tool in a closed loop.
     """
     T: NDArray[np.float64] | None
     if isinstance(model, KinematicResult):

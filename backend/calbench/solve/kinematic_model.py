@@ -4,10 +4,11 @@ A sample i is a joint reading q_i (n,) rad and a measured tool point y_i (3,) m 
 measurement frame. The prediction (seed 000 Eq. 13, seed 001's P_e,i) is
 
     open chain:   p_i = T_measurement_base @ T_b_n(arm, q_i) @ tool
-    closed loop:  p_i = inv(T_root_camera(neck, c_i)) @ T_b_n(arm, q_i) @ tool
+    closed loop:  p_i = T_e_b(neck, c_i) @ T_b_n(arm, q_i) @ tool
 
-where in the closed loop the arm and the camera (neck) chain share the root frame and the
-camera frame is the neck's last link frame (FORMATS.md). The estimated quantities are deltas
+where in the closed loop the arm and the camera (neck) chain share the root frame, the base b,
+and the eye frame e of the measuring camera is the neck's last link frame (FORMATS.md), so that
+T_e_b = inv(neck.link_transforms(c_i)). The estimated quantities are deltas
 x on a list of candidate parameters: the arm's named parameters, the camera chain's
 ("camera_chain." + name, its tool point excluded: it is not used), and a local perturbation of
 the base pose, T_measurement_base = T0 @ Exp(rotvec, t), named "T_measurement_base.rotvec[k]"
@@ -219,8 +220,8 @@ class Layout:
         if state.camera_chain is None:
             T = state.T_measurement_base
             return p_b @ T[:3, :3].T + T[:3, 3]
-        T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))
-        return np.einsum("nij,nj->ni", T_c_root[:, :3, :3], p_b) + T_c_root[:, :3, 3]
+        T_e_b = invert(state.camera_chain.link_transforms(self.camera_joints))
+        return np.einsum("nij,nj->ni", T_e_b[:, :3, :3], p_b) + T_e_b[:, :3, 3]
 
     def jacobian(self, state: State) -> NDArray[np.float64]:
         """d predicted points / d candidate deltas, (N, 3, C), by the chain rule."""
@@ -236,13 +237,13 @@ class Layout:
             J[:, :, 0:3] = -(R @ so3.skew(state.p_b)) @ so3.jr(state.base_delta[:3])
             J[:, :, 3:6] = self.T0[:3, :3]
             return J
-        T_c_root = invert(state.camera_chain.link_transforms(self.camera_joints))
-        J[:, :, arm] = np.einsum("nij,njk->nik", T_c_root[:, :3, :3], J_arm)
+        T_e_b = invert(state.camera_chain.link_transforms(self.camera_joints))
+        J[:, :, arm] = np.einsum("nij,njk->nik", T_e_b[:, :3, :3], J_arm)
         J[:, :, self.camera_slot :] = self._camera_jacobian(state)
         return J
 
     def _camera_jacobian(self, state: State) -> NDArray[np.float64]:
-        """d p_c / d camera-chain parameters (N, 3, K) for p_c = inv(T_root_camera) p_root."""
+        """d p_e / d camera-chain parameters (N, 3, K) for p_e = T_e_b p_b."""
         chain = state.camera_chain
         assert chain is not None
         if isinstance(chain, DHChain):
@@ -264,16 +265,16 @@ class Layout:
         return out
 
 
-def _dh_camera_jacobian(chain: DHChain, c: NDArray[np.float64], p_root: NDArray[np.float64],
+def _dh_camera_jacobian(chain: DHChain, c: NDArray[np.float64], p_b: NDArray[np.float64],
                         index: NDArray[np.int64]) -> NDArray[np.float64]:
-    """Analytic d p_c / d DH parameters of the camera chain, (N, 3, len(index)).
+    """Analytic d p_e / d DH parameters of the camera chain, (N, 3, len(index)).
 
-    A DH parameter moves the camera frame rigidly in the root frame: theta (alpha) turns it
+    A DH parameter moves the eye frame e rigidly in the base frame b: theta (alpha) turns it
     about the joint's z (x) axis through that frame's origin, d (a) slides it along z (x).
-    A small motion (omega, v) of the camera frame moves a fixed root point, seen from the
-    camera, by -R^T (omega x p + v), i.e. -R^T (u x (p - o)) for a turn about axis u through
-    o and -R^T u for a slide (R: the camera frame's rotation in the root frame)."""
-    frames = chain.frame_transforms(c)  # (n+1, N, 4, 4), frame 0 the root
+    A small motion (omega, v) of e moves a fixed point p_b, seen from e, by -R^T (omega x p +
+    v), i.e. -R^T (u x (p - o)) for a turn about axis u through o and -R^T u for a slide (R:
+    the rotation of T_b_e)."""
+    frames = chain.frame_transforms(c)  # (n+1, N, 4, 4), frame 0 the base
     R, o = frames[:, :, :3, :3], frames[:, :, :3, 3]
     modified = chain.convention == "modified"
     cols = []
@@ -286,9 +287,9 @@ def _dh_camera_jacobian(chain: DHChain, c: NDArray[np.float64], p_root: NDArray[
             f = i if modified else i + 1  # the frame whose x is joint i's common normal
             axis, origin = R[f, :, :, 0], o[f]
         turn = field in (0, 3)
-        cols.append(np.cross(axis, p_root - origin) if turn else axis)
-    J_root = np.stack(cols, axis=-1)  # (N, 3, K), the root-frame motion of p relative to cam
-    return -np.einsum("nji,njk->nik", R[-1], J_root)
+        cols.append(np.cross(axis, p_b - origin) if turn else axis)
+    J_b = np.stack(cols, axis=-1)  # (N, 3, K), the motion of p relative to e, in b
+    return -np.einsum("nji,njk->nik", R[-1], J_b)
 
 
 def synthetic_dataset(

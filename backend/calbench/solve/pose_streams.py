@@ -1,7 +1,7 @@
 """Hand and camera pose streams: interpolation and the time offset between them.
 
-A robot publishes hand poses T_base_hand at its own rate and a camera detector publishes
-target poses T_cam_target at another, on clocks that differ by an unknown offset. Hand poses
+A robot publishes hand (tool) poses T_b_t at its own rate and a camera detector publishes
+target poses T_c_g at another, on clocks that differ by an unknown offset. Hand poses
 are interpolated (linear in position, SLERP in rotation) at the camera times shifted by a
 candidate offset; the offset at which the hand-eye closed form leaves the least position
 scatter of A_i X B_i (constant for the true offset) is the estimate.
@@ -58,9 +58,9 @@ class TimeOffset:
 
 def estimate_time_offset(
     t_hand: ArrayLike,
-    T_base_hand: ArrayLike,
+    T_b_t: ArrayLike,
     t_cam: ArrayLike,
-    T_cam_target: ArrayLike,
+    T_c_g: ArrayLike,
     *,
     setup: Setup = "eye_in_hand",
     search: tuple[float, float] = (-0.2, 0.2),
@@ -76,10 +76,10 @@ def estimate_time_offset(
     """
     th, tc = np.asarray(t_hand, dtype=float), np.asarray(t_cam, dtype=float)
     keep = np.flatnonzero((tc + search[0] >= th[0]) & (tc + search[1] <= th[-1]))
-    Bc = check_transform(T_cam_target, "T_cam_target")[keep]
+    Bc = check_transform(T_c_g, "T_c_g")[keep]
 
     def pairs(offset: float):
-        return _check_pairs(interpolate_poses(tc[keep] + offset, th, T_base_hand), Bc, setup)[:2]
+        return _check_pairs(interpolate_poses(tc[keep] + offset, th, T_b_t), Bc, setup)[:2]
 
     def solve_X(offset: float):
         A, B = pairs(offset)

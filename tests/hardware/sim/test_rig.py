@@ -23,18 +23,18 @@ def module():
 
 def _detections(module, camera, views):
     found = []
-    for T_c_t in views:
-        det = detect_chessboard(module.rig.target_image(camera, BOARD, T_c_t), BOARD)
+    for T_c_g in views:
+        det = detect_chessboard(module.rig.target_image(camera, BOARD, T_c_g), BOARD)
         assert det.found, det.reason
-        found.append((T_c_t, det.corners))
+        found.append((T_c_g, det.corners))
     return found
 
 
 def test_rendered_corners_agree_with_the_true_projection_to_a_tenth_of_a_pixel(module) -> None:
     camera = module.spec.rig.left
     views = board_views(camera, BOARD, 3, np.random.default_rng(1), distance=(0.75, 1.2))
-    for T_c_t, corners in _detections(module, camera, views):
-        truth = project_points(camera, BOARD.object_points(), T_c_t)
+    for T_c_g, corners in _detections(module, camera, views):
+        truth = project_points(camera, BOARD.object_points(), T_c_g)
         assert np.abs(corners - truth).max() < 0.1
 
 
@@ -53,12 +53,12 @@ def test_intrinsics_from_simulated_views_recover_the_true_camera(module) -> None
 
 def test_left_and_right_images_follow_the_rig_extrinsics(module) -> None:
     rig = module.spec.rig
-    T_r_t = board_views(rig.right, BOARD, 1, np.random.default_rng(3), distance=(0.8, 1.1),
+    T_r_g = board_views(rig.right, BOARD, 1, np.random.default_rng(3), distance=(0.8, 1.1),
                         also_seen_by=[(rig.left, invert(rig.T_r_l))])[0]
-    T_w_t = compose(module.rig.T_w_r(), T_r_t)
-    left, right = module.rig.render_target_pair(BOARD, T_w_t)
-    for camera, image, T in ((rig.left, left, compose(invert(rig.T_r_l), T_r_t)),
-                             (rig.right, right, T_r_t)):
+    T_w_g = compose(module.rig.T_w_r(), T_r_g)
+    left, right = module.rig.render_target_pair(BOARD, T_w_g)
+    for camera, image, T in ((rig.left, left, compose(invert(rig.T_r_l), T_r_g)),
+                             (rig.right, right, T_r_g)):
         det = detect_chessboard(image, BOARD)
         assert det.found
         assert np.abs(det.corners - project_points(camera, BOARD.object_points(), T)).max() < 0.1

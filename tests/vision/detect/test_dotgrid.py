@@ -87,9 +87,9 @@ def test_rendered_stereo_views_give_subpixel_dots_in_both_cameras() -> None:
     )
     board = DotGrid()  # the seed's 17 x 13 at 50 mm
     T_r_l = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
-    T_r_w = from_rotvec_t([0.25, -0.3, 0.1], [0.02, 0.0, 1.25])
+    T_r_g = from_rotvec_t([0.25, -0.3, 0.1], [0.02, 0.0, 1.25])
     dets = []
-    for T in (invert(T_r_l) @ T_r_w, T_r_w):
+    for T in (invert(T_r_l) @ T_r_g, T_r_g):
         img = render.render_target(cam, board, T, noise_std=2.0, rng=np.random.default_rng(0))
         det = detect_dotgrid(img, board)
         assert det.found and len(det.indices) == board.n_points
@@ -102,5 +102,5 @@ def test_rendered_stereo_views_give_subpixel_dots_in_both_cameras() -> None:
     partial = replace(dets[1], points=dets[1].points[keep], indices=dets[1].indices[keep])
     obj, u_l, u_r = common_dots(dets[0], partial, board)
     assert len(obj) == board.n_points - 2
-    assert np.allclose(u_r, project_points(cam, obj, T_r_w), atol=0.3)
-    assert np.allclose(u_l, project_points(cam, obj, invert(T_r_l) @ T_r_w), atol=0.3)
+    assert np.allclose(u_r, project_points(cam, obj, T_r_g), atol=0.3)
+    assert np.allclose(u_l, project_points(cam, obj, invert(T_r_l) @ T_r_g), atol=0.3)

@@ -88,9 +88,9 @@ def test_corrected_detections_land_on_the_projected_centres() -> None:
 
 def test_bad_shapes_are_refused_with_the_expected_shape() -> None:
     camera, centres = vga(), DotGrid(3, 3, 0.04).object_points()
-    with pytest.raises(InvalidInputError, match=r"centres_w must be \(N, 3\)"):
+    with pytest.raises(InvalidInputError, match=r"centres_g must be \(N, 3\)"):
         centroid_offsets(camera, POSE, centres[:, :2], 0.01)
     with pytest.raises(InvalidInputError, match=r"one row per dot centre \(N = 9\)"):
         corrected_centroids(camera, POSE, centres, np.zeros((8, 2)), 0.01)
-    with pytest.raises(InvalidInputError, match="T_c_w must be a 4x4"):
+    with pytest.raises(InvalidInputError, match="T_c_g must be a 4x4"):
         centroid_offsets(camera, np.eye(3), centres, 0.01)

@@ -29,7 +29,7 @@ CAMERA = CameraModel(K_TRUE, [-0.25, 0.1, 0.001, -0.0005, 0.0], (1920, 1200))
 
 
 def board_poses(n: int, rng: np.random.Generator, camera: CameraModel = CAMERA, tilt=0.6):
-    """n poses T_c_w with the whole board inside the image, tilted up to `tilt` rad."""
+    """n poses T_c_g with the whole board inside the image, tilted up to `tilt` rad."""
     obj = BOARD.object_points()
     w, h = camera.image_size
     poses = []
@@ -79,8 +79,8 @@ def test_recovers_synthetic_truth_within_predicted_std(distortion: str) -> None:
     assert np.all(np.abs(dist_err) <= 4 * np.array(result.std["dist"]) + 1e-12)
     # OpenCV's RMS: sqrt(mean |r|^2) over points, sqrt(2) x 0.2 px less the fitted dof.
     assert 0.26 < result.rms_px < 0.29
-    assert len(result.T_c_w) == 30 and result.rejected == ()
-    for T_est, T_true in zip(result.T_c_w, poses, strict=True):
+    assert len(result.T_c_g) == 30 and result.rejected == ()
+    for T_est, T_true in zip(result.T_c_g, poses, strict=True):
         assert np.linalg.norm(T_est[:3, 3] - T_true[:3, 3]) < 0.005
 
 
@@ -163,7 +163,7 @@ def test_outlier_view_is_rejected_with_a_reason() -> None:
     result = calibrate_intrinsics(objs, imgs, CAMERA.image_size)
     assert [i for i, _ in result.rejected] == [4]
     assert "per-view RMS" in result.rejected[0][1]
-    assert 4 not in result.used and len(result.T_c_w) == 11
+    assert 4 not in result.used and len(result.T_c_g) == 11
     assert result.rms_px < 0.29
 
 

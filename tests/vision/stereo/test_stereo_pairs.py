@@ -60,7 +60,7 @@ def test_stereo_views_keep_pairs_found_in_both_and_points_seen_twice() -> None:
     assert sv.pairs == (0, 2, 3)
     for o, a, b in zip(sv.object_points, sv.image_points_l, sv.image_points_r, strict=True):
         assert len(o) == 52
-        T_l_w = board_pose(CAM, o, a)
-        T_r_w = board_pose(CAM, o, b)
+        T_l_g = board_pose(CAM, o, a)
+        T_r_g = board_pose(CAM, o, b)
         # consistent labels: every pair gives the same rig
-        assert np.allclose(T_r_w @ invert(T_l_w), T_R_L, atol=1e-6)
+        assert np.allclose(T_r_g @ invert(T_l_g), T_R_L, atol=1e-6)

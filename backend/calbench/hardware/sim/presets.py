@@ -202,14 +202,17 @@ def module_specs(preset: str, seed: int, camera_scale: float | None = None) -> l
 
 
 def _shifted(spec: ModuleSpec, k: int) -> ModuleSpec:
-    """Module k of a harvester: its base, rig and plate moved k * spacing along world x."""
-    T_w_w = _translation(k * HARVESTER_SPACING, 0.0, 0.0)
+    """Module k of a harvester: its base, rig and plate moved k * spacing along world x.
+
+    `spec` is drawn in the module's own world frame s (a lone module's w); T_w_s places s in
+    the harvester's world w, so each transform to or from s is re-expressed in w."""
+    T_w_s = _translation(k * HARVESTER_SPACING, 0.0, 0.0)
     return replace(
         spec,
         preset="harvester",
-        T_b_w=compose(spec.T_b_w, invert(T_w_w)),
-        T_b_w_nominal=compose(spec.T_b_w_nominal, invert(T_w_w)),
-        T_w_r0=compose(T_w_w, spec.T_w_r0),
-        T_w_ref=compose(T_w_w, spec.T_w_ref),
+        T_b_w=compose(spec.T_b_w, invert(T_w_s)),
+        T_b_w_nominal=compose(spec.T_b_w_nominal, invert(T_w_s)),
+        T_w_r0=compose(T_w_s, spec.T_w_r0),
+        T_w_ref=compose(T_w_s, spec.T_w_ref),
     )
 

@@ -1,8 +1,8 @@
 """Render planar calibration targets through a distorted camera, by casting one ray per sample.
 
 Every pixel centre has a cached normalised ray (x, y, 1) and ray Jacobian d(x, y)/d(u, v)
-(hardware/sim/rays.py). For a pose T_c_w the ray meets the target plane z = 0 at
-(X, Y) = dehomog(H^-1 (x, y, 1)) with H = [r1 r2 t] of T_c_w. The pattern is point-sampled at
+(hardware/sim/rays.py). For a pose T_c_g the ray meets the target plane z = 0 at
+(X, Y) = dehomog(H^-1 (x, y, 1)) with H = [r1 r2 t] of T_c_g. The pattern is point-sampled at
 every pixel centre by cv2.remap's nearest neighbour in a label texture: one texel per square for
 a checkerboard (exact), a fine texture of the whole target for dot targets whose texels near an
 edge say "unsure". Pixels whose 3x3 neighbourhood holds more than one label (background, paper,
@@ -233,10 +233,10 @@ def _checker_ink(target: Checkerboard, X, Y, jX, jY):
     return ink, fractional[0] & fractional[1]
 
 
-def _pose_homography(T_c_w: ArrayLike):
-    T = np.asarray(T_c_w, dtype=np.float64)
+def _pose_homography(T_c_g: ArrayLike):
+    T = np.asarray(T_c_g, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidInputError(f"T_c_w must be a finite 4x4 transform, got shape {T.shape}")
+        raise InvalidInputError(f"T_c_g must be a finite 4x4 transform, got shape {T.shape}")
     H = np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
     front = float(T[:3, 2] @ T[:3, 3]) > 0  # the camera centre lies at z < 0 in the target
     if abs(np.linalg.det(H)) < 1e-15:
@@ -267,14 +267,14 @@ def _target_bbox(rays: RayGrid, Hinv, target: PlanarTarget):
     return box, all_hit
 
 
-def _render_levels(camera, target, T_c_w, supersample: int, lighting: Lighting):
+def _render_levels(camera, target, T_c_g, supersample: int, lighting: Lighting):
     """Grey levels (H, W) float32 of the sharp, evenly lit image, and the box (x0, y0, x1, y1)
     outside which it is uniform background."""
     rays = ray_grid(camera)
     h, w = rays.valid.shape
     levels = np.array([lighting.background, lighting.paper, lighting.ink], dtype=np.float32)
     out = np.full((h, w), lighting.background, dtype=np.float32)
-    Hinv, front = _pose_homography(T_c_w)
+    Hinv, front = _pose_homography(T_c_g)
     if Hinv is None:
         return out, (0, 0, 0, 0)
     (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
@@ -381,7 +381,7 @@ def _gain_field(width: int, height: int, vignetting: float, gx: float, gy: float
 def render_target(
     camera: CameraModel,
     target: PlanarTarget,
-    T_c_w: ArrayLike,
+    T_c_g: ArrayLike,
     *,
     supersample: int = 3,
     blur_sigma_px: float = 0.0,
@@ -389,7 +389,7 @@ def render_target(
     lighting: Lighting | None = None,
     rng: np.random.Generator | None = None,
 ) -> NDArray[np.uint8]:
-    """Render `target` posed at T_c_w (4, 4; target frame to camera, metres) as seen by `camera`.
+    """Render `target` posed at T_c_g (4, 4; target frame to camera, metres) as seen by `camera`.
 
     Returns a uint8 BGR image (H, W, 3) of `camera.image_size`. Edge pixels are box filtered
     from supersample x supersample analytically covered sub-pixels (see the module docstring);
@@ -399,15 +399,15 @@ def render_target(
     """
     _check_options(supersample, blur_sigma_px, noise_std)
     seed = _noise_seed(noise_std, rng if rng is not None else np.random.default_rng(0))
-    return _render(camera, target, T_c_w, int(supersample), blur_sigma_px, noise_std,
+    return _render(camera, target, T_c_g, int(supersample), blur_sigma_px, noise_std,
                    lighting or Lighting(), seed)  # fmt: skip
 
 
 def render_stereo_pair(
     camera_l: CameraModel,
     camera_r: CameraModel,
-    T_l_w: ArrayLike,
-    T_r_w: ArrayLike,
+    T_l_g: ArrayLike,
+    T_r_g: ArrayLike,
     target: PlanarTarget,
     *,
     supersample: int = 3,
@@ -418,7 +418,7 @@ def render_stereo_pair(
 ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
     """Render the left and right images of one target pose; options as `render_target`.
 
-    T_l_w, T_r_w: (4, 4) target frame to each camera. With one `rng` the left image's noise is
+    T_l_g, T_r_g: (4, 4) target frame to each camera. With one `rng` the left image's noise is
     drawn first, so a seeded pair is reproducible (and equals two `render_target` calls). The
     right image renders in a second thread (numpy and OpenCV release the GIL).
     """
@@ -427,8 +427,8 @@ def render_stereo_pair(
     seeds = [_noise_seed(noise_std, rng) for _ in range(2)]
     common = (int(supersample), blur_sigma_px, noise_std, lighting or Lighting())
     with ThreadPoolExecutor(max_workers=1) as pool:
-        right = pool.submit(_render, camera_r, target, T_r_w, *common, seeds[1])
-        left = _render(camera_l, target, T_l_w, *common, seeds[0])
+        right = pool.submit(_render, camera_r, target, T_r_g, *common, seeds[1])
+        left = _render(camera_l, target, T_l_g, *common, seeds[0])
         return left, right.result()
 
 
@@ -443,9 +443,9 @@ def _noise_seed(noise_std: float, rng: np.random.Generator) -> int | None:
     return int(rng.integers(2**31 - 1)) if noise_std > 0 else None
 
 
-def _render(camera, target, T_c_w, supersample: int, blur_sigma_px: float, noise_std: float,
+def _render(camera, target, T_c_g, supersample: int, blur_sigma_px: float, noise_std: float,
             lighting: Lighting, seed: int | None) -> NDArray[np.uint8]:  # fmt: skip
-    img, (x0, y0, x1, y1) = _render_levels(camera, target, T_c_w, supersample, lighting)
+    img, (x0, y0, x1, y1) = _render_levels(camera, target, T_c_g, supersample, lighting)
     h, w = img.shape
     if lighting.vignetting or any(lighting.gradient):
         img *= _gain_field(w, h, float(lighting.vignetting), *map(float, lighting.gradient))

@@ -102,24 +102,24 @@ class SimStereoRig:
         return StereoFrame(left=left, right=right, t=time.monotonic())
 
     def render_target_pair(
-        self, target: PlanarTarget, T_w_t: NDArray[np.float64]
+        self, target: PlanarTarget, T_w_g: NDArray[np.float64]
     ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
-        """Left and right images of `target` posed at T_w_t (4, 4) in the world frame."""
+        """Left and right images of `target` posed at T_w_g (4, 4) in the world frame."""
         T_l_w, T_r_w = self.T_c_w()
         return (
-            self.target_image(self.truth.left, target, compose(T_l_w, T_w_t)),
-            self.target_image(self.truth.right, target, compose(T_r_w, T_w_t)),
+            self.target_image(self.truth.left, target, compose(T_l_w, T_w_g)),
+            self.target_image(self.truth.right, target, compose(T_r_w, T_w_g)),
         )
 
     def target_image(
-        self, camera: CameraModel, target: PlanarTarget, T_c_t: NDArray[np.float64]
+        self, camera: CameraModel, target: PlanarTarget, T_c_g: NDArray[np.float64]
     ) -> NDArray[np.uint8]:
-        """One camera's image of `target` at T_c_t (target frame to camera frame)."""
+        """One camera's image of `target` at T_c_g (target frame to camera frame)."""
         r = self.render
         return render_target(
             camera,
             target,
-            T_c_t,
+            T_c_g,
             supersample=r.supersample,
             blur_sigma_px=r.blur_sigma_px,
             noise_std=r.noise_std,

@@ -59,12 +59,12 @@ def target_outline(target: PlanarTarget) -> NDArray[np.float64]:
 
 
 def sees(
-    camera: CameraModel, T_c_t: NDArray[np.float64], points_t: NDArray[np.float64], margin_px: float
+    camera: CameraModel, T_c_g: NDArray[np.float64], points_g: NDArray[np.float64], margin_px: float
 ) -> bool:
     """Whether every point (M, 3) of the target frame lies in front of the camera and inside
     its image with `margin_px`, and the camera faces the printed side."""
-    p_c = points_t @ T_c_t[:3, :3].T + T_c_t[:3, 3]
-    if np.any(p_c[:, 2] < 0.05) or float(T_c_t[:3, 2] @ T_c_t[:3, 3]) <= 0:
+    p_c = points_g @ T_c_g[:3, :3].T + T_c_g[:3, 3]
+    if np.any(p_c[:, 2] < 0.05) or float(T_c_g[:3, 2] @ T_c_g[:3, 3]) <= 0:
         return False
     uv = project_points(camera, p_c)
     w, h = camera.image_size
@@ -85,10 +85,10 @@ def board_views(
     tilt_deg: tuple[float, float] = (15.0, 40.0),
     margin_px: float = 8.0,
 ) -> list[NDArray[np.float64]]:
-    """`n` poses T_c_t (4, 4) of `target` in the frame of `camera`, covering its field.
+    """`n` poses T_c_g (4, 4) of `target` in the frame of `camera`, covering its field.
 
-    distance: (near, far) metres of the board centre; also_seen_by: other cameras as
-    (camera, T_other_c) that must see the whole board too (a stereo view). Raises
+    distance: (near, far) metres of the board centre; also_seen_by: other cameras o as
+    (camera, T_o_c) that must see the whole board too (a stereo view). Raises
     DegenerateDataError when the board cannot be placed (the field is too small for it).
     """
     outline = target_outline(target)
@@ -110,12 +110,12 @@ def board_views(
             tilt = np.deg2rad(rng.uniform(*tilt_deg))
             axis = np.array([np.cos(axis_angle), np.sin(axis_angle), 0.0])
             roll = from_rotvec_t([0.0, 0.0, rng.normal(0.0, np.deg2rad(10.0))], np.zeros(3))
-            T_c_t = compose(from_rotvec_t(axis * tilt, centre), roll)
-            if sees(camera, T_c_t, outline, margin_px) and all(
-                sees(other, compose(T_o_c, T_c_t), outline, margin_px)
+            T_c_g = compose(from_rotvec_t(axis * tilt, centre), roll)
+            if sees(camera, T_c_g, outline, margin_px) and all(
+                sees(other, compose(T_o_c, T_c_g), outline, margin_px)
                 for other, T_o_c in also_seen_by
             ):
-                views.append(T_c_t)
+                views.append(T_c_g)
                 break
         else:
             raise DegenerateDataError(

@@ -25,7 +25,7 @@ from calbench.vision._schur_lm import total_cost as total_cost
 @dataclass
 class BundleState:
     """The refined state: K (3, 3) px, dist (5 or 8,) in OpenCV's order, and per view the
-    rvec (3,) rad and tvec (3,) m of T_c_w."""
+    rvec (3,) rad and tvec (3,) m of T_c_g."""
 
     K: NDArray[np.float64]
     dist: NDArray[np.float64]

@@ -3,7 +3,7 @@
 What is estimated from what: from M views of a planar target (object points (N_j, 3) with z = 0
 in the target frame w, their detected pixels (N_j, 2)), the camera matrix K (fx, fy, cx, cy;
 zero skew), the lens distortion (OpenCV's k1, k2, p1, p2, k3[, k4, k5, k6], a chosen subset
-free) and every view's pose T_c_w.
+free) and every view's pose T_c_g.
 
 1. Initial estimate (seed 000 §3.1, `vision.intrinsics.zhang`): per view a normalised-DLT homography
    (Eq. 3-4); the closed form for D = K^-T K^-1 from 2M linear equations (Eq. 6-7), K by
@@ -81,9 +81,9 @@ MIN_VIEWS = 3
 class IntrinsicsResult:
     """The calibrated camera and its evidence.
 
-    camera: K, dist (5 or 8 coefficients), image_size. T_c_w: one (4, 4) pose per used view
+    camera: K, dist (5 or 8 coefficients), image_size. T_c_g: one (4, 4) pose per used view
     (target frame w to camera, metres). used: indices of the input views that were used, in
-    the order of T_c_w; rejected: (index, reason) for the others. per_view_rms: (M,) pixels;
+    the order of T_c_g; rejected: (index, reason) for the others. per_view_rms: (M,) pixels;
     rms_px: over all used points. std: "fx", "fy", "cx", "cy" in pixels and "dist" (one per
     coefficient of camera.dist, 0.0 for held-fixed ones). residuals: per used view (N_j, 2)
     pixels, projected minus observed. covariance: of the free intrinsic parameters, named in
@@ -92,7 +92,7 @@ class IntrinsicsResult:
     """
 
     camera: CameraModel
-    T_c_w: tuple[NDArray[np.float64], ...]
+    T_c_g: tuple[NDArray[np.float64], ...]
     used: tuple[int, ...]
     rejected: tuple[tuple[int, str], ...]
     per_view_rms: NDArray[np.float64]
@@ -349,13 +349,13 @@ def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
     dist_std[list(fit.free)] = std_all[4:]
     std: dict[str, object] = {k: float(std_all[i]) for i, k in enumerate(("fx", "fy", "cx", "cy"))}
     std["dist"] = [float(s) for s in dist_std]
-    T_c_w = tuple(
+    T_c_g = tuple(
         from_R_t(cv2.Rodrigues(rv)[0], tv) for rv, tv in zip(st.rvecs, st.tvecs, strict=True)
     )
     n_points = fit.n_obs // 2
     return IntrinsicsResult(
         camera=CameraModel(st.K.copy(), st.dist.copy(), image_size),
-        T_c_w=T_c_w,
+        T_c_g=T_c_g,
         used=tuple(keep),
         rejected=tuple(sorted(rejected)),
         per_view_rms=fit.per_view_rms(),
@@ -372,7 +372,7 @@ def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
 
 def cramer_rao_covariance(
     camera: CameraModel,
-    T_c_w: Sequence[ArrayLike],
+    T_c_g: Sequence[ArrayLike],
     object_points: Sequence[ArrayLike],
     *,
     distortion: str = "k1k2p1p2k3",
@@ -380,7 +380,7 @@ def cramer_rao_covariance(
 ) -> NDArray[np.float64]:
     """The Cramér-Rao floor pixel_std^2 (J^T J)^-1 on (fx, fy, cx, cy, free distortion).
 
-    At the given camera and view poses (T_c_w (4, 4) per view, object points (N_j, 3) metres),
+    At the given camera and view poses (T_c_g (4, 4) per view, object points (N_j, 3) metres),
     for the free coefficients of `distortion` (a key of DISTORTION_MODELS), with the poses
     estimated too (the intrinsic block of the inverse of the full information matrix). No
     method can estimate the intrinsics with less variance from such views at that pixel noise.
@@ -389,7 +389,7 @@ def cramer_rao_covariance(
     n_dist = 8 if max(free, default=0) >= 5 else 5
     dist = np.zeros(n_dist)
     dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
-    poses = [np.asarray(T, dtype=np.float64) for T in T_c_w]
+    poses = [np.asarray(T, dtype=np.float64) for T in T_c_g]
     rvecs = [np.asarray(cv2.Rodrigues(T[:3, :3])[0], dtype=np.float64).ravel() for T in poses]
     st = BundleState(camera.K.copy(), dist, rvecs, [T[:3, 3].copy() for T in poses])
     objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]

@@ -24,11 +24,11 @@ from calbench.geometry.se3 import check_transform
 from calbench.vision.camera import CameraModel, project_points
 
 
-def _check(T_c_w: ArrayLike, centres_w: ArrayLike, radius: float):
-    T = check_transform(T_c_w, "T_c_w")
-    c = np.asarray(centres_w, dtype=np.float64)
+def _check(T_c_g: ArrayLike, centres_g: ArrayLike, radius: float):
+    T = check_transform(T_c_g, "T_c_g")
+    c = np.asarray(centres_g, dtype=np.float64)
     if c.ndim != 2 or c.shape[1] != 3:
-        raise InvalidInputError(f"centres_w must be (N, 3) metres, got shape {c.shape}")
+        raise InvalidInputError(f"centres_g must be (N, 3) metres, got shape {c.shape}")
     if not radius >= 0:
         raise InvalidInputError(f"the dot radius must be >= 0 m, got {radius}")
     return T, c
@@ -48,15 +48,15 @@ def _polygon_centroids(uv: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def centroid_offsets(
     camera: CameraModel,
-    T_c_w: ArrayLike,
-    centres_w: ArrayLike,
+    T_c_g: ArrayLike,
+    centres_g: ArrayLike,
     radius: float,
     *,
     n_boundary: int = 64,
 ) -> NDArray[np.float64]:
     """Image centroid of each projected disc minus its projected centre, (N, 2) pixels.
 
-    camera: the (distorted) camera; T_c_w (4, 4): target frame to camera, metres; centres_w
+    camera: the (distorted) camera; T_c_g (4, 4): target frame to camera, metres; centres_g
     (N, 3): dot centres in the target frame (z = 0, as `DotGrid.object_points()`); radius: the
     dots' radius in metres. Each circle's boundary is sampled at n_boundary points, projected
     with `project_points` (the full distortion model, seed 000 Eq. 2) and the area centroid of
@@ -64,7 +64,7 @@ def centroid_offsets(
     polygon has the disc's area: this cancels the inscribed polygon's shrinkage to first order
     and leaves an error of O(n_boundary^-4) of the offset (see the tests: < 1e-4 px at 64).
     """
-    T, c = _check(T_c_w, centres_w, radius)
+    T, c = _check(T_c_g, centres_g, radius)
     if n_boundary < 8:
         raise InvalidInputError(f"n_boundary must be >= 8, got {n_boundary}")
     if len(c) == 0:
@@ -80,7 +80,7 @@ def centroid_offsets(
 
 
 def pinhole_centroid_offsets(
-    K: ArrayLike, T_c_w: ArrayLike, centres_w: ArrayLike, radius: float
+    K: ArrayLike, T_c_g: ArrayLike, centres_g: ArrayLike, radius: float
 ) -> NDArray[np.float64]:
     """Closed form of `centroid_offsets` for an undistorted camera K (3, 3), (N, 2) pixels.
 
@@ -89,7 +89,7 @@ def pinhole_centroid_offsets(
     centre -A^-1 b (A its upper-left 2 x 2 block, b its last column's first two entries) is the
     area centroid of the imaged disc. Minus H (cx, cy, 1), dehomogenised.
     """
-    T, c = _check(T_c_w, centres_w, radius)
+    T, c = _check(T_c_g, centres_g, radius)
     K = np.asarray(K, dtype=np.float64)
     H = K @ np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]])
     Hinv = np.linalg.inv(H)
@@ -106,22 +106,22 @@ def pinhole_centroid_offsets(
 
 def corrected_centroids(
     camera: CameraModel,
-    T_c_w: ArrayLike,
-    centres_w: ArrayLike,
+    T_c_g: ArrayLike,
+    centres_g: ArrayLike,
     uv_obs: ArrayLike,
     radius: float,
 ) -> NDArray[np.float64]:
     """Observed dot centroids (N, 2) px moved to the projections of the dots' centres.
 
-    uv_obs - centroid_offsets(camera, T_c_w, centres_w, radius): T_c_w (4, 4) is the current
-    estimate of the target pose (e.g. from a first calibration on the raw centroids), centres_w
+    uv_obs - centroid_offsets(camera, T_c_g, centres_g, radius): T_c_g (4, 4) is the current
+    estimate of the target pose (e.g. from a first calibration on the raw centroids), centres_g
     (N, 3) the dot centres in the target frame (metres), row i of uv_obs seeing centre i.
     """
     uv = np.asarray(uv_obs, dtype=np.float64)
-    c = np.asarray(centres_w, dtype=np.float64)
+    c = np.asarray(centres_g, dtype=np.float64)
     if uv.shape != (len(c), 2):
         raise InvalidInputError(
             f"uv_obs must be (N, 2) px with one row per dot centre (N = {len(c)}), "
             f"got shape {uv.shape}"
         )
-    return uv - centroid_offsets(camera, T_c_w, c, radius)
+    return uv - centroid_offsets(camera, T_c_g, c, radius)

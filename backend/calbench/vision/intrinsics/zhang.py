@@ -81,7 +81,7 @@ def zhang_closed_form(homographies: Sequence[NDArray[np.float64]]) -> NDArray[np
 def pose_from_homography(
     K: NDArray[np.float64], H: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """R (3, 3) and t (3,) of T_c_w from K and a view's homography (seed 000 Eq. 9).
+    """R (3, 3) and t (3,) of T_c_g from K and a view's homography (seed 000 Eq. 9).
 
     The scale makes r1 a unit vector and puts the target in front of the camera; R is then
     projected onto the nearest rotation by SVD.

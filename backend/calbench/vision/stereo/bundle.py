@@ -2,9 +2,9 @@
 
 State: the rig block a = [rotvec_l_r (3), t_l_r (3), and, when the intrinsics are free,
 (fx, fy, cx, cy, dist...) of the left and then the right camera], and per view the pose block
-b_v = (rotvec, t) of T_r_w. The residual of view v is the projected minus the observed pixels
-of its target points, first in the right image (through T_r_w), then in the left (through
-T_l_r T_r_w), in pixels; derivatives are `cv2.projectPoints`' analytic ones chained through
+b_v = (rotvec, t) of T_r_g. The residual of view v is the projected minus the observed pixels
+of its target points, first in the right image (through T_r_g), then in the left (through
+T_l_r T_r_g), in pixels; derivatives are `cv2.projectPoints`' analytic ones chained through
 `cv2.composeRT`. Each view's rows touch only a and its own b_v, so Levenberg-Marquardt solves
 the normal equations through the Schur complement on a (the pose blocks are eliminated view by
 view, `vision._schur_lm`), as in `vision.intrinsics.bundle`. The covariance
@@ -34,7 +34,7 @@ from calbench.vision.camera import CameraModel
 
 @dataclass(frozen=True)
 class BundleResult:
-    """Refined rig: cameras, T_r_l (4, 4), T_r_w per view; residuals per view (N_v, 2, 2) as
+    """Refined rig: cameras, T_r_l (4, 4), T_r_g per view; residuals per view (N_v, 2, 2) as
     [point, camera (0 right, 1 left), xy] in pixels; cov (6 + 2 n_intrinsics, square) of the
     rig block: (rotvec, t) of T_r_l, then the left and the right intrinsics when refined;
     sigma_px the per-axis noise estimate; n_intrinsics per camera (0 when held fixed)."""
@@ -42,7 +42,7 @@ class BundleResult:
     camera_l: CameraModel
     camera_r: CameraModel
     T_r_l: NDArray[np.float64]
-    T_r_w: tuple[NDArray[np.float64], ...]
+    T_r_g: tuple[NDArray[np.float64], ...]
     residuals: tuple[NDArray[np.float64], ...]
     cov: NDArray[np.float64]
     sigma_px: float
@@ -168,14 +168,14 @@ def refine_stereo(
     camera_l: CameraModel,
     camera_r: CameraModel,
     T_r_l: NDArray[np.float64],
-    T_r_w: Sequence[NDArray[np.float64]],
+    T_r_g: Sequence[NDArray[np.float64]],
     *,
     refine_intrinsics: bool = False,
 ) -> BundleResult:
     """Minimise the two-image reprojection error over the rig, the boards (and intrinsics).
 
     obj: per view (N_v, 3) target points, metres; uv_l, uv_r: per view (N_v, 2) distorted
-    pixels; T_r_l, T_r_w: starting transforms (4, 4). Raises SolverError if the solver fails.
+    pixels; T_r_l, T_r_g: starting transforms (4, 4). Raises SolverError if the solver fails.
     """
     n_intr = len(intrinsics_vector(camera_l)) if refine_intrinsics else 0
     if refine_intrinsics and len(intrinsics_vector(camera_r)) != n_intr:
@@ -191,7 +191,7 @@ def refine_stereo(
     a0 = [np.concatenate(to_rotvec_t(invert(T_r_l)))]
     if n_intr:
         a0 += [intrinsics_vector(camera_l), intrinsics_vector(camera_r)]
-    b0 = np.concatenate(to_rotvec_t(np.asarray(T_r_w)), axis=1)
+    b0 = np.concatenate(to_rotvec_t(np.asarray(T_r_g)), axis=1)
     try:
         a, b, res, ne = _levenberg_marquardt(pb, np.concatenate(a0), b0)
         if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
@@ -211,7 +211,7 @@ def refine_stereo(
         camera_l=cam_l,
         camera_r=cam_r,
         T_r_l=invert(from_rotvec_t(a[:3], a[3:6])),
-        T_r_w=tuple(from_rotvec_t(b[:, :3], b[:, 3:])),
+        T_r_g=tuple(from_rotvec_t(b[:, :3], b[:, 3:])),
         residuals=residuals,
         cov=cov,
         sigma_px=float(np.sqrt(sigma2)),

@@ -10,7 +10,7 @@ RANSAC), takes E, splits it by SVD into the four (R, t) candidates and keeps the
 the points in front of both cameras (Eq. 12), then fixes the metric scale so that the
 triangulated targets have their known size. The refinement (a stereo bundle,
 `vision.stereo.bundle`) minimises the reprojection error in both images over T_r_l and every
-view's board pose T_r_w (and, when asked, both cameras' K and distortion). Parameter std
+view's board pose T_r_g (and, when asked, both cameras' K and distortion). Parameter std
 follow from sigma^2 (J^T J)^-1 at the solution.
 """
 
@@ -97,7 +97,8 @@ class StereoResult:
     E = [t_l_r]_x R_l_r); rms_px: RMS reprojection distance over every point of both images;
     epipolar_rms_px: RMS symmetric epipolar distance of the undistorted matches;
     triangulation_rms_m: RMS distance of the triangulated target points to the fitted boards;
-    T_r_w: board pose of each view; per_view_rms_px: (V,); std: "t" (3,) m, "rotvec" (3,) rad,
+    T_r_w: board pose T_r_g of each view (the field keeps its old name until io.stereo_format
+    reads the new one); per_view_rms_px: (V,); std: "t" (3,) m, "rotvec" (3,) rad,
     "baseline" m, "rotation" rad (expected size of the rotation error) and, when intrinsics
     were refined, "left"/"right" dicts; cov_rig: (6, 6) covariance of (rotvec, t) of T_r_l;
     T_r_l_linear: the linear (8-point) estimate before refinement, or None; init: which start
@@ -173,7 +174,7 @@ def _check_views(object_points, image_points_l, image_points_r) -> _Views:
 
 
 def board_pose(camera: CameraModel, obj: ArrayLike, uv: ArrayLike) -> NDArray[np.float64]:
-    """T_c_w (4, 4) of a target view by PnP: obj (N, 3) metres, uv (N, 2) distorted pixels."""
+    """T_c_g (4, 4) of a target view by PnP: obj (N, 3) metres, uv (N, 2) distorted pixels."""
     return _solve_pnp(camera, obj, uv, cv2.SOLVEPNP_ITERATIVE)
 
 
@@ -229,7 +230,7 @@ def _linear_stereo(
 
 
 def _pnp_stereo(views: _Views, camera_l: CameraModel, camera_r: CameraModel):
-    """T_r_l from per-view PnP in each camera: the chordal mean of T_r_w inv(T_l_w)."""
+    """T_r_l from per-view PnP in each camera: the chordal mean of T_r_g inv(T_l_g)."""
     rel = [
         board_pose(camera_r, o, b) @ invert(board_pose(camera_l, o, a))
         for o, a, b in zip(views.obj, views.uv_l, views.uv_r, strict=True)
@@ -317,8 +318,8 @@ def calibrate_stereo(
     elif init == "essential":
         raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
     T_start = T_linear if T_linear is not None else _pnp_stereo(views, camera_l, camera_r)
-    def refine(views: _Views, T_r_l, T_r_w):
-        return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_w,
+    def refine(views: _Views, T_r_l, T_r_g):
+        return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_g,
                              refine_intrinsics=refine_intrinsics)
 
     # SQPnP (globally optimal, non-iterative) is a start as good as the iterative PnP for the
@@ -333,7 +334,7 @@ def calibrate_stereo(
         views = _Views(
             *(tuple(getattr(views, f)[i] for i in used) for f in ("obj", "uv_l", "uv_r"))
         )
-        bundle = refine(views, bundle.T_r_l, [bundle.T_r_w[i] for i in used])
+        bundle = refine(views, bundle.T_r_l, [bundle.T_r_g[i] for i in used])
     cam_l, cam_r, T_r_l = bundle.camera_l, bundle.camera_r, bundle.T_r_l
     F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
     sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
@@ -344,7 +345,7 @@ def calibrate_stereo(
     epi = epipolar_errors(F, q_l, q_r)
     X = triangulate_ideal(cam_l.K, cam_r.K, invert(T_r_l), q_l, q_r)
     on_board = np.vstack(
-        [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_w, strict=True)]
+        [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_g, strict=True)]
     )
     tri_sq = np.sum((X - on_board) ** 2, axis=1)
     std = _rig_std(bundle.cov, T_r_l)
@@ -362,7 +363,7 @@ def calibrate_stereo(
         rms_px=float(np.sqrt(np.mean(sq))),
         epipolar_rms_px=float(np.sqrt(np.mean(epi**2))),
         triangulation_rms_m=float(np.sqrt(np.mean(tri_sq))),
-        T_r_w=bundle.T_r_w,
+        T_r_w=bundle.T_r_g,
         per_view_rms_px=per_view,
         std=std,
         cov_rig=bundle.cov[:6, :6].copy(),

@@ -6,7 +6,7 @@ is turned by about 45 degrees or more the left and right images of one pair can 
 differently: the right labels are then the left ones turned by 180 degrees about the target's
 centre (or by 90 degrees on a square board). Because the target frame sits at the board's
 centre, such a relabelling is a rotation Rz of the object points, and it changes that pair's
-apparent rig pose T_r_w inv(T_l_w) by the same rotation. So each pair's right labels are
+apparent rig pose T_r_g inv(T_l_g) by the same rotation. So each pair's right labels are
 chosen, among the target's symmetries, as the ones whose rig pose agrees with the most other
 pairs (a consensus over per-view PnP poses): the rig is the same for every pair.
 
@@ -67,10 +67,10 @@ def align_right_labels(
     V = len(object_points_l)
     rel = []  # rel[v][k]: rig pose of pair v if its right labels are turned by symmetry k
     for v in range(V):
-        T_l_w = board_pose(camera_l, object_points_l[v], image_points_l[v])
-        T_r_w = board_pose(camera_r, object_points_r[v], image_points_r[v])
-        # relabelled points o' = Rz(a) o are seen under the pose T_r_w Rz(-a)
-        rel.append([T_r_w @ _Rz(-a) @ invert(T_l_w) for a in symmetries])
+        T_l_g = board_pose(camera_l, object_points_l[v], image_points_l[v])
+        T_r_g = board_pose(camera_r, object_points_r[v], image_points_r[v])
+        # relabelled points o' = Rz(a) o are seen under the pose T_r_g Rz(-a)
+        rel.append([T_r_g @ _Rz(-a) @ invert(T_l_g) for a in symmetries])
 
     def agree(A: NDArray, B: NDArray) -> bool:
         return bool(np.degrees(rotation_angle(A[:3, :3].T @ B[:3, :3])) < AGREE_DEG)

@@ -101,7 +101,7 @@ def calibrate_camera_views(
         for j, i in enumerate(found):
             obj, uv = raw[i]  # type: ignore[misc]
             T_c_g = (
-                result.T_c_w[result.used.index(j)]
+                result.T_c_g[result.used.index(j)]
                 if j in result.used
                 else board_pose(result.camera, obj, uv)
             )
