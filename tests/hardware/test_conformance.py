@@ -10,6 +10,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))  # conformance.py and hw_fakes.py live here
 import conformance  # noqa: E402
 
+from calbench.hardware import registry  # noqa: E402
+
 
 @pytest.fixture(params=sorted(conformance.ROBOT_HARNESSES))
 def robot_harness(request):
@@ -57,5 +59,6 @@ def test_the_suite_covers_every_registered_adapter_with_a_fake() -> None:
     covered = {
         name.split("/")[0] for name in [*conformance.ROBOT_HARNESSES, *conformance.CAMERA_HARNESSES]
     }
-    # basler has no fake (needs pypylon and cameras); every other adapter is exercised.
-    assert {"rvm1-serial", "opencv-uvc", "sim"} <= covered
+    # the registry's names, not a list kept here: a new adapter without a harness fails, and so
+    # does the simulator when it cannot be imported; basler alone has no fake (pypylon, cameras)
+    assert covered == set(registry.adapter_names()) - {"basler"}

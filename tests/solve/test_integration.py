@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from calbench.geometry.se3 import from_rotvec_t, rotation_angle, transform_points
 from calbench.io.integration_format import integration_to_dict
@@ -45,11 +46,20 @@ def test_three_plate_heights_compare_both_fits():
     # the linear fit is ~1.4x the floor (ANCHORS), so the difference of the two is about one
     # rigid std per axis: the single-plate bound holds for it too
     assert c.rotation_diff_rad < 4 * np.sqrt(3) * res.rigid.std_rotation
-    assert c.rms_ratio <= 1.0  # six more free parameters fit the same data a little closer
-    # |M^T M - I|_F of a noisy linear fit: expectation 8 sigma^2 tr((A^T A)^-1)[:3, :3]
+    # the linear fit recomputed by numpy's least squares: the comparison reports its figures
     A = np.column_stack([P_w, np.ones(len(P_w))])
-    predicted = np.sqrt(8 * SIGMA**2 * np.trace(np.linalg.inv(A.T @ A)[:3, :3]))
-    assert 0.05 * predicted < c.orthogonality_error < 4 * predicted
+    X, *_ = np.linalg.lstsq(A, P_b, rcond=None)
+    M = X[:3].T
+    lin_rms = np.sqrt(np.mean(np.sum((A @ X - P_b) ** 2, axis=1)))
+    rig_rms = np.sqrt(np.mean(res.rigid.residuals**2))
+    assert c.rms_ratio == pytest.approx(lin_rms / rig_rms, rel=1e-9)
+    assert c.orthogonality_error == pytest.approx(np.linalg.norm(M.T @ M - np.eye(3)), rel=1e-6)
+    assert c.det == pytest.approx(np.linalg.det(M), rel=1e-9)
+    # six more free parameters absorb sigma^2 chi2(6) of the rigid fit's sigma^2 chi2(3N - 6):
+    # rms_ratio^2 = 1 - chi2(6) / (3N - 6), with chi2(6) in [0.68, 18.5] at 1 % two-sided
+    n = 3 * len(P_w) - 6
+    lo, hi = np.sqrt(1 - chi2.ppf([0.995, 0.005], 6) / n)
+    assert lo < c.rms_ratio < hi, (lo, c.rms_ratio, hi)
     comparison = integration_to_dict(res)["comparison"]
     assert set(comparison) >= {"rotation_diff_rad", "translation_diff_m"}
 
