@@ -73,7 +73,7 @@ def test_check_transform_names_the_problem() -> None:
 
 def test_check_transform_accepts_rounded_rigid_transforms() -> None:
     T = _random_transforms(5, seed=3)
-    rounded = np.round(T, 9)  # what a document written with nine decimals reads back
+    rounded = np.round(T, 5)  # a document written with five decimals, as formats.md shows
     np.testing.assert_array_equal(check_transform(rounded), rounded)
     np.testing.assert_array_equal(check_transform(rounded[2], "T_r_l"), rounded[2])
 

@@ -15,7 +15,9 @@ from scipy.spatial.transform import Rotation
 from calbench.errors import InvalidInputError
 from calbench.geometry import so3
 
-ROTATION_TOL = 1e-6
+# |R^T R - I| a rotation may show: five significant digits, as docs/formats.md prints
+# matrices, leave up to ~3e-5; a scale or shear error of a tenth of a millimetre per metre fails
+ROTATION_TOL = 1e-4
 
 
 def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
@@ -23,7 +25,7 @@ def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
 
     Raises InvalidInputError naming the problem: the shape, a NaN or infinite entry, a rotation
     block that is not orthonormal (|R^T R - I| beyond ROTATION_TOL, which a matrix written with
-    ten significant digits passes) or is a reflection (determinant -1), or a last row other
+    five significant digits passes) or is a reflection (determinant -1), or a last row other
     than 0 0 0 1 (within the same tolerance). For a batch the message gives the first bad index.
     """
     arr = np.asarray(T, dtype=np.float64)

@@ -21,7 +21,7 @@ was decided for each lost entry:
   shoulder pitch +-120; elbow pitch +-135; wrist pitch +-70; wrist yaw +-45; neck yaw +-90;
   neck pitch +-45.
 The eye frame is the DH frame of the last neck row; its z axis is the neck pitch axis, so a
-camera's optical frame needs its own fixed T_eye_camera on top of it.
+camera's optical frame needs its own fixed T_e_c on top of it (T_e_r for the right camera).
 
 Kiwifruit arm (seed 000 Eq. 18): the paper gives no dimensions. Chosen so that the pick point
 covers the measurement rig (plates at 700-900 mm above the base, a dot grid +-400 x +-300 mm
