@@ -14,6 +14,7 @@ from calbench.cli import main
 from calbench.cli import stereo as stereo_cli
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.hardware.sim import render
 from calbench.vision.camera import CameraModel
 from calbench.vision.targets import DotGrid
 from shared_data import SHARED_DATA
@@ -84,7 +85,6 @@ DOT_RIG = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
 def _calibrate_rendered_dot_grid(tmp_path: Path, seed: int, *extra: str) -> dict:
     """Render 6 noisy pairs of the seed's dot grid seen by DOT_CAMERAS on DOT_RIG, run the
     command on them and return the written document."""
-    render = pytest.importorskip("calbench.hardware.sim.render")
     cam_l, cam_r = DOT_CAMERAS
     rng = np.random.default_rng(seed)
     for side in ("left", "right"):

@@ -13,7 +13,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from hw_fakes import FakeCaptureFactory  # noqa: E402
 
-from calbench.errors import HardwareError  # noqa: E402
+from calbench.errors import HardwareError, InvalidInputError  # noqa: E402
 from calbench.hardware.uvc import UVCStereoCamera, open_adapter  # noqa: E402
 
 
@@ -81,5 +81,5 @@ def test_grey_images_are_delivered_as_bgr() -> None:
 
 
 def test_an_unknown_opencv_backend_is_refused() -> None:
-    with pytest.raises(Exception, match="unknown OpenCV capture backend 'nope'"):
+    with pytest.raises(InvalidInputError, match="unknown OpenCV capture backend 'nope'"):
         open_adapter("camera", {"backend": "nope"})

@@ -15,6 +15,7 @@ from calbench.robot.presets import (
     robonaut_neck_truth,
     rvm1_nominal,
 )
+from dh_reference import slow_tool_points
 
 
 def test_robonaut_arm_nominal_is_table_1_in_si_units() -> None:
@@ -53,8 +54,16 @@ def test_robonaut_nominal_and_truth_differ_by_centimetres_as_in_the_paper() -> N
     # The paper's mean error before calibration is 13.75 cm (arm and neck together).
     nominal, truth = robonaut_arm_nominal(), robonaut_arm_truth()
     q = np.random.default_rng(0).uniform(nominal.lower, nominal.upper, size=(500, 7))
-    gap = np.linalg.norm(nominal.tool_points(q) - truth.tool_points(q), axis=1).mean()
-    assert 0.05 < gap < 0.25
+    gaps = np.linalg.norm(nominal.tool_points(q) - truth.tool_points(q), axis=1)
+    # its expectation over the joint ranges, from 2000 other configurations through the plain
+    # 4x4 chain: the arm's share of the paper's 13.75 cm, below it and more than half of it
+    q = np.random.default_rng(1).uniform(nominal.lower, nominal.upper, size=(2000, 7))
+    slow = np.linalg.norm(slow_tool_points(nominal, q, np.eye(4))
+                          - slow_tool_points(truth, q, np.eye(4)), axis=1)
+    assert 0.5 * 0.1375 < slow.mean() < 0.1375
+    # the two means agree within 4 standard errors of their difference (about 2 mm)
+    se = np.sqrt(gaps.var(ddof=1) / len(gaps) + slow.var(ddof=1) / len(slow))
+    assert abs(gaps.mean() - slow.mean()) < 4 * se
 
 
 def test_robonaut_neck_ends_in_a_fixed_eye_row() -> None:

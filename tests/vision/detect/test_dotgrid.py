@@ -10,6 +10,7 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert
+from calbench.hardware.sim import render
 from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.detect import common_dots, detect_dotgrid
 from calbench.vision.targets import DotGrid
@@ -53,11 +54,9 @@ def test_image_rotated_by_half_a_turn_keeps_dot_zero_at_the_top_left() -> None:
     img, uv = _draw(H)
     det = detect_dotgrid(cv2.rotate(img, cv2.ROTATE_180), BOARD)
     assert det.found
-    assert (
-        np.linalg.norm(det.points[0])
-        == pytest.approx(np.min(np.linalg.norm(det.points, axis=1)), abs=1e-9)
-        or det.indices[0] != 0
-    )
+    # dot 0 is found and is the detected dot nearest the image's top-left corner
+    assert det.indices[0] == 0
+    assert np.argmin(np.linalg.norm(det.points, axis=1)) == 0
     # the same physical dots, read upside down: index k goes to index N - 1 - k
     rotated = np.array([639.0, 479.0]) - uv[::-1]
     assert np.max(np.linalg.norm(det.points - rotated[det.indices], axis=1)) < 0.1
@@ -79,7 +78,6 @@ def test_blank_image_reports_too_few_dots_and_bad_input_is_refused() -> None:
 
 
 def test_rendered_stereo_views_give_subpixel_dots_in_both_cameras() -> None:
-    render = pytest.importorskip("calbench.hardware.sim.render")
     cam = CameraModel(
         K=np.array([[560.0, 0, 320], [0, 560.0, 240], [0, 0, 1]]),
         dist=np.array([-0.1, 0.02, 0, 0, 0]),

@@ -7,6 +7,7 @@ import pytest
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t, invert, rotation_angle
+from calbench.hardware.sim import render
 from calbench.vision.camera import CameraModel
 from calbench.vision.stereo import calibrate_rig
 from calbench.vision.targets import DotGrid
@@ -23,7 +24,6 @@ RIG = from_rotvec_t([0.0, -0.03, 0.0], [-0.1, 0.0, 0.0])
 
 
 def _pairs(n: int, seed: int = 0) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    render = pytest.importorskip("calbench.hardware.sim.render")
     rng = np.random.default_rng(seed)
     left, right = [], []
     for _ in range(n):
