@@ -1,13 +1,14 @@
 """Hand-eye calibration from poses: AX = XB and AX = ZB, refined to the Cramer-Rao floor.
 
-Data: N pairs of the hand pose in the robot base, T_base_hand_i (robot readings), and the
-target pose in the camera, T_cam_target_i (a detector). Both setups reduce to one equation
-per pair, A_i X B_i = Z with B_i = T_cam_target_i:
+Data: N pairs of the hand (tool t) pose in the robot base, T_b_t_i (robot readings), and the
+target pose in the camera, T_c_g_i (a detector). Both setups reduce to one equation per pair,
+A_i X B_i = Z with B_i = T_c_g_i:
 
-- eye-in-hand (camera on the hand, target fixed): A_i = T_base_hand_i, X = T_hand_cam,
-  Z = T_base_target;
-- eye-to-hand (camera fixed, target on the hand): A_i = inv(T_base_hand_i), X = T_base_cam,
-  Z = T_hand_target.
+- eye-in-hand (camera on the hand, target fixed): A_i = T_b_t_i, X = T_t_c, Z = T_b_g;
+- eye-to-hand (camera fixed, target on the hand): A_i = inv(T_b_t_i), X = T_b_c, Z = T_t_g.
+
+The result documents name X and Z in words ("T_hand_cam", "T_base_target", "T_base_cam",
+"T_hand_target", `HandEyeResult.frames`) for their readers.
 
 A closed form seeds the solve (`solve.handeye_closed_form`): Park & Martin's AX = XB on relative
 motions in numpy (default PARK_NUMPY) or OpenCV's (`cv2.calibrateHandEye`: TSAI, PARK, HORAUD,
@@ -22,7 +23,8 @@ truth is the floor. Solved by MINPACK's Levenberg-Marquardt (`scipy.optimize.lea
 analytic Jacobian; the whitening is recomputed once at the first solution. Robust mode
 down-weights pairs by their Mahalanobis distance (Huber), then drops and lists those beyond the
 chi-square(6) quantile that an inlier pair exceeds with probability 0.1 % / N (a family-wise 0.1
-% false alarm rate).
+% false alarm rate). When the pose noise is not given it is estimated from the residuals
+(`solve.handeye_noise`); the summary document is `io.handeye_format`'s.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import leastsq, minimize, nnls
+from scipy.optimize import leastsq
 from scipy.stats import chi2
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
@@ -46,6 +48,7 @@ from calbench.solve.handeye_closed_form import (
     closed_form_axxb,
     closed_form_axzb,
 )
+from calbench.solve.handeye_noise import estimate_pose_noise
 
 __all__ = [
     "HAND_EYE_METHODS",
@@ -62,7 +65,6 @@ __all__ = [
 Setup = Literal["eye_in_hand", "eye_to_hand"]
 _FRAMES = {"eye_in_hand": ("T_hand_cam", "T_base_target"),
            "eye_to_hand": ("T_base_cam", "T_hand_target")}
-_MEDIAN_CHI2_3 = float(chi2.median(3))
 _HUBER_D = float(np.sqrt(chi2.ppf(0.95, 6)))
 
 
@@ -70,10 +72,11 @@ _HUBER_D = float(np.sqrt(chi2.ppf(0.95, 6)))
 class HandEyeResult:
     """A hand-eye solution with its evidence.
 
-    X, Z: (4, 4), named by `frames` (eye-in-hand: T_hand_cam, T_base_target; eye-to-hand:
-    T_base_cam, T_hand_target); X_closed_form, Z_closed_form: the seed of the refinement;
-    method: the closed form used; cov: (12, 12) covariance of the body perturbations
-    (rotvec X rad, t X m, rotvec Z, t Z) (zeros when not refined); residual_rot (N,) rad and
+    X, Z: (4, 4), named by `frames` (eye-in-hand: X = T_t_c "T_hand_cam", Z = T_b_g
+    "T_base_target"; eye-to-hand: X = T_b_c "T_base_cam", Z = T_t_g "T_hand_target");
+    X_closed_form, Z_closed_form: the seed of the refinement; method: the closed form used;
+    cov: (12, 12) covariance of the body perturbations (rotvec X rad, t X m, rotvec Z, t Z)
+    (zeros when not refined); residual_rot (N,) rad and
     residual_trans (N,) m of E_i = Z^-1 A_i X B_i; mahalanobis: (N,) whitened residual norms
     (about sqrt(6) for an inlier); weights: (N,) final pair weights; outliers: indices of the
     dropped pairs; sigma: (robot rot rad, robot trans m, camera rot rad, camera trans m) used,
@@ -97,6 +100,7 @@ class HandEyeResult:
 
     @property
     def frames(self) -> tuple[str, str]:
+        """The document names of (X, Z) for this setup."""
         return _FRAMES[self.setup]
 
     @property
@@ -106,14 +110,16 @@ class HandEyeResult:
         return float(np.sqrt(d[:3].mean())), float(np.sqrt(d[3:6].mean()))
 
 
-def _check_pairs(T_base_hand: ArrayLike, T_cam_target: ArrayLike, setup: str):
+def _check_pairs(T_b_t: ArrayLike, T_c_g: ArrayLike, setup: str):
+    """(A, B, G) of the pairs: A (N, 4, 4) per `setup` (module docstring), B = T_c_g, and G
+    (N, 6, 6) mapping the hand's pose noise to A's (None eye-in-hand, where A is the pose)."""
     if setup not in _FRAMES:
         raise InvalidInputError(f"setup must be 'eye_in_hand' or 'eye_to_hand', got {setup!r}")
-    H = check_transform(T_base_hand, "T_base_hand")
-    B = check_transform(T_cam_target, "T_cam_target")
+    H = check_transform(T_b_t, "T_b_t")
+    B = check_transform(T_c_g, "T_c_g")
     if H.ndim != 3 or H.shape != B.shape:
         raise InvalidInputError(
-            f"T_base_hand and T_cam_target must be (N, 4, 4) of the same N, got {H.shape} "
+            f"T_b_t and T_c_g must be (N, 4, 4) of the same N, got {H.shape} "
             f"and {B.shape}"
         )
     if len(H) < 3:
@@ -276,66 +282,6 @@ def _solve(A, B, X0, Z0, W, w):
     return _apply(X0, p[:6]), _apply(Z0, p[6:]), jac(p)
 
 
-def _moment_variances(rr, rt, c_ar, c_t) -> NDArray[np.float64]:
-    """Starting variances (robot rot, camera rot, translation) by moments: the expected squared
-    norms, rotation 3 (s_ra^2 + s_rb^2) and translation s_ra^2 c_ar + s_t^2 c_t, fitted by
-    non-negative least squares (camera rotation does not move the target origin)."""
-    n, mr, mt = len(rr), np.median(rr), np.median(rt)
-    M = np.zeros((2 * n, 3))
-    M[:n, :2] = 3.0 / mr
-    M[n:, 0] = c_ar / mt
-    M[n:, 2] = c_t / mt
-    var, _ = nnls(M, np.concatenate([rr / mr, rt / mt]))
-    return var
-
-
-def _estimate_sigma(r, Ka, Kb, J, w) -> tuple[float, float, float, float]:
-    """Pose noise std (robot rot, trans, camera rot, trans) from residuals r (N, 6) at the fit.
-
-    Restricted maximum likelihood (REML) of the three variances (robot rotation, camera
-    rotation, translation shared by robot and camera) over the pairs within 5x the median
-    residual: the Gaussian likelihood of the r_i under the first-order covariances
-    Sigma_i = s_ra^2 Ka Ka^T + ... (with their rotation-translation cross terms, which split the
-    rotation noise between robot and camera), plus log det(J^T Sigma^-1 J) for the 12
-    parameters the fit took from the residuals: the degrees-of-freedom correction (6N - 12)
-    that plain moments or ML lack, without which the noise and the reported std come out low.
-    Started from the moment fit; the translation variance kept >= 1e-3 of what explains the
-    translation residuals alone (at zero a pair's covariance is of rank 2).
-    """
-    rr = np.sum(r[:, :3] ** 2, axis=1)
-    rt = np.sum(r[:, 3:] ** 2, axis=1)
-    keep = (w > 0) & (rr <= 5 * np.median(rr[w > 0])) & (rt <= 5 * np.median(rt[w > 0]))
-    r, Ka, Kb, J = r[keep], Ka[keep], Kb[keep], J[keep]
-    c_ar = np.sum(Ka[:, 3:, :3] ** 2, axis=(1, 2))
-    c_t = np.sum(Ka[:, 3:, 3:] ** 2, axis=(1, 2)) + np.sum(Kb[:, 3:, 3:] ** 2, axis=(1, 2))
-    scale = np.array([np.median(rr[keep]) / 3, np.median(rr[keep]) / 3,
-                      np.median(rt[keep]) / np.median(c_t)])
-    start = np.maximum(_moment_variances(rr[keep], rt[keep], c_ar, c_t), 1e-3 * scale)
-    # covariance of r_i per unit variance: robot rotation, camera rotation, translation
-    basis = np.stack([
-        Ka[:, :, :3] @ np.swapaxes(Ka[:, :, :3], -1, -2),
-        Kb[:, :, :3] @ np.swapaxes(Kb[:, :, :3], -1, -2),
-        Ka[:, :, 3:] @ np.swapaxes(Ka[:, :, 3:], -1, -2)
-        + Kb[:, :, 3:] @ np.swapaxes(Kb[:, :, 3:], -1, -2),
-    ])
-
-    def neg_log_restricted_likelihood(log_v):
-        cov = np.einsum("k,knij->nij", scale * np.exp(log_v), basis)
-        L = np.linalg.cholesky(cov)
-        Linv = np.linalg.inv(L)
-        wr = np.einsum("nij,nj->ni", Linv, r)
-        wJ = (Linv @ J).reshape(-1, 12)
-        logdet_info = np.linalg.slogdet(wJ.T @ wJ)[1]
-        return 2 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2))) + np.sum(wr**2) + logdet_info
-
-    lo = np.log([1e-8, 1e-8, 1e-3])
-    x0 = np.clip(np.log(start / scale), lo + 1e-9, None)
-    sol = minimize(neg_log_restricted_likelihood, x0, method="L-BFGS-B",
-                   bounds=[(a, np.log(1e3)) for a in lo])
-    s_ra, s_rb, s_t = np.sqrt(scale * np.exp(sol.x))
-    return float(s_ra), float(s_t), float(s_rb), float(s_t)
-
-
 def _sigma_tuple(sigma_rot, sigma_trans):
     if sigma_rot is None or sigma_trans is None:
         return None
@@ -352,7 +298,7 @@ def _whitened_norms(A, B, X, Z, G, sigma, w):
     Ka, Kb = _noise_jacobians(A, B, X, Z, G)
     if sigma is None:
         J = _jacobian_at(A, B, X, Z, E, r[:, :3])
-        sigma = _estimate_sigma(r, Ka, Kb, J, w)
+        sigma = estimate_pose_noise(r, Ka, Kb, J, w)
     W = _pair_whitening(Ka, Kb, sigma)
     return sigma, W, np.linalg.norm(np.einsum("nij,nj->ni", W, r), axis=1)
 
@@ -398,8 +344,8 @@ def _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans
 
 
 def calibrate_hand_eye(
-    T_base_hand: ArrayLike,
-    T_cam_target: ArrayLike,
+    T_b_t: ArrayLike,
+    T_c_g: ArrayLike,
     *,
     setup: Setup = "eye_in_hand",
     method: str = PARK_NUMPY,
@@ -410,15 +356,15 @@ def calibrate_hand_eye(
 ) -> HandEyeResult:
     """AX = XB hand-eye calibration (a closed form) plus the whitened refinement.
 
-    T_base_hand: (N, 4, 4) hand poses in the base (metres); T_cam_target: (N, 4, 4) target poses
-    in the camera; setup: 'eye_in_hand' (X = T_hand_cam, Z = T_base_target) or 'eye_to_hand' (X
-    = T_base_cam, Z = T_hand_target); method: the closed form, PARK_NUMPY or an OpenCV one
+    T_b_t: (N, 4, 4) hand (tool) poses in the base (metres); T_c_g: (N, 4, 4) target poses in
+    the camera; setup: 'eye_in_hand' (X = T_t_c, Z = T_b_g) or 'eye_to_hand' (X = T_b_c,
+    Z = T_t_g); method: the closed form, PARK_NUMPY or an OpenCV one
     (HAND_EYE_METHODS); sigma_rot (rad) / sigma_trans (m): pose noise std, one value or (robot,
     camera); estimated from the residuals when None (restricted maximum likelihood; only their
     ratio matters for X and Z).
     Raises DegenerateDataError for fewer than 3 pairs or rotations about one axis.
     """
-    pairs = _check_pairs(T_base_hand, T_cam_target, setup)
+    pairs = _check_pairs(T_b_t, T_c_g, setup)
     A, B, _ = pairs
     _check_rotations(A)
     X0 = closed_form_axxb(A, B, method)
@@ -427,8 +373,8 @@ def calibrate_hand_eye(
 
 
 def calibrate_robot_world_hand_eye(
-    T_base_hand: ArrayLike,
-    T_cam_target: ArrayLike,
+    T_b_t: ArrayLike,
+    T_c_g: ArrayLike,
     *,
     setup: Setup = "eye_in_hand",
     method: str = "SHAH",
@@ -439,15 +385,15 @@ def calibrate_robot_world_hand_eye(
 ) -> HandEyeResult:
     """AX = ZB hand-eye and robot-world calibration (cv2.calibrateRobotWorldHandEye, SHAH or
     LI) plus the same whitened refinement; arguments and frames as `calibrate_hand_eye`."""
-    pairs = _check_pairs(T_base_hand, T_cam_target, setup)
+    pairs = _check_pairs(T_b_t, T_c_g, setup)
     _check_rotations(pairs[0])
     X0, Z0 = closed_form_axzb(pairs[0], pairs[1], method)
     return _result(setup, pairs, X0, Z0, method, refine, robust, sigma_rot, sigma_trans)
 
 
 def hand_eye_floor(
-    T_base_hand: ArrayLike,
-    T_cam_target: ArrayLike,
+    T_b_t: ArrayLike,
+    T_c_g: ArrayLike,
     X: ArrayLike,
     Z: ArrayLike,
     sigma: tuple[float, float, float, float],
@@ -456,11 +402,11 @@ def hand_eye_floor(
 ) -> NDArray[np.float64]:
     """Cramer-Rao floor (12, 12) of (rotvec X, t X, rotvec Z, t Z) for noise-free poses.
 
-    T_base_hand, T_cam_target: (N, 4, 4) true poses; X, Z: (4, 4) true solution; sigma:
+    T_b_t, T_c_g: (N, 4, 4) true poses; X, Z: (4, 4) true solution; sigma:
     (robot rot rad, robot trans m, camera rot rad, camera trans m). (J^T J)^-1 of the whitened
     residuals of the refinement at the truth: no unbiased estimator does better.
     """
-    A, B, G = _check_pairs(T_base_hand, T_cam_target, setup)
+    A, B, G = _check_pairs(T_b_t, T_c_g, setup)
     X, Z = check_transform(X, "X"), check_transform(Z, "Z")
     r, E = _residuals(A, B, X, Z)
     Ka, Kb = _noise_jacobians(A, B, X, Z, G)

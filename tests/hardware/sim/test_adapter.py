@@ -35,7 +35,7 @@ def test_robot_and_camera_of_one_module_share_it_and_see_its_plate() -> None:
     det = detect_chessboard(frame.right, board)
     assert det.found
     truth = module.truth()
-    T_r_t = compose(invert(truth.T_w_r), module.plate.T_w_t())
+    T_r_t = compose(invert(truth.T_w_r), module.plate.T_w_g())
     expected = project_points(truth.stereo.right, board.object_points(), T_r_t)
     assert np.abs(det.corners - expected).max() < 0.1
 

@@ -18,9 +18,9 @@ def test_marker_dots_are_measured_to_the_magnifier_resolution() -> None:
     plate = ConstraintPlate(setting=PlateSetting(height=0.9, tilt=(0.05, -0.02, 0.0)))
     rng = np.random.default_rng(0)
     tips_t = np.column_stack([rng.uniform(-0.3, 0.3, (200, 2)), rng.uniform(0.001, 0.009, 200)])
-    tips_w = transform_points(plate.T_w_t(), tips_t)
+    tips_w = transform_points(plate.T_w_g(), tips_t)
     got = plate.mark_and_measure(tips_w, rng)
-    err_t = transform_points(invert(plate.T_w_t()), got.points_w) - tips_t
+    err_t = transform_points(invert(plate.T_w_g()), got.points_w) - tips_t
     m = MarkerSpec()
     # Half a 100 um division of rounding plus the reading noise; the plate's flatness in z.
     assert np.abs(err_t[:, :2]).max() < m.division / 2 + 4.5 * m.reading_std
@@ -32,7 +32,7 @@ def test_marker_dots_are_measured_to_the_magnifier_resolution() -> None:
 def test_a_marker_that_misses_the_plate_is_named() -> None:
     plate = ConstraintPlate()
     plate.mount(CircularDotArray(), PlateSetting(height=0.7))
-    below = transform_points(plate.T_w_t(), [[0.0, 0.0, 0.002], [0.1, 0.0, -0.003]])
+    below = transform_points(plate.T_w_g(), [[0.0, 0.0, 0.002], [0.1, 0.0, -0.003]])
     with pytest.raises(InvalidInputError, match="marker dot 1: .*spring travel"):
         plate.mark_and_measure(below, np.random.default_rng(0))
 
@@ -62,7 +62,7 @@ def test_verification_marks_of_the_calibrated_arm_land_on_the_circular_array(kiw
     for model, T_b_w in ((None, None), (result.robot, invert(result.T_measurement_base))):
         dots = kiwifruit.mark_dots(array.object_points()[:, :2], rng, model=model, T_b_w=T_b_w)
         assert len(dots.indices) >= 0.8 * array.n_points  # some of the outer ring is out of reach
-        marked_t = transform_points(invert(kiwifruit.plate.T_w_t()), dots.marks.points_w)
+        marked_t = transform_points(invert(kiwifruit.plate.T_w_g()), dots.marks.points_w)
         target = array.object_points()[dots.indices, :2]
         errors.append(np.linalg.norm(marked_t[:, :2] - target, axis=1))
     assert errors[0].mean() > 0.005  # nominal: centimetres off

@@ -2,9 +2,10 @@
 
 The plate hangs from a subframe through a ball head, at an adjustable height h (700, 800 or
 900 mm above the robot base in the seed) and orientation, and holds one calibration tool: the
-9x6 checkerboard (80 mm), the 17x13 dot grid (50 mm) or the circular verification array. The
-world frame is the tool's frame (centre of the tool, x along its rows, z up into the plate,
-away from the cameras below) with the plate at its reference setting (h_ref, level).
+9x6 checkerboard (80 mm), the 17x13 dot grid (50 mm) or the circular verification array; the
+tool is a calibration target, so its frame is g (DESIGN.md). The world frame is the tool's
+frame (centre of the tool, x along its rows, z up into the plate, away from the cameras below)
+with the plate at its reference setting (h_ref, level).
 
 The arm's marker sits on a small spring: driven against the plate it leaves a dot and the
 spring compresses; the dial gauge (10 um) reads the compression. The technician then measures
@@ -78,8 +79,8 @@ class ConstraintPlate:
         if setting is not None:
             self.setting = setting
 
-    def T_w_t(self, setting: PlateSetting | None = None) -> NDArray[np.float64]:
-        """Pose (4, 4) of the tool frame in the world frame at `setting` (the current one)."""
+    def T_w_g(self, setting: PlateSetting | None = None) -> NDArray[np.float64]:
+        """Pose (4, 4) of the tool frame g in the world frame at `setting` (the current one)."""
         s = self.setting if setting is None else setting
         lift = from_rotvec_t(np.zeros(3), [0.0, 0.0, s.height - self.h_ref])
         tilt = from_rotvec_t(np.asarray(s.tilt, dtype=np.float64), np.zeros(3))
@@ -93,9 +94,9 @@ class ConstraintPlate:
         `travel` (the spring compresses by that much), else InvalidInputError names the dot.
         """
         tips = np.asarray(tips_w, dtype=np.float64).reshape(-1, 3)
-        T_w_t = self.T_w_t()
-        tips_t = transform_points(invert(T_w_t), tips)
-        comp = tips_t[:, 2]
+        T_w_g = self.T_w_g()
+        tips_g = transform_points(invert(T_w_g), tips)
+        comp = tips_g[:, 2]
         bad = np.flatnonzero((comp < 0.0) | (comp > self.marker.travel))
         if bad.size:
             i = int(bad[0])
@@ -105,9 +106,9 @@ class ConstraintPlate:
                 "plate, or bottoms out)"
             )
         m = self.marker
-        xy = tips_t[:, :2] + rng.normal(0.0, m.reading_std, (len(tips), 2))
+        xy = tips_g[:, :2] + rng.normal(0.0, m.reading_std, (len(tips), 2))
         xy = np.round(xy / m.division) * m.division
         z = comp + rng.normal(0.0, m.flatness_std, len(tips))
         z = np.round(z / m.dial_resolution) * m.dial_resolution
-        measured = transform_points(T_w_t, np.column_stack([xy, z]))
+        measured = transform_points(T_w_g, np.column_stack([xy, z]))
         return MarkMeasurement(points_w=measured, true_points_w=tips, compression=comp)
