@@ -37,8 +37,9 @@ def test_a_marker_that_misses_the_plate_is_named() -> None:
         plate.mark_and_measure(below, np.random.default_rng(0))
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def kiwifruit():
+    """A fresh module per test: tests power-cycle and move it (building one takes ~1 ms)."""
     return build_modules("kiwifruit", 0, speed_factor=1e6)["m1"]
 
 

@@ -16,8 +16,9 @@ from calbench.vision.targets import Checkerboard
 BOARD = Checkerboard()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def module():
+    """A fresh module per test, so that no test sees another's state (~1 ms to build)."""
     return build_modules("robonaut", 0)["m1"]
 
 

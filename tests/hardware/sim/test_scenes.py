@@ -13,8 +13,9 @@ from calbench.vision.camera import project_points
 from calbench.vision.locate import find_sphere_in_depth
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def rvm1():
+    """A fresh module per test, so that no test sees another's state (~1 ms to build)."""
     return build_modules("rvm1", 0)["m1"]
 
 
