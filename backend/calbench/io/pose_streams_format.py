@@ -1,0 +1,140 @@
+"""Pose-stream files for `calbench calibrate hand-eye`: robot poses and camera-to-target poses.
+
+Two layouts are read, those of the public hand-eye data sets (shared/data, docs/hand-eye.md):
+
+1. **Timestamped pose CSV** (ETH Zurich ASL `hand_eye_calibration`): one pose per row,
+   `t, x, y, z, qx, qy, qz, qw` — time in seconds, position in metres, a unit Hamilton
+   quaternion (x, y, z, w; ROS order). Commas or white space separate the fields; lines that
+   start with `#` and a first line that is not numeric (a header) are skipped. The robot
+   stream and the camera stream are two such files, each at its own rate and on its own
+   clock; they are paired by interpolating the robot poses at the camera times (plus the
+   estimated time offset, solve/pose_streams.py).
+2. **Transform pairs, OpenCV FileStorage YAML** (CamOdoCal `handeye_calib_camodocal`):
+   `frameCount: N` and, for i = 0..N-1, `T1_i` (the robot pose) and `T2_i` (the camera's
+   pose measurement) as 4x4 `!!opencv-matrix` in metres, already paired; no times.
+
+Either file may hold a pose or its inverse: the caller says which (`--robot-poses`,
+`--camera-poses`), and the readers return the poses as written. A `PoseStream` is times (N,)
+s or None (an untimed, paired stream) and poses (N, 4, 4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from calbench.errors import InvalidInputError
+from calbench.geometry.se3 import from_R_t
+
+__all__ = ["PoseStream", "read_pose_csv", "read_transform_pairs"]
+
+_UNIT_TOL = 1e-3  # |q| may differ from 1 by rounding in the file; more is not a rotation
+
+
+@dataclass(frozen=True, eq=False)
+class PoseStream:
+    """times (N,) s, strictly increasing, or None for an untimed stream; poses (N, 4, 4) m;
+    source: the file it came from (for messages)."""
+
+    times: NDArray[np.float64] | None
+    poses: NDArray[np.float64]
+    source: str
+
+    def __len__(self) -> int:
+        return int(len(self.poses))
+
+
+def _rows(path: Path) -> tuple[list[list[float]], list[int]]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read pose file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"pose file {path} is not text: {exc}") from exc
+    rows, line_numbers = [], []
+    for number, line in enumerate(text.splitlines(), start=1):
+        fields = line.replace(",", " ").split()
+        if not fields or fields[0].startswith("#"):
+            continue
+        try:
+            values = [float(f) for f in fields]
+        except ValueError as exc:
+            if not rows and not line_numbers:  # a header line
+                line_numbers.append(-number)
+                continue
+            raise InvalidInputError(f"{path}, line {number}: not a number ({exc})") from exc
+        if len(values) != 8:
+            raise InvalidInputError(
+                f"{path}, line {number}: {len(values)} values; a pose row is t, x, y, z, qx, "
+                "qy, qz, qw (8 values)")
+        rows.append(values)
+        line_numbers.append(number)
+    return rows, [n for n in line_numbers if n > 0]
+
+
+def read_pose_csv(path: str | Path) -> PoseStream:
+    """A timestamped pose stream from a CSV of rows t, x, y, z, qx, qy, qz, qw (module
+    docstring). Refuses non-finite values, quaternions not of unit length and times that
+    do not increase, naming the line."""
+    p = Path(path)
+    rows, lines = _rows(p)
+    if len(rows) < 3:
+        raise InvalidInputError(f"{p}: {len(rows)} pose rows; a pose stream needs 3 or more")
+    a = np.array(rows)
+    bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+    if bad.size:
+        raise InvalidInputError(f"{p}, line {lines[bad[0]]}: NaN or infinite value")
+    norm = np.linalg.norm(a[:, 4:8], axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > _UNIT_TOL)
+    if bad.size:
+        raise InvalidInputError(
+            f"{p}, line {lines[bad[0]]}: quaternion of length {norm[bad[0]]:.4f}, not a "
+            "rotation (expected qx, qy, qz, qw of unit length)")
+    back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
+    if back.size:
+        raise InvalidInputError(
+            f"{p}, line {lines[back[0] + 1]}: time {a[back[0] + 1, 0]!r} s does not follow "
+            f"{a[back[0], 0]!r} s; times must increase")
+    R = Rotation.from_quat(a[:, 4:8] / norm[:, None]).as_matrix()
+    poses = np.array([from_R_t(Ri, ti) for Ri, ti in zip(R, a[:, 1:4], strict=True)])
+    return PoseStream(a[:, 0], poses, str(p))
+
+
+def _matrix(fs: cv2.FileStorage, key: str, p: Path) -> NDArray[np.float64]:
+    node = fs.getNode(key)
+    M = None if node.empty() else node.mat()
+    if M is None or M.shape != (4, 4):
+        raise InvalidInputError(f"{p}: {key} is missing or not a 4x4 matrix")
+    M = np.asarray(M, dtype=np.float64)
+    if not np.all(np.isfinite(M)) or not np.allclose(M[3], [0, 0, 0, 1]):
+        raise InvalidInputError(f"{p}: {key} is not a rigid transform (last row 0 0 0 1)")
+    return M
+
+
+def read_transform_pairs(path: str | Path) -> tuple[PoseStream, PoseStream]:
+    """(robot stream T1_i, camera stream T2_i), untimed and paired, from an OpenCV
+    FileStorage YAML with frameCount (module docstring)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InvalidInputError(f"cannot read transform pairs file {p}: no such file")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
+    except cv2.error as exc:
+        raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML: {exc.msg}") from exc
+    try:
+        count = fs.getNode("frameCount")
+        n = count.real() if not count.empty() else math.nan
+        if not (n >= 1 and float(n).is_integer()):
+            raise InvalidInputError(f"{p}: no frameCount (the number of T1_i, T2_i pairs)")
+        n = int(n)
+        robot = np.array([_matrix(fs, f"T1_{i}", p) for i in range(n)])
+        camera = np.array([_matrix(fs, f"T2_{i}", p) for i in range(n)])
+    finally:
+        fs.release()
+    return PoseStream(None, robot, f"{p} T1"), PoseStream(None, camera, f"{p} T2")
