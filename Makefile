@@ -19,7 +19,7 @@ test: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(BIN)/pytest
 
 demo: $(STAMP)
-	$(BIN)/python -m calbench.demo
+	$(BIN)/calbench demo --auto-calibrate
 
 bench: $(STAMP)
 	for f in bench/bench_*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

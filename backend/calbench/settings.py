@@ -32,6 +32,7 @@ class Settings(BaseSettings):
     max_upload_bytes: int = 20 * 1024 * 1024
     max_image_pixels: int = 50_000_000
     sim: int = 0
+    sim_seed: int = 0
     site_file: Path | None = None
     login_attempts_per_minute: int = 5
     job_stale_after_s: float = 30.0

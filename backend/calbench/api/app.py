@@ -49,7 +49,7 @@ def build_state(settings: Settings) -> AppState:
                      limiter=LoginLimiter(settings.login_attempts_per_minute))
     if settings.sim:
         with state.db() as db:
-            state.rigs = open_sim_modules(db, settings.sim)
+            state.rigs = open_sim_modules(db, settings.sim, settings.sim_seed)
     if settings.embedded_workers > 0:
         state.consumer = jobs.start_embedded_consumer(huey, settings.embedded_workers,
                                                       engine=engine)

@@ -285,13 +285,15 @@ async def import_csv(session_id: int, name: str, db: DbDep, user: UserDep,
 
 @router.post("/sessions/{session_id}/steps/{name}/solve", status_code=202, **role("technician"))
 def solve(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
-    """Solve the step from its captures: a job (follow it with /events or /jobs/{id})."""
+    """Solve the step from its captures: a job (follow it with /events or /jobs/{id}); a
+    step that only gathers data is checked and marked done at once (job_id null)."""
     cal, spec, _ = sessions.require_open(db, session_id, name)
-    if not spec.solver:
-        raise InvalidInputError(f"step {name} is not solved on its own: solve the next step")
     module = module_repo.get_module(db, module_id=cal.module_id)
     assert module is not None, "a session's module is never deleted"
     job_inputs = inputs.solver_inputs(db, session_id, name, hardware=module.hardware)
+    if not spec.solver:  # a step that only gathers (the daily drive): checked, then done
+        sessions.accept(db, session_id, name)
+        return {"job_id": None, "state": "done"}
     job_id = jobs.submit(state.engine, state.huey, kind=spec.solver, inputs=job_inputs,
                          session_id=session_id, step_name=name)
     sessions.mark_solving(db, session_id, name, job_id)

@@ -19,9 +19,6 @@ from calbench.cli import app
 from calbench.cli._store import DATA_DIR_HELP, settings_for
 from calbench.errors import InvalidInputError
 
-# the workflow module whose register_solvers() registers the step solvers, when it has one
-WORKFLOW_SOLVERS = "calbench.workflow"
-
 
 @app.command("worker")
 def worker(
@@ -39,7 +36,9 @@ def worker(
     settings = settings_for(data_dir)
 
     def register() -> None:
-        _register_workflow_solvers()
+        from calbench.api.app import register_solvers
+
+        register_solvers()
         for name in solvers or []:
             try:
                 importlib.import_module(name)
@@ -48,10 +47,3 @@ def worker(
         typer.echo(f"worker: solving {', '.join(kinds()) or 'nothing (no solver registered)'}")
 
     run_worker(settings, workers=workers, register_solvers=register)
-
-
-def _register_workflow_solvers() -> None:
-    module = importlib.import_module(WORKFLOW_SOLVERS)
-    register_solvers = getattr(module, "register_solvers", None)
-    if callable(register_solvers):
-        register_solvers()

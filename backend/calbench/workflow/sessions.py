@@ -107,6 +107,12 @@ def mark_solving(db: Session, session_id: int, name: str, job_id: str) -> None:
                              message="", data={**step.data, "job_id": job_id})
 
 
+def accept(db: Session, session_id: int, name: str) -> None:
+    """Mark a step that only gathers data (no solver) done, its inputs having been checked."""
+    session_repo.update_step(db, session_id=session_id, name=name, state="done", message="")
+    refresh(db, session_id)
+
+
 def mark_capturing(db: Session, session_id: int, name: str) -> None:
     step = session_repo.get_step(db, session_id=session_id, name=name)
     if step is not None and step.state in ("ready", "stale", "failed", "done"):

@@ -1,0 +1,97 @@
+"""`calbench serve` and `calbench demo`: the workbench's server.
+
+    calbench serve [--host 127.0.0.1] [--port 8000] [--data-dir storage] [--sim N]
+    calbench demo  [--port 8000] [--data-dir DIR] [--auto-calibrate]
+
+`serve` runs the API, the pages and the 3D view on the data directory, with N simulated
+modules (`--sim`). `demo` serves the four simulated modules of one harvester on a fresh data
+directory (a temporary one unless `--data-dir` is given) with demo users, prints the URL and
+their credentials, and with `--auto-calibrate` runs the full guided calibration of every
+module through the API, as a technician's browser would, publishes each, and keeps serving.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from calbench.cli import app
+from calbench.cli._store import DATA_DIR_HELP, settings_for
+from calbench.errors import InvalidInputError
+
+DEMO_USERS = (("admin", "admin"), ("technician", "technician"), ("viewer", "viewer"))
+DEMO_PASSWORD = "calbench-demo"
+
+
+def _run(settings, on_started=None) -> None:
+    import uvicorn
+
+    from calbench.api.app import create_app
+
+    config = uvicorn.Config(create_app(settings), host=settings.host, port=settings.port,
+                            log_level="warning")
+    server = uvicorn.Server(config)
+    if on_started is not None:
+        def watch() -> None:
+            while not server.started:
+                time.sleep(0.1)
+            on_started()
+
+        threading.Thread(target=watch, name="demo-start", daemon=True).start()
+    server.run()
+
+
+@app.command("serve")
+def serve(
+    host: Annotated[str, typer.Option("--host", help="address to bind")] = "127.0.0.1",
+    port: Annotated[int, typer.Option("--port", help="HTTP port")] = 8000,
+    data_dir: Annotated[Path | None, typer.Option("--data-dir", help=DATA_DIR_HELP)] = None,
+    sim: Annotated[int, typer.Option("--sim", help="simulated modules (0-4)")] = 0,
+) -> None:
+    """Serve the workbench (API, pages, 3D view) on the data directory."""
+    if not 0 <= sim <= 4:
+        raise InvalidInputError(f"--sim takes 0 to 4 modules, got {sim}")
+    settings = settings_for(data_dir).model_copy(update={"host": host, "port": port, "sim": sim})
+    typer.echo(f"calbench serving http://{host}:{port}/ (data in {settings.data_dir})")
+    _run(settings)
+
+
+@app.command("demo")
+def demo(
+    port: Annotated[int, typer.Option("--port", help="HTTP port")] = 8000,
+    data_dir: Annotated[Path | None, typer.Option("--data-dir", help="data directory "
+                                                   "(default: a new temporary one)")] = None,
+    auto_calibrate: Annotated[bool, typer.Option(
+        "--auto-calibrate", help="calibrate and publish every module, then keep serving")] = False,
+) -> None:
+    """Serve four simulated modules of one harvester with demo users."""
+    from sqlmodel import Session
+
+    from calbench.store import users
+    from calbench.store.db import init_db, make_engine
+
+    folder = data_dir or Path(tempfile.mkdtemp(prefix="calbench-demo-"))
+    settings = settings_for(folder).model_copy(update={"port": port, "sim": 4})
+    engine = make_engine(settings.db_url)
+    init_db(engine)
+    with Session(engine) as db:
+        for name, role in DEMO_USERS:
+            if users.get_user(db, name=name) is None:
+                users.create_user(db, name=name, password=DEMO_PASSWORD, role=role)
+        token, _ = users.create_token(db, role="technician", label="demo auto-calibration")
+    engine.dispose()
+    url = f"http://127.0.0.1:{port}/"
+    typer.echo(f"calbench demo: {url} (data in {folder})")
+    typer.echo(f"log in as technician / {DEMO_PASSWORD} (also admin, viewer; same password)")
+
+    def calibrate_all() -> None:
+        from calbench.api.autocal import auto_calibrate
+
+        auto_calibrate(url, token, ["m1", "m2", "m3", "m4"], echo=typer.echo)
+
+    _run(settings, calibrate_all if auto_calibrate else None)

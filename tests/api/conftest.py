@@ -1,0 +1,87 @@
+"""An app per test module on a temporary data directory with simulated modules, a client per
+role (viewer, technician, admin users logged in; scheduler and technician tokens) and helpers
+to wait for jobs. The simulator's modules are shared in a process, so each app takes its own
+simulator seed."""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlmodel import Session
+
+from calbench.api.app import create_app
+from calbench.settings import Settings
+from calbench.store import users
+
+PASSWORD = "correct horse battery"
+_SEEDS = itertools.count(100)
+
+
+class Clients:
+    """One client per credential of a running app."""
+
+    def __init__(self, app, base: TestClient) -> None:
+        self.app, self.base = app, base
+        engine = app.state.calbench.engine
+        with Session(engine) as db:
+            for role in ("viewer", "technician", "admin"):
+                users.create_user(db, name=role, password=PASSWORD, role=role)
+            self.tokens = {role: users.create_token(db, role=role, label=f"{role} test")[0]
+                           for role in ("scheduler", "technician")}
+        self.by_role: dict[str, TestClient] = {}
+        for role in ("viewer", "technician", "admin"):
+            client = TestClient(app)
+            client.post("/api/v1/auth/login", json={"name": role, "password": PASSWORD})
+            self.by_role[role] = client
+        self.by_role["scheduler"] = TestClient(
+            app, headers={"Authorization": f"Bearer {self.tokens['scheduler']}"})
+        self.by_role["technician-token"] = TestClient(
+            app, headers={"Authorization": f"Bearer {self.tokens['technician']}"})
+        self.by_role["none"] = TestClient(app)
+
+    def __getitem__(self, role: str) -> TestClient:
+        return self.by_role[role]
+
+
+def make_settings(tmp: Path, **kw) -> Settings:
+    return Settings(data_dir=tmp, sim=kw.pop("sim", 1), sim_seed=next(_SEEDS), viser_port=-1,
+                    embedded_workers=kw.pop("embedded_workers", 1), **kw)
+
+
+@pytest.fixture(scope="module")
+def clients(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Clients]:
+    app = create_app(make_settings(tmp_path_factory.mktemp("api")), pages=False)
+    with TestClient(app) as base:
+        yield Clients(app, base)
+
+
+def wait_job(client: TestClient, job_id: str, timeout: float = 120.0) -> dict:
+    """The job once it has finished (any final state)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if job["state"] not in ("queued", "running"):
+            return job
+        time.sleep(0.1)
+    raise AssertionError(f"job {job_id} still running after {timeout} s")
+
+
+def run_and_solve(client: TestClient, sid: int, name: str) -> dict:
+    """Run a step's sequence (if it captures) and solve it; the step afterwards."""
+    step = client.get(f"/api/v1/sessions/{sid}/steps/{name}").json()
+    if step["capture"]:
+        run = client.post(f"/api/v1/sessions/{sid}/steps/{name}/run")
+        assert run.status_code == 202, run.text
+        job = wait_job(client, run.json()["job_id"])
+        assert job["state"] == "done", job
+    solve = client.post(f"/api/v1/sessions/{sid}/steps/{name}/solve")
+    assert solve.status_code == 202, solve.text
+    if solve.json()["job_id"] is not None:
+        job = wait_job(client, solve.json()["job_id"])
+        assert job["state"] == "done", job
+    return client.get(f"/api/v1/sessions/{sid}/steps/{name}").json()

@@ -1,0 +1,108 @@
+"""A simulated module calibrated through the API from the first capture to a published version
+that agrees with the simulator's truth; then a power cycle and a daily check that recovers the
+new encoder offsets, published as the next version.
+
+Bounds: the focal lengths within 0.3 % (the issue's bound; 30 views at 0.1-0.2 px corner
+noise give a std near 0.02 %); the world-to-base gauge is not unique (joint 1's offset and the
+base's rotation about its axis trade places, so T_b_w alone is not comparable with the truth):
+what the scheduler relies on, the tool point a joint reading puts in the world, is compared,
+within 1 mm (marks read to 0.1 mm give a fit RMS near 0.1 mm; 1 mm is ten times that); the
+daily offsets within 5 times their reported std of the true change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calbench.geometry.se3 import invert
+from calbench.io.robot_format import robot_from_dict
+
+from .conftest import run_and_solve
+
+FULL_STEPS = ("intrinsics", "stereo", "camera-to-world", "kinematic", "integration",
+              "verification")
+
+
+def _world_points(doc: dict, q: np.ndarray) -> np.ndarray:
+    T_w_b = invert(np.asarray(doc["T_b_w"]))
+    return robot_from_dict(doc["robot"]).tool_points(q) @ T_w_b[:3, :3].T + T_w_b[:3, 3]
+
+
+def _configurations(doc: dict, n: int = 300) -> np.ndarray:
+    robot = robot_from_dict(doc["robot"])
+    lo, hi = np.asarray(robot.lower), np.asarray(robot.upper)
+    return np.random.default_rng(0).uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo),
+                                            (n, len(lo)))
+
+
+@pytest.fixture(scope="module")
+def published(clients) -> dict:
+    tech = clients["technician"]
+    session = tech.post("/api/v1/modules/m1/sessions", json={"kind": "full"})
+    assert session.status_code == 201, session.text
+    sid = session.json()["id"]
+    for name in FULL_STEPS:
+        step = run_and_solve(tech, sid, name)
+        assert step["state"] == "done", step
+    preview = tech.get(f"/api/v1/sessions/{sid}/publish").json()
+    assert preview["difference"] == {"first_version": True}
+    pub = tech.post(f"/api/v1/sessions/{sid}/publish")
+    assert pub.status_code == 201, pub.text
+    return {"sid": sid, "version": pub.json()["version"],
+            "doc": clients["scheduler"].get("/api/v1/modules/m1/calibration").json(),
+            "truth": tech.get("/api/v1/sim/modules/m1/truth").json()}
+
+
+def test_the_published_cameras_agree_with_the_simulator(published) -> None:
+    doc, truth = published["doc"], published["truth"]
+    for side in ("left", "right"):
+        K, K_true = np.asarray(doc["stereo"][side]["K"]), np.asarray(truth["stereo"][side]["K"])
+        assert abs(K[0, 0] / K_true[0, 0] - 1) < 0.003
+        assert abs(K[1, 1] / K_true[1, 1] - 1) < 0.003
+        assert np.hypot(*(K[:2, 2] - K_true[:2, 2])) < 1.0
+    baseline = np.linalg.norm(np.asarray(doc["stereo"]["T_r_l"])[:3, 3])
+    assert abs(baseline - np.linalg.norm(np.asarray(truth["stereo"]["T_r_l"])[:3, 3])) < 0.5e-3
+
+
+def test_the_cameras_sit_where_the_simulator_put_them(published) -> None:
+    T, T_true = np.asarray(published["doc"]["T_w_r"]), np.asarray(published["truth"]["T_w_r"])
+    assert np.linalg.norm(T[:3, 3] - T_true[:3, 3]) < 2e-3
+
+
+def test_a_joint_reading_puts_the_tool_where_it_truly_is(published) -> None:
+    q = _configurations(published["doc"])
+    d = np.linalg.norm(_world_points(published["doc"], q) - _world_points(published["truth"], q),
+                       axis=1)
+    assert np.sqrt(np.mean(d**2)) < 1e-3
+    assert published["doc"]["verification"]["hand_eye"]["r_mm"]["range"] < 2.0
+
+
+def test_a_power_cycle_then_a_daily_check_recovers_the_new_offsets(clients, published) -> None:
+    tech = clients["technician"]
+    before = tech.get("/api/v1/sim/modules/m1/truth").json()
+    assert tech.post("/api/v1/sim/modules/m1/power-cycle").status_code == 200
+    after = tech.get("/api/v1/sim/modules/m1/truth").json()
+    session = tech.post("/api/v1/modules/m1/sessions", json={"kind": "daily"})
+    assert session.status_code == 201, session.text
+    sid = session.json()["id"]
+    assert session.json()["base_version"] == published["version"]
+    run_and_solve(tech, sid, "drive")
+    step = run_and_solve(tech, sid, "offsets")
+    assert step["state"] == "done", step
+    result = step["result"]
+    true_change = np.asarray(after["encoder_offsets"]) - np.asarray(before["encoder_offsets"])
+    std = np.array([p["std"] for p in result["parameters"]])
+    assert np.all(np.abs(np.asarray(result["offset_change_rad"]) - true_change) < 5 * std + 1e-5)
+    preview = tech.get(f"/api/v1/sessions/{sid}/publish").json()
+    assert preview["document"]["daily"]["better"]
+    assert not preview["document"]["daily"]["full_due"]
+    pub = tech.post(f"/api/v1/sessions/{sid}/publish")
+    assert pub.status_code == 201 and pub.json()["version"] == published["version"] + 1
+    doc = clients["scheduler"].get("/api/v1/modules/m1/calibration").json()
+    q = _configurations(doc)
+    d = np.linalg.norm(_world_points(doc, q) - _world_points(after, q), axis=1)
+    assert np.sqrt(np.mean(d**2)) < 1e-3
+    status = clients["viewer"].get("/api/v1/modules/m1/status").json()
+    assert status["calibration_version"] == published["version"] + 1
+    assert status["drift_m"] > status["drift_threshold_m"] > 0
