@@ -1,4 +1,4 @@
-"""Reading and writing the wire formats of FORMATS.md (dicts and files <-> core dataclasses).
+"""Reading and writing the wire formats of docs/formats.md (dicts and files <-> core dataclasses).
 
 One module per document: `*_to_dict` / `*_from_dict` convert, `write_*` / `read_*` do so with
 files. Every writer takes the path first, then the document or the object written:

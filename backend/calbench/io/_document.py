@@ -1,4 +1,4 @@
-"""Reading and writing the JSON documents of calbench/<kind>@<version> (shared/FORMATS.md).
+"""Reading and writing the JSON documents of calbench/<kind>@<version> (docs/formats.md).
 
 What every format reader shares: the document must be a JSON object whose "format" is the one
 this version reads; numeric entries are checked for shape and finiteness; a file that cannot

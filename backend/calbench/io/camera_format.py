@@ -1,4 +1,4 @@
-"""The camera file `calbench/camera@1` (shared/FORMATS.md) and its OpenCV and ROS exports.
+"""The camera file `calbench/camera@1` (docs/formats.md) and its OpenCV and ROS exports.
 
 `camera_to_dict` / `camera_from_dict` convert a CameraModel (plus, optionally, the evidence of
 the IntrinsicsResult that produced it) to and from the JSON document; `write_camera` /

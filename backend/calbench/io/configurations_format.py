@@ -1,4 +1,4 @@
-"""calbench/configurations@1: a set of arm configurations to drive to (FORMATS.md).
+"""calbench/configurations@1: a set of arm configurations to drive to (docs/formats.md).
 
 A daily check's prerecorded set or a designed set (`calbench plan kinematic`). The document has
 exactly FORMATS.md's keys: "format", "robot" (the arm's name), "joint_names", "configurations"

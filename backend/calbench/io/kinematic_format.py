@@ -1,4 +1,4 @@
-"""calbench/kinematic-dataset@1 and calbench/kinematic-result@1 (FORMATS.md) <-> dataclasses.
+"""calbench/kinematic-dataset@1 and kinematic-result@1 (docs/formats.md) <-> dataclasses.
 
 Readers refuse an unknown format or version, NaN or missing numbers and wrong joint counts
 with an InvalidInputError naming the sample id; unknown extra keys are ignored. The result

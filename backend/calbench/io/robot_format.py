@@ -1,4 +1,4 @@
-"""calbench/robot@1: arm models <-> JSON documents (FORMATS.md).
+"""calbench/robot@1: arm models <-> JSON documents (docs/formats.md).
 
 Three types: "dh" (DHChain: convention, joints with DH parameters and limits, tool), and the
 named-parameter types "kiwifruit-fourbar" (KiwifruitArm) and "rvm1" (RVM1Arm), which carry
