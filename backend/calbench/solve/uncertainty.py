@@ -177,8 +177,8 @@ def transform_points_with_std(
         cov = cov + T[:3, :3] @ C_w @ T[:3, :3].T
     joints = reachable = reasons = None
     if arm is not None:
-        ik = arm.robot.inverse_kinematics(p_b) if q0 is None else arm.robot.inverse_kinematics(
-            p_b, q0)
+        start = None if q0 is None else np.asarray(q0, dtype=np.float64)
+        ik = arm.robot.inverse_kinematics(p_b, start)
         joints, reachable, reasons = ik.q, np.asarray(ik.success, dtype=bool), ik.reasons
         if np.any(reachable):
             cov[reachable] += arm.point_covariance(joints[reachable])
