@@ -1,0 +1,87 @@
+"""The scheduler API of FORMATS.md: modules, the published calibration with its ETag and 304,
+the history newest first, 404 before anything is published, and the transform endpoint's
+points, std, joints and reachability."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sqlmodel import Session
+
+from calbench.geometry.se3 import invert, transform_points
+from calbench.hardware.sim import get_module
+from calbench.hardware.sim.truth_format import truth_to_dict
+from calbench.io.robot_format import robot_from_dict
+from calbench.store import modules as module_repo
+
+CALIBRATION_KEYS = {"module_id", "version", "published_at", "stereo", "T_w_r", "robot", "T_b_w"}
+
+
+def _publish_truth(clients, cov_scale: float = 1e-8) -> dict:
+    """Publish the simulator's truth as m1's calibration (with a small T_b_w covariance)."""
+    state = clients.app.state.calbench
+    seed = state.settings.sim_seed
+    doc = truth_to_dict(get_module("harvester", seed, "m1").truth())
+    doc = {k: v for k, v in doc.items() if k in CALIBRATION_KEYS}
+    doc["T_b_w_cov"] = (np.eye(6) * cov_scale).tolist()
+    with Session(state.engine) as db:
+        return module_repo.publish(db, module_id="m1", document=doc, published_by="test").document
+
+
+def test_no_calibration_is_404_until_one_is_published(clients) -> None:
+    scheduler = clients["scheduler"]
+    assert scheduler.get("/api/v1/modules").json() == [
+        {"id": "m1", "name": "module 1", "calibration_version": None}]
+    missing = scheduler.get("/api/v1/modules/m1/calibration")
+    assert missing.status_code == 404 and "no published calibration" in missing.json()["detail"]
+    assert scheduler.get("/api/v1/modules/m9/calibration").status_code == 404
+
+
+@pytest.fixture(scope="module")
+def published(clients) -> list[dict]:
+    return [_publish_truth(clients), _publish_truth(clients)]
+
+
+def test_the_calibration_carries_its_version_as_etag_and_answers_304(clients, published) -> None:
+    scheduler = clients["scheduler"]
+    got = scheduler.get("/api/v1/modules/m1/calibration")
+    assert got.status_code == 200 and got.headers["etag"] == '"2"'
+    assert CALIBRATION_KEYS <= set(got.json()) and got.json()["version"] == 2
+    assert got.json() == published[1]
+    again = scheduler.get("/api/v1/modules/m1/calibration", headers={"If-None-Match": '"2"'})
+    assert again.status_code == 304 and again.content == b""
+    stale = scheduler.get("/api/v1/modules/m1/calibration", headers={"If-None-Match": '"1"'})
+    assert stale.status_code == 200
+    assert scheduler.get("/api/v1/modules").json()[0]["calibration_version"] == 2
+
+
+def test_the_history_lists_the_versions_newest_first(clients, published) -> None:
+    history = clients["scheduler"].get("/api/v1/modules/m1/calibration/history").json()
+    assert [h["version"] for h in history] == [2, 1]
+
+
+def test_transform_maps_world_points_to_the_base_with_joints_and_std(clients, published) -> None:
+    doc = published[1]
+    arm = robot_from_dict(doc["robot"])
+    T_b_w = np.asarray(doc["T_b_w"])
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = np.random.default_rng(1).uniform(lo + 0.3 * (hi - lo), hi - 0.3 * (hi - lo), (5, len(lo)))
+    points_w = transform_points(invert(T_b_w), arm.tool_points(q))
+    far = [[10.0, 10.0, 10.0]]
+    got = clients["scheduler"].post("/api/v1/modules/m1/transform",
+                                    json={"points_world": points_w.tolist() + far})
+    assert got.status_code == 200, got.text
+    rows = got.json()
+    assert [r["reachable"] for r in rows] == [True] * 5 + [False]
+    for row, p_w, q_i in zip(rows[:5], points_w, q, strict=True):
+        assert np.allclose(row["point_base"], transform_points(T_b_w, p_w[None])[0], atol=1e-12)
+        assert np.allclose(arm.tool_points(np.array([row["joints"]]))[0], row["point_base"],
+                           atol=1e-6)
+        assert all(0 < s < 1e-3 for s in row["point_base_std"])
+    assert rows[5]["joints"] is None and rows[5]["reason"]
+
+
+def test_transform_refuses_points_that_are_not_xyz(clients, published) -> None:
+    bad = clients["scheduler"].post("/api/v1/modules/m1/transform",
+                                    json={"points_world": [[1.0, 2.0]]})
+    assert bad.status_code == 422 and "points_world" in bad.json()["detail"]
