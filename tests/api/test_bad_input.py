@@ -28,6 +28,11 @@ def _png(shape=(40, 60, 3)) -> bytes:
     return cv2.imencode(".png", np.zeros(shape, np.uint8))[1].tobytes()
 
 
+def _files(name: str, left: bytes) -> dict:
+    return {"files": {"left": (name, left, "image/png"), "right": ("r.png", _png(), "image/png")}}
+
+
+UPLOAD = "/api/v1/sessions/{sid}/steps/intrinsics/captures/upload"
 CASES = [
     ("malformed JSON", "POST", "/api/v1/modules/m1/sessions", {"content": b"{kind: full",
      "headers": {"content-type": "application/json"}}, 422, "JSON"),
@@ -43,15 +48,11 @@ CASES = [
      "no step 'lens'"),
     ("solve without captures", "POST", "/api/v1/sessions/{sid}/steps/intrinsics/solve", {}, 422,
      "saw the whole board in 0 views"),
-    ("image that is not an image", "POST", "/api/v1/sessions/{sid}/steps/intrinsics/captures/upload",
-     {"files": {"left": ("l.png", b"GIF89a not really", "image/png"),
-                "right": ("r.png", _png(), "image/png")}}, 422, "l.png"),
-    ("truncated PNG", "POST", "/api/v1/sessions/{sid}/steps/intrinsics/captures/upload",
-     {"files": {"left": ("l.png", _png()[:-20], "image/png"),
-                "right": ("r.png", _png(), "image/png")}}, 422, "truncated"),
-    ("oversized upload", "POST", "/api/v1/sessions/{sid}/steps/intrinsics/captures/upload",
-     {"files": {"left": ("big.png", b"\x89PNG" + b"0" * (21 * 1024 * 1024), "image/png"),
-                "right": ("r.png", _png(), "image/png")}}, 422, "upload limit"),
+    ("image that is not an image", "POST", UPLOAD, _files("l.png", b"GIF89a not really"), 422,
+     "l.png"),
+    ("truncated PNG", "POST", UPLOAD, _files("l.png", _png()[:-20]), 422, "truncated"),
+    ("oversized upload", "POST", UPLOAD, _files("big.png", b"\x89PNG" + b"0" * (21 << 20)), 422,
+     "upload limit"),
     ("readings for an unknown dot", "PUT", "/api/v1/sessions/{sid}/steps/kinematic/measurements",
      {"json": [{"key": "c999", "dx": 0.001, "dy": 0.0}]}, 422, "c999"),
     ("a reading of a metre", "PUT", "/api/v1/sessions/{sid}/steps/kinematic/measurements",

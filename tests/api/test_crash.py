@@ -17,8 +17,7 @@ import httpx
 import pytest
 from sqlmodel import Session
 
-from calbench.store import init_db, make_engine
-from calbench.store import users
+from calbench.store import init_db, make_engine, users
 
 pytestmark = pytest.mark.slow
 

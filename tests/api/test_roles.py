@@ -1,5 +1,6 @@
 """Every route declares its role, and each role's allowed and forbidden calls hold: generated
-from the app's route table (its OpenAPI), so a new route without a role, or with the wrong guard, fails here.
+from the app's route table (its OpenAPI), so a new route without a role, or with the wrong
+guard, fails here.
 
 A route's guard runs before its parameters are looked at, so any path (with placeholder ids)
 shows the guard: no credential gets 401 and a role below the route's gets 403, while a role at

@@ -73,7 +73,7 @@ def test_transform_maps_world_points_to_the_base_with_joints_and_std(clients, pu
     assert got.status_code == 200, got.text
     rows = got.json()
     assert [r["reachable"] for r in rows] == [True] * 5 + [False]
-    for row, p_w, q_i in zip(rows[:5], points_w, q, strict=True):
+    for row, p_w in zip(rows[:5], points_w, strict=True):
         assert np.allclose(row["point_base"], transform_points(T_b_w, p_w[None])[0], atol=1e-12)
         assert np.allclose(arm.tool_points(np.array([row["joints"]]))[0], row["point_base"],
                            atol=1e-6)
