@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
+from calbench.geometry.se3 import to_rotvec_t
 
 
 @dataclass(frozen=True)
@@ -79,9 +80,10 @@ def project_points(
 
 
 def _split_T(T_c_w: ArrayLike | None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    T = np.eye(4) if T_c_w is None else np.asarray(T_c_w, dtype=np.float64)
-    rvec, _ = cv2.Rodrigues(T[:3, :3])
-    return rvec.ravel(), T[:3, 3].copy()  # type: ignore[return-value]
+    """OpenCV's (rvec, tvec) of T_c_w, the identity when None."""
+    if T_c_w is None:
+        return np.zeros(3), np.zeros(3)
+    return to_rotvec_t(T_c_w)
 
 
 def undistort_points(camera: CameraModel, pixels: ArrayLike) -> NDArray[np.float64]:

@@ -39,7 +39,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import DegenerateDataError, InvalidInputError, SolverError
-from calbench.geometry.se3 import from_R_t, rotation_angle
+from calbench.geometry import so3
+from calbench.geometry.se3 import from_rotvec_t, rotation_angle, to_rotvec_t
 from calbench.vision.camera import CameraModel
 from calbench.vision.intrinsics.bundle import (
     BundleState,
@@ -241,11 +242,11 @@ def _check_observable(fit: _Fit, image_size: tuple[int, int]) -> NDArray[np.floa
 
 def _tilt_rotation(rvec: NDArray[np.float64]) -> NDArray[np.float64]:
     """The rotation taking the optical axis to the board normal (its tilt, without the spin)."""
-    n = cv2.Rodrigues(rvec)[0][:, 2]
+    n = so3.exp(rvec)[:, 2]
     z = np.array([0.0, 0.0, 1.0 if n[2] >= 0 else -1.0])
     axis = np.cross(z, n)
     angle = np.arctan2(np.linalg.norm(axis), abs(n[2]))
-    return cv2.Rodrigues(axis / max(np.linalg.norm(axis), 1e-300) * angle)[0]
+    return so3.exp(axis / max(np.linalg.norm(axis), 1e-300) * angle)
 
 
 def _outlier(fit: _Fit, factor: float) -> tuple[int, str] | None:
@@ -349,9 +350,7 @@ def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
     dist_std[list(fit.free)] = std_all[4:]
     std: dict[str, object] = {k: float(std_all[i]) for i, k in enumerate(("fx", "fy", "cx", "cy"))}
     std["dist"] = [float(s) for s in dist_std]
-    T_c_g = tuple(
-        from_R_t(cv2.Rodrigues(rv)[0], tv) for rv, tv in zip(st.rvecs, st.tvecs, strict=True)
-    )
+    T_c_g = tuple(from_rotvec_t(np.array(st.rvecs), np.array(st.tvecs)))
     n_points = fit.n_obs // 2
     return IntrinsicsResult(
         camera=CameraModel(st.K.copy(), st.dist.copy(), image_size),
@@ -390,8 +389,8 @@ def cramer_rao_covariance(
     dist = np.zeros(n_dist)
     dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
     poses = [np.asarray(T, dtype=np.float64) for T in T_c_g]
-    rvecs = [np.asarray(cv2.Rodrigues(T[:3, :3])[0], dtype=np.float64).ravel() for T in poses]
-    st = BundleState(camera.K.copy(), dist, rvecs, [T[:3, 3].copy() for T in poses])
+    rvecs, tvecs = to_rotvec_t(np.array(poses))
+    st = BundleState(camera.K.copy(), dist, list(rvecs), list(tvecs))
     objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]
     imgs = [np.zeros((len(o), 2)) for o in objs]
     _, blocks = reprojection_residuals(objs, imgs, st, free)

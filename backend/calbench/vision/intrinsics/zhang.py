@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calbench.errors import DegenerateDataError
+from calbench.geometry import so3
 from calbench.geometry.se3 import nearest_rotation
 
 
@@ -117,6 +118,6 @@ def initial_estimate(
     tvecs: list[NDArray[np.float64]] = []
     for H in Hs:
         R, t = pose_from_homography(K, H)
-        rvecs.append(np.asarray(cv2.Rodrigues(R)[0], dtype=np.float64).ravel())
+        rvecs.append(so3.log(R))
         tvecs.append(t)
     return K, rvecs, tvecs
