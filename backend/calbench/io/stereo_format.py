@@ -76,7 +76,7 @@ def stereo_to_dict(
     }
     if isinstance(rig, StereoResult):
         doc["triangulation_rms_m"] = float(rig.triangulation_rms_m)
-        doc["views_used"] = len(rig.T_r_w)
+        doc["views_used"] = len(rig.T_r_g)
         doc["views_rejected"] = [{"view": int(i), "reason": why} for i, why in rig.rejected]
         doc["std"] = {
             k: (np.asarray(v, dtype=float).tolist() if np.ndim(v) else float(v))

@@ -225,7 +225,7 @@ def test_a_mislabelled_pair_is_rejected_and_the_rig_still_recovered() -> None:
     res = calibrate_stereo(obj, L, R, CAM_L, CAM_R, ransac=True)
     assert res.used == (0, 1, 2, 4, 5, 6, 7)
     assert [i for i, _ in res.rejected] == [3] and "median" in res.rejected[0][1]
-    assert len(res.T_r_w) == 7
+    assert len(res.T_r_g) == 7
     assert abs(res.baseline - BASELINE) < 4 * res.std["baseline"]
     assert res.rms_px < 0.35
 

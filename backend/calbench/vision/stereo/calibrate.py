@@ -33,7 +33,7 @@ from calbench.geometry.se3 import (
     transform_points,
 )
 from calbench.vision.camera import CameraModel
-from calbench.vision.stereo.bundle import refine_stereo
+from calbench.vision.stereo.bundle import BundleResult, refine_stereo
 from calbench.vision.stereo.epipolar import (
     FundamentalFit,
     decompose_essential,
@@ -97,13 +97,12 @@ class StereoResult:
     E = [t_l_r]_x R_l_r); rms_px: RMS reprojection distance over every point of both images;
     epipolar_rms_px: RMS symmetric epipolar distance of the undistorted matches;
     triangulation_rms_m: RMS distance of the triangulated target points to the fitted boards;
-    T_r_w: board pose T_r_g of each view (the field keeps its old name until io.stereo_format
-    reads the new one); per_view_rms_px: (V,); std: "t" (3,) m, "rotvec" (3,) rad,
+    T_r_g: board pose of each view; per_view_rms_px: (V,); std: "t" (3,) m, "rotvec" (3,) rad,
     "baseline" m, "rotation" rad (expected size of the rotation error) and, when intrinsics
     were refined, "left"/"right" dicts; cov_rig: (6, 6) covariance of (rotvec, t) of T_r_l;
     T_r_l_linear: the linear (8-point) estimate before refinement, or None; init: which start
     was used ("essential" or "pnp"); used: indices of the input views kept, in the order of
-    T_r_w; rejected: (view index, reason) of the views dropped as outliers.
+    T_r_g; rejected: (view index, reason) of the views dropped as outliers.
     """
 
     camera_l: CameraModel
@@ -114,7 +113,7 @@ class StereoResult:
     rms_px: float
     epipolar_rms_px: float
     triangulation_rms_m: float
-    T_r_w: tuple[NDArray[np.float64], ...]
+    T_r_g: tuple[NDArray[np.float64], ...]
     per_view_rms_px: NDArray[np.float64]
     std: dict = field(default_factory=dict)
     cov_rig: NDArray[np.float64] = field(default_factory=lambda: np.zeros((6, 6)))
@@ -280,6 +279,93 @@ def _rig_std(cov: NDArray[np.float64], T_r_l: NDArray[np.float64]) -> dict:
     }
 
 
+def _linear_start(
+    views: _Views,
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    x_l: NDArray[np.float64],
+    x_r: NDArray[np.float64],
+    *,
+    init: str,
+    ransac: bool,
+) -> NDArray[np.float64] | None:
+    """The essential-matrix start T_r_l, or None where `init` falls back to PnP ("auto" on
+    degenerate views or with one view, "pnp" always); DegenerateDataError for "essential"."""
+    if init != "pnp" and len(views.obj) >= 2:
+        try:
+            return _linear_stereo(views, camera_l, camera_r, x_l, x_r, ransac=ransac)
+        except DegenerateDataError:
+            if init == "essential":
+                raise
+    elif init == "essential":
+        raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
+    return None
+
+
+def _bundle(
+    views: _Views,
+    camera_l: CameraModel,
+    camera_r: CameraModel,
+    T_start: NDArray[np.float64],
+    refine_intrinsics: bool,
+) -> tuple[_Views, BundleResult, tuple[int, ...], tuple[tuple[int, str], ...]]:
+    """The stereo bundle from T_start and SQPnP board poses, rerun once without the outlier
+    views: (views kept, bundle, their indices, (index, reason) of the dropped)."""
+
+    def refine(views: _Views, T_r_l, T_r_g):
+        return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_g,
+                             refine_intrinsics=refine_intrinsics)
+
+    # SQPnP (globally optimal, non-iterative) is a start as good as the iterative PnP for the
+    # bundle and three times faster
+    poses = [
+        _solve_pnp(camera_r, o, b, cv2.SOLVEPNP_SQPNP)
+        for o, b in zip(views.obj, views.uv_r, strict=True)
+    ]
+    bundle = refine(views, T_start, poses)
+    used, rejected = _outlier_views(bundle)
+    if rejected:
+        views = _Views(
+            *(tuple(getattr(views, f)[i] for i in used) for f in ("obj", "uv_l", "uv_r"))
+        )
+        bundle = refine(views, bundle.T_r_l, [bundle.T_r_g[i] for i in used])
+    return views, bundle, used, rejected
+
+
+def _evidence(
+    views: _Views,
+    bundle: BundleResult,
+    F: NDArray[np.float64],
+    x_l: NDArray[np.float64],
+    x_r: NDArray[np.float64],
+) -> tuple[float, NDArray[np.float64], float, float]:
+    """(RMS reprojection px, per-view RMS (V,) px, epipolar RMS px, triangulation RMS m) of the
+    bundle's solution; x_l, x_r: the views' normalised coordinates under its cameras."""
+    cam_l, cam_r = bundle.camera_l, bundle.camera_r
+    sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
+    per_view = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
+    q_l, q_r = ideal_from_normalised(cam_l, x_l), ideal_from_normalised(cam_r, x_r)
+    epi = epipolar_errors(F, q_l, q_r)
+    X = triangulate_ideal(cam_l.K, cam_r.K, invert(bundle.T_r_l), q_l, q_r)
+    on_board = np.vstack(
+        [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_g, strict=True)]
+    )
+    tri_sq = np.sum((X - on_board) ** 2, axis=1)
+    return (float(np.sqrt(np.mean(sq))), per_view, float(np.sqrt(np.mean(epi**2))),
+            float(np.sqrt(np.mean(tri_sq))))
+
+
+def _bundle_std(bundle: BundleResult) -> dict:
+    """The rig's std (`_rig_std`) and, when the bundle refined the intrinsics, each camera's."""
+    std = _rig_std(bundle.cov, bundle.T_r_l)
+    if bundle.n_intrinsics:
+        base = 6
+        n_i, n_d = bundle.n_intrinsics, len(bundle.camera_l.dist)
+        std["left"] = _std_of_camera(bundle.cov[base : base + n_i, base : base + n_i], n_d)
+        std["right"] = _std_of_camera(bundle.cov[base + n_i :, base + n_i :], n_d)
+    return std
+
+
 def calibrate_stereo(
     object_points: Sequence[ArrayLike],
     image_points_l: Sequence[ArrayLike],
@@ -299,73 +385,35 @@ def calibrate_stereo(
     camera's own calibration. init: "essential" (the seed's 8-point / E / SVD / scale start;
     needs >= 2 views in general position), "pnp" (mean of per-view PnP poses) or "auto" (the
     essential start, falling back to PnP when it is degenerate). Then the stereo bundle
-    (`stereo_bundle.refine_stereo`) refines T_r_l and the board poses, and also both cameras'
-    K and distortion when refine_intrinsics is true; a view far worse than the others (see
-    OUTLIER_FACTOR) is dropped once and named in `rejected`. Returns a StereoResult (metres,
-    rad, px).
+    (`vision.stereo.bundle.refine_stereo`) refines T_r_l and the board poses, and also both
+    cameras' K and distortion when refine_intrinsics is true; a view far worse than the others
+    (see OUTLIER_FACTOR) is dropped once and named in `rejected`. Returns a StereoResult
+    (metres, rad, px).
     """
     if init not in ("auto", "essential", "pnp"):
         raise InvalidInputError(f"init must be 'auto', 'essential' or 'pnp', got {init!r}")
     views = _check_views(object_points, image_points_l, image_points_r)
     x_l, x_r = _normalised(camera_l, views.uv_l), _normalised(camera_r, views.uv_r)
-    T_linear = None
-    if init != "pnp" and len(views.obj) >= 2:
-        try:
-            T_linear = _linear_stereo(views, camera_l, camera_r, x_l, x_r, ransac=ransac)
-        except DegenerateDataError:
-            if init == "essential":
-                raise
-    elif init == "essential":
-        raise DegenerateDataError("the essential-matrix start needs at least 2 board views")
+    T_linear = _linear_start(views, camera_l, camera_r, x_l, x_r, init=init, ransac=ransac)
     T_start = T_linear if T_linear is not None else _pnp_stereo(views, camera_l, camera_r)
-    def refine(views: _Views, T_r_l, T_r_g):
-        return refine_stereo(views.obj, views.uv_l, views.uv_r, camera_l, camera_r, T_r_l, T_r_g,
-                             refine_intrinsics=refine_intrinsics)
-
-    # SQPnP (globally optimal, non-iterative) is a start as good as the iterative PnP for the
-    # bundle and three times faster
-    poses = [
-        _solve_pnp(camera_r, o, b, cv2.SOLVEPNP_SQPNP)
-        for o, b in zip(views.obj, views.uv_r, strict=True)
-    ]
-    bundle = refine(views, T_start, poses)
-    used, rejected = _outlier_views(bundle)
-    if rejected:
-        views = _Views(
-            *(tuple(getattr(views, f)[i] for i in used) for f in ("obj", "uv_l", "uv_r"))
-        )
-        bundle = refine(views, bundle.T_r_l, [bundle.T_r_g[i] for i in used])
-    cam_l, cam_r, T_r_l = bundle.camera_l, bundle.camera_r, bundle.T_r_l
-    F, E = fundamental_from_rig(cam_l, cam_r, T_r_l)
-    sq = np.concatenate([np.sum(r**2, axis=2).ravel() for r in bundle.residuals])
-    per_view = np.array([np.sqrt(np.mean(np.sum(r**2, axis=2))) for r in bundle.residuals])
+    views, bundle, used, rejected = _bundle(views, camera_l, camera_r, T_start, refine_intrinsics)
     if rejected or refine_intrinsics:  # other views or other cameras than the start's
-        x_l, x_r = _normalised(cam_l, views.uv_l), _normalised(cam_r, views.uv_r)
-    q_l, q_r = ideal_from_normalised(cam_l, x_l), ideal_from_normalised(cam_r, x_r)
-    epi = epipolar_errors(F, q_l, q_r)
-    X = triangulate_ideal(cam_l.K, cam_r.K, invert(T_r_l), q_l, q_r)
-    on_board = np.vstack(
-        [transform_points(T, o) for o, T in zip(views.obj, bundle.T_r_g, strict=True)]
-    )
-    tri_sq = np.sum((X - on_board) ** 2, axis=1)
-    std = _rig_std(bundle.cov, T_r_l)
-    if bundle.n_intrinsics:
-        base = 6
-        n_i, n_d = bundle.n_intrinsics, len(cam_l.dist)
-        std["left"] = _std_of_camera(bundle.cov[base : base + n_i, base : base + n_i], n_d)
-        std["right"] = _std_of_camera(bundle.cov[base + n_i :, base + n_i :], n_d)
+        x_l = _normalised(bundle.camera_l, views.uv_l)
+        x_r = _normalised(bundle.camera_r, views.uv_r)
+    F, E = fundamental_from_rig(bundle.camera_l, bundle.camera_r, bundle.T_r_l)
+    rms_px, per_view, epi_rms, tri_rms = _evidence(views, bundle, F, x_l, x_r)
     return StereoResult(
-        camera_l=cam_l,
-        camera_r=cam_r,
-        T_r_l=T_r_l,
+        camera_l=bundle.camera_l,
+        camera_r=bundle.camera_r,
+        T_r_l=bundle.T_r_l,
         F=F,
         E=E,
-        rms_px=float(np.sqrt(np.mean(sq))),
-        epipolar_rms_px=float(np.sqrt(np.mean(epi**2))),
-        triangulation_rms_m=float(np.sqrt(np.mean(tri_sq))),
-        T_r_w=bundle.T_r_g,
+        rms_px=rms_px,
+        epipolar_rms_px=epi_rms,
+        triangulation_rms_m=tri_rms,
+        T_r_g=bundle.T_r_g,
         per_view_rms_px=per_view,
-        std=std,
+        std=_bundle_std(bundle),
         cov_rig=bundle.cov[:6, :6].copy(),
         T_r_l_linear=T_linear,
         init="essential" if T_linear is not None else "pnp",
