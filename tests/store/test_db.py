@@ -3,6 +3,7 @@ at revision 0001 with rows both reach the current schema, which equals the model
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import pytest
@@ -110,3 +111,34 @@ def test_in_memory_sqlite_is_shared_across_connections() -> None:
         db.commit()
     with Session(engine) as db:
         assert db.get(Module, "m1") is not None
+
+
+def _migrate_together(url: str, n: int = 4) -> None:
+    # one engine each, as separate processes would have; threads keep the test fast
+    errors: list[BaseException] = []
+    engines = [make_engine(url) for _ in range(n)]
+
+    def migrate(engine: Engine) -> None:
+        try:
+            init_db(engine)
+        except BaseException as exc:  # collected and shown by the assertion below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=migrate, args=(e,)) for e in engines]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    assert current_revision(engines[0]) == HEAD
+    for engine in engines:
+        engine.dispose()
+
+
+def test_sqlite_migrations_started_together_take_turns(tmp_path: Path) -> None:
+    _migrate_together(f"sqlite:///{tmp_path / 'shared.db'}")
+
+
+def test_postgresql_migrations_started_together_take_turns() -> None:
+    with postgres_schema_url() as url:
+        _migrate_together(url)

@@ -102,3 +102,6 @@ def run_worker(
     huey = make_huey(settings, engine=engine)
     consumer = Consumer(huey, workers=workers, periodic=False, max_delay=MAX_POLL_S)
     consumer.run()
+    # SIGTERM does not wait for running solves: say so in their rows rather than leave them
+    # running until their heartbeat goes stale
+    _interrupt_own(engine)

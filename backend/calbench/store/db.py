@@ -9,6 +9,9 @@ alembic.ini at run time.
 
 from __future__ import annotations
 
+import fcntl
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -81,11 +84,33 @@ def alembic_config(engine: Engine) -> Config:
 
 def init_db(engine: Engine, revision: str = "head") -> None:
     """Bring the database to `revision` (default the newest): an empty database gets the whole
-    schema, an older one the migrations it lacks; rows are kept."""
+    schema, an older one the migrations it lacks; rows are kept.
+
+    Processes starting together (a server and its workers) take turns: PostgreSQL through an
+    advisory lock held by the migrating transaction, a SQLite file through a lock file beside
+    it (SQLite's DDL runs outside a transaction under pysqlite).
+    """
     config = alembic_config(engine)
-    with engine.begin() as connection:
+    with _migration_lock(engine), engine.begin() as connection:
+        if connection.dialect.name == "postgresql":
+            connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({_PG_MIGRATION_LOCK})")
         config.attributes["connection"] = connection
         command.upgrade(config, revision)
+
+
+# an arbitrary constant that names calbench's migration lock among PostgreSQL advisory locks
+_PG_MIGRATION_LOCK = 0x63616C62
+
+
+@contextmanager
+def _migration_lock(engine: Engine) -> Iterator[None]:
+    database = engine.url.database if engine.dialect.name == "sqlite" else None
+    if not database or database == ":memory:":
+        yield
+        return
+    with open(f"{database}.migrate-lock", "a+b") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        yield
 
 
 def current_revision(engine: Engine) -> str | None:
