@@ -1,4 +1,4 @@
-"""The stereo rig file `calbench/stereo@1` (shared/FORMATS.md) and its OpenCV export.
+"""The stereo rig file `calbench/stereo@1` (docs/formats.md) and its OpenCV export.
 
 `{"format": "calbench/stereo@1", "left": camera@1, "right": camera@1, "T_r_l": 4x4, "F": 3x3,
 "E": 3x3, "rms_px": .., "epipolar_rms_px": ..}`; the right camera is the stereo frame and T_r_l
