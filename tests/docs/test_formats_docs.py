@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import jsonschema
+import numpy as np
 import pytest
 
 from calbench.errors import InvalidInputError
@@ -36,7 +37,7 @@ READERS: dict[str, Callable[[Any], Any]] = {
 }
 # formats that no io reader reads (the simulator's truth is written above io, never read):
 # their examples are checked against the schema only
-SCHEMA_ONLY = {"calbench/sim-truth@1"}
+SCHEMA_ONLY = {"calbench/sim-truth@1", "calbench/hand-eye@1"}
 PLACEHOLDER = re.compile(r"(calbench/[a-z-]+@\d+)")
 
 
@@ -134,6 +135,24 @@ def test_sim_truth_as_written_fits_its_schema() -> None:
     for preset in ("kiwifruit", "robonaut", "rvm1"):
         module = build_modules(preset, 0, speed_factor=1e6)["m1"]
         schemas.validate(truth_to_dict(module.truth()))
+
+
+def test_hand_eye_as_written_fits_its_schema() -> None:
+    from calbench.geometry.se3 import compose, from_rotvec_t, invert
+    from calbench.io.handeye_run_format import hand_eye_run_to_dict
+    from calbench.solve.handeye_run import PosePairs, run_hand_eye
+
+    rng = np.random.default_rng(0)
+    X = from_rotvec_t([0.1, -0.2, 0.05], [0.03, -0.02, 0.08])
+    Z = from_rotvec_t([0.0, 0.0, 0.3], [0.6, 0.1, -0.2])
+    T_b_t = np.array([from_rotvec_t(rng.normal(0, 0.5, 3), rng.normal(0, 0.2, 3))
+                      for _ in range(12)])  # fmt: skip
+    T_c_g = np.array([compose(invert(X), invert(T), Z,
+                              from_rotvec_t(rng.normal(0, 1e-3, 3), rng.normal(0, 5e-4, 3)))
+                      for T in T_b_t])  # fmt: skip
+    for setup in ("eye_in_hand", "eye_to_hand"):
+        run = run_hand_eye(PosePairs(T_b_t, T_c_g, np.arange(12), None), setup=setup)
+        schemas.validate(hand_eye_run_to_dict(run))
 
 
 @pytest.mark.parametrize(

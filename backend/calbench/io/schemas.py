@@ -24,6 +24,7 @@ from typing import Any
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import CAMERA_FORMAT
 from calbench.io.configurations_format import FORMAT as CONFIGURATIONS_FORMAT
+from calbench.io.handeye_run_format import FORMAT as HAND_EYE_FORMAT
 from calbench.io.kinematic_format import DATASET_FORMAT, RESULT_FORMAT, VARIANTS
 from calbench.io.robot_format import _NAMED_TYPES
 from calbench.io.robot_format import FORMAT as ROBOT_FORMAT
@@ -277,6 +278,50 @@ def _sim_truth() -> Schema:
     )  # fmt: skip
 
 
+def _hand_eye() -> Schema:
+    pair = {"type": "object", "properties": {"rotation_rad": NUMBER, "translation_m": NUMBER},
+            "required": ["rotation_rad", "translation_m"]}  # fmt: skip
+    ratio = {"type": "object", "properties": {"rotation": NUMBER, "translation": NUMBER},
+             "required": ["rotation", "translation"]}  # fmt: skip
+    schema = _document(
+        HAND_EYE_FORMAT,
+        "a hand-eye calibration from pose pairs or pose streams (`calbench calibrate hand-eye`)",
+        {
+            "setup": {"enum": ["eye_in_hand", "eye_to_hand"]},
+            "method": STRING,
+            "refined": {"type": "boolean"},
+            "T_hand_cam": TRANSFORM,
+            "T_base_target": TRANSFORM,
+            "T_base_cam": TRANSFORM,
+            "T_hand_target": TRANSFORM,
+            "std_rotation_rad": NUMBER,
+            "std_translation_m": NUMBER,
+            "residual_rms_rad": NUMBER,
+            "residual_rms_m": NUMBER,
+            "outliers": {"type": "array", "items": {"type": "integer", "minimum": 0}},
+            "sigma": vector(4) | {"description": "robot rot rad, robot trans m, camera rot rad, "
+                                                 "camera trans m"},
+            "pairs": {"type": "integer", "minimum": 0},
+            "time_offset_s": NULLABLE_NUMBER,
+            "time_offset_estimated": {"type": "boolean"},
+            "outlier_reasons": {"type": "array", "items": STRING},
+            "floor": pair,
+            "floor_ratio": ratio,
+            "closed_form_floor_distance": ratio,
+        },
+        ["setup", "method", "refined", "std_rotation_rad", "std_translation_m",
+         "residual_rms_rad", "residual_rms_m", "outliers", "sigma", "pairs", "time_offset_s",
+         "outlier_reasons", "floor"],
+    )  # fmt: skip
+    schema["allOf"] = [
+        {"if": {"properties": {"setup": {"const": "eye_in_hand"}}},
+         "then": {"required": ["T_hand_cam", "T_base_target"]}},
+        {"if": {"properties": {"setup": {"const": "eye_to_hand"}}},
+         "then": {"required": ["T_base_cam", "T_hand_target"]}},
+    ]  # fmt: skip
+    return schema
+
+
 SCHEMAS: dict[str, Schema] = {
     ROBOT_FORMAT: _robot(),
     CAMERA_FORMAT: _camera(),
@@ -285,6 +330,7 @@ SCHEMAS: dict[str, Schema] = {
     RESULT_FORMAT: _result(),
     CONFIGURATIONS_FORMAT: _configurations(),
     SIM_TRUTH_FORMAT: _sim_truth(),
+    HAND_EYE_FORMAT: _hand_eye(),
 }
 
 
