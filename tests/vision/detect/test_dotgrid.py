@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import cv2
@@ -13,6 +14,7 @@ from calbench.geometry.se3 import from_rotvec_t, invert
 from calbench.hardware.sim import render
 from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.detect import common_dots, detect_dotgrid
+from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.targets import DotGrid
 
 BOARD = DotGrid(cols=11, rows=8, pitch=0.05)
@@ -102,3 +104,57 @@ def test_rendered_stereo_views_give_subpixel_dots_in_both_cameras() -> None:
     assert len(obj) == board.n_points - 2
     assert np.allclose(u_r, project_points(cam, obj, T_r_g), atol=0.3)
     assert np.allclose(u_l, project_points(cam, obj, invert(T_r_l) @ T_r_g), atol=0.3)
+
+
+ROSI_GRID = "rosi-circlegrid-10x10-eye-in-hand"
+
+
+def _dot_size(gray: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    """Area of the dark blob at p (2,) by Otsu's threshold of a window reaching half-way to its
+    neighbour q (2,), over the squared spacing |q - p| (perspective scales both)."""
+    step = float(np.linalg.norm(q - p))
+    h = int(round(0.5 * step))
+    x, y = int(round(p[0])), int(round(p[1]))
+    win = gray[max(y - h, 0) : y + h + 1, max(x - h, 0) : x + h + 1]
+    _, blob = cv2.threshold(win, 0, 255, cv2.THRESH_BINARY_INV | cv2.THRESH_OTSU)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(blob, connectivity=8)
+    centre = labels[min(y, h), min(x, h)]
+    return float(stats[centre, cv2.CC_STAT_AREA]) / step**2
+
+
+def test_reads_the_rosi_circle_grid_photos_like_opencv_with_the_big_dot_as_dot_0(
+    shared_data,
+) -> None:
+    """The 15 ROS-Industrial photos (a dark textured mat around the paper, grey dots, a larger
+    origin dot): calbench's detector against cv2.findCirclesGrid and the data set's intrinsics."""
+    folder = shared_data / ROSI_GRID
+    ref = json.loads((folder / "reference_opencv_results.json").read_text())
+    ref = ref["spacing_0.025"]["opencv-python-headless 5.1.0.95"]["intrinsics"]
+    board = DotGrid(10, 10, 0.025)
+    objs, dots = [], []
+    for i in range(15):
+        image = cv2.imread(str(folder / "images" / f"{i}.png"))
+        det = detect_dotgrid(image, board, origin_mark=True)
+        assert det.found, (i, det.reason)
+        # every dot but the origin dot of view 2, cut by the image border
+        assert len(det.indices) == (99 if i == 2 else 100), (i, len(det.indices))
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        ok, cv_centres = cv2.findCirclesGrid(gray, (10, 10), flags=cv2.CALIB_CB_SYMMETRIC_GRID)
+        assert ok
+        d = np.linalg.norm(det.points[:, None] - cv_centres.reshape(1, -1, 2), axis=2).min(axis=1)
+        assert d.max() < 0.3, (i, d.max())  # two centroid estimators: up to 0.23 px apart
+        if det.indices[0] == 0:  # dot 0 is the big dot, twice the diameter: measured in a
+            # window of its own, 3.5-5 times any other corner's area (over 2.5 asserted)
+            at = {int(k): p for k, p in zip(det.indices, det.points, strict=True)}
+            size = [_dot_size(gray, at[k], at[n]) for k, n in ((0, 1), (9, 8), (90, 91), (99, 98))]
+            assert size[0] > 2.5 * max(size[1:]), (i, size)
+        else:
+            assert i == 2  # its big dot is cut by the image border
+        objs.append(board.object_points()[det.indices])
+        dots.append(det.points)
+    result = calibrate_intrinsics(objs, dots, (640, 480))
+    assert result.rejected == ()
+    # OpenCV's own detections give the reference; calbench's move it by under 1 std (0.2-0.9)
+    for k in ("fx", "fy", "cx", "cy"):
+        assert abs(getattr(result.camera, k) - ref[k]) < 2 * result.std[k], k
+    assert result.rms_px < ref["rms"] + 0.01

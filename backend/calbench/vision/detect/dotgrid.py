@@ -1,10 +1,14 @@
 """Dot-grid detection: the stereo target of seed 000 §4.2 (17 x 13 dots at 50 mm by default).
 
 1. Mask: the seed's "simple colour filter" — by default a global Otsu threshold of the grey
-   image (dark dots on light paper), or a mask the caller supplies (e.g. an HSV filter).
+   image (dark dots on light paper); where that does not give the whole grid (a dark
+   background around the paper takes Otsu's threshold, grey dots fall on the paper's side of
+   it), a local mean threshold (`dot_mask(local=True)`) is tried too and the detection with
+   more dots kept. Or a mask the caller supplies (e.g. an HSV filter).
 2. Blobs: connected components (`cv2.connectedComponentsWithStats`). Components that are too
-   small, too large, cut by the image border, not compact (area over bounding box below 0.35)
-   or much unlike the median dot are rejected with the reason. Each kept dot's centre is the
+   small, cut by the image border, not compact (area over bounding box below 0.35) or much
+   unlike the median dot (under 1/4 or over 9 times its area: an origin dot twice the
+   diameter is kept) are rejected with the reason. Each kept dot's centre is the
    intensity-weighted centroid of its window (grey level scaled between the paper around it
    and the ink inside), which is sub-pixel and insensitive to the threshold.
 3. Ordering (the robust path, no all-dots-visible assumption): a seed dot whose four nearest
@@ -18,7 +22,11 @@
    whole row or column makes the placement ambiguous and the detection fails with the reason).
    Of the arrangements that are right-handed in the image (as `DotGrid.object_points()` is when
    the board faces the camera: x to the right, y down), the one whose dot 0 is nearest the
-   image's top-left pixel is taken, the same rule as the chessboard detector.
+   image's top-left pixel is taken, the same rule as the chessboard detector; but when one
+   corner dot is marked, at least ORIGIN_AREA_RATIO times the area of each other corner's dot
+   (each over its squared spacing to its neighbours, for perspective; ROS-Industrial's
+   "modified circle grid", whose larger dot is its origin), the arrangement
+   with that dot as dot 0 is taken, so the board frame is the same in every view.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ from calbench.vision.targets import DotGrid
 
 MATCH_RADIUS = 0.3
 """Largest distance from a predicted lattice position to accept a dot, in local spacings."""
+ORIGIN_AREA_RATIO = 2.0
+"""A corner dot this many times the area of each other corner's dot marks the origin."""
 
 
 @dataclass(frozen=True)
@@ -73,12 +83,26 @@ def common_dots(
     return board.object_points()[common], det_l.points[i_l], det_r.points[i_r]
 
 
-def dot_mask(image: NDArray[np.uint8], *, dark_dots: bool = True) -> NDArray[np.uint8]:
-    """Binary mask (H, W) uint8 {0, 255} of the dots by Otsu's threshold of the grey image."""
+def dot_mask(
+    image: NDArray[np.uint8], *, dark_dots: bool = True, local: bool = False
+) -> NDArray[np.uint8]:
+    """Binary mask (H, W) uint8 {0, 255} of the dots by Otsu's threshold of the grey image, or
+    with local=True by a local one: pixels darker (lighter) by 5 grey levels than the Gaussian
+    mean of a window a tenth of the image's smaller side (at least 15 px), where that mean is
+    on the paper's side of Otsu's threshold (no texture of a dark background)."""
     gray = cv2.GaussianBlur(to_gray(image), (3, 3), 0)
     flag = cv2.THRESH_BINARY_INV if dark_dots else cv2.THRESH_BINARY
-    _, mask = cv2.threshold(gray, 0, 255, flag | cv2.THRESH_OTSU)
-    return mask  # type: ignore[return-value]
+    otsu, mask = cv2.threshold(gray, 0, 255, flag | cv2.THRESH_OTSU)
+    if not local:
+        return mask  # type: ignore[return-value]
+    block = max(15, min(gray.shape) // 10) | 1
+    g = gray.astype(np.float32)
+    mean = cv2.GaussianBlur(g, (block, block), 0)
+    if dark_dots:
+        on = (g < mean - 5) & (mean > otsu)
+    else:
+        on = (g > mean + 5) & (mean < otsu)
+    return on.astype(np.uint8) * 255
 
 
 def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.float64]:
@@ -121,7 +145,7 @@ def _blobs(gray, mask, dark: bool, min_area_px: float):
     centres, areas = np.array(kept).reshape(-1, 2), np.array(kept_areas)
     if len(areas):
         med = np.median(areas)
-        odd = (areas < 0.25 * med) | (areas > 4.0 * med)
+        odd = (areas < 0.25 * med) | (areas > 9.0 * med)
         for c, a in zip(centres[odd], areas[odd], strict=True):
             rejected.append(RejectedDot(c, float(a), f"size unlike the other dots ({a:.0f} px)"))
         centres, areas = centres[~odd], areas[~odd]
@@ -227,8 +251,38 @@ def _grow(centres: NDArray[np.float64], tree: cKDTree, assigned: dict, span: int
         used.update(fresh.values())
 
 
-def _orient(lattice: NDArray[np.int64], px: NDArray[np.float64], board: DotGrid):
-    """Board indices (N,) for lattice coordinates (N, 2), or (None, reason)."""
+def _marked_corner(c, r, px: NDArray[np.float64], areas: NDArray[np.float64], board: DotGrid,
+                   origin_mark: bool | None) -> tuple[int, int] | None:
+    """(col, row) of the origin dot in one arrangement (c, r (N,) of the dots at px (N, 2)):
+    the corner dot marked by its size, as area over the squared spacing to its neighbours on
+    the board's edges (perspective scales both); with origin_mark=True, else the one missing
+    corner (a marked dot cut by the image border). None when there is no mark to tell."""
+    where = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(c, r, strict=True))}
+    size: dict[tuple[int, int], float | None] = {}
+    for cc in (0, board.cols - 1):
+        for rr in (0, board.rows - 1):
+            k = where.get((cc, rr))
+            nbs = [where.get((cc + (1 if cc == 0 else -1), rr)),
+                   where.get((cc, rr + (1 if rr == 0 else -1)))]
+            steps = [np.linalg.norm(px[n] - px[k]) for n in nbs if n is not None and k is not None]
+            size[(cc, rr)] = float(areas[k]) / np.mean(steps) ** 2 if steps else None
+    seen = {key: a for key, a in size.items() if a is not None}
+    missing = [key for key, a in size.items() if a is None]
+    if len(seen) < 3:
+        return None
+    big = max(seen, key=lambda key: seen[key])
+    others = [a for key, a in seen.items() if key != big]
+    if not missing and seen[big] >= ORIGIN_AREA_RATIO * max(others):
+        return big
+    if origin_mark and len(missing) == 1 and seen[big] < ORIGIN_AREA_RATIO * min(others):
+        return missing[0]
+    return None
+
+
+def _orient(lattice: NDArray[np.int64], px: NDArray[np.float64], board: DotGrid,
+            areas: NDArray[np.float64], origin_mark: bool | None = None):
+    """Board indices (N,) for lattice coordinates (N, 2) of dots with areas (N,), or
+    (None, reason)."""
     ext = lattice.max(axis=0) - lattice.min(axis=0) + 1
     lat = lattice - lattice.min(axis=0)
     cols, rows = board.cols, board.rows
@@ -248,14 +302,21 @@ def _orient(lattice: NDArray[np.int64], px: NDArray[np.float64], board: DotGrid)
             f"only {ext[0]} x {ext[1]} of the {cols} x {rows} dot grid found: a whole row or "
             "column is missing or hidden, so the dots cannot be placed on the board"
         )
+    mark = None if origin_mark is False else _marked_corner(*options[0], px, areas, board,
+                                                             origin_mark)
+    if origin_mark and mark is None:
+        return None, "the board's origin dot (the larger corner dot) was not found"
     best = None
     for c, r in options:
         A = np.column_stack([c, r, np.ones(len(c))])
         M, *_ = np.linalg.lstsq(A, px, rcond=None)
         if np.linalg.det(M[:2].T) <= 0:
             continue  # mirrored: the printed face would look away from the camera
-        origin = M[2]
-        score = float(np.hypot(*origin))
+        if mark is not None:  # the marked dot is dot 0
+            marked = _marked_corner(c, r, px, areas, board, origin_mark)
+            score = 0.0 if marked == (0, 0) else np.inf
+        else:
+            score = float(np.hypot(*M[2]))  # dot 0 nearest the image's top-left pixel
         if best is None or score < best[0]:
             best = (score, r * cols + c)
     if best is None:
@@ -270,18 +331,35 @@ def detect_dotgrid(
     mask: NDArray[np.uint8] | None = None,
     dark_dots: bool = True,
     min_area_px: float = 6.0,
+    origin_mark: bool | None = None,
 ) -> DotGridDetection:
     """Find the dots of `board` in an image (H, W[, 3]) uint8 and give each its grid index.
 
-    mask: optional (H, W) uint8 mask of dot pixels (default: `dot_mask`). Returns the found
-    dots (some may be missing) with their indices, and every rejected blob with its reason.
-    board defaults to the seed's DotGrid() (17 x 13 at 50 mm).
+    mask: optional (H, W) uint8 mask of dot pixels (default: `dot_mask`, Otsu then local).
+    origin_mark: None takes a larger corner dot as dot 0 when one is seen (module docstring);
+    True says the board has one (ROS-Industrial's modified circle grid): a lone missing corner
+    is then taken as the mark, and the detection fails when neither is there; False ignores
+    dot sizes. Returns the found dots (some may be missing) with their indices, and every
+    rejected blob with its reason. board defaults to the seed's DotGrid() (17 x 13 at 50 mm).
     """
     board = DotGrid() if board is None else board
     gray = to_gray(image)
-    m = dot_mask(gray, dark_dots=dark_dots) if mask is None else np.asarray(mask, np.uint8)
-    if m.shape != gray.shape:
-        raise InvalidInputError(f"mask shape {m.shape} does not match the image {gray.shape}")
+    if mask is not None:
+        m = np.asarray(mask, np.uint8)
+        if m.shape != gray.shape:
+            raise InvalidInputError(f"mask shape {m.shape} does not match the image {gray.shape}")
+        return _detect(gray, m, board, dark_dots, min_area_px, origin_mark)
+    det = _detect(gray, dot_mask(gray, dark_dots=dark_dots), board, dark_dots, min_area_px,
+                  origin_mark)
+    if det.found and len(det.indices) == board.n_points:
+        return det
+    local = _detect(gray, dot_mask(gray, dark_dots=dark_dots, local=True), board, dark_dots,
+                    min_area_px, origin_mark)
+    return local if (local.found, len(local.indices)) > (det.found, len(det.indices)) else det
+
+
+def _detect(gray, m, board: DotGrid, dark_dots: bool, min_area_px: float,
+            origin_mark: bool | None) -> DotGridDetection:
     centres, areas, rejected = _blobs(gray, m, dark_dots, min_area_px)
     empty = np.zeros((0, 2)), np.zeros(0, np.int64)
     if len(centres) < 9:
@@ -297,7 +375,8 @@ def detect_dotgrid(
         assigned = _grow(centres, tree, start, span)
         lattice = np.array(list(assigned), np.int64)
         blob_idx = np.array(list(assigned.values()))
-        indices, reason = _orient(lattice, centres[blob_idx], board)
+        indices, reason = _orient(lattice, centres[blob_idx], board, areas[blob_idx],
+                                  origin_mark)
         if indices is None:
             continue
         off = np.setdiff1d(np.arange(len(centres)), blob_idx)
