@@ -69,6 +69,11 @@ def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> 
     med = {k: float(np.median(v)) for k, v in rows.items()}
     rms_designed = float(np.sqrt(np.mean(np.square(rows["designed N"]))))
     pred = float(np.sqrt(np.mean(np.square(predicted))))
+    # how many random configurations predict the designed set's error (median of 40 draws)
+    rng = np.random.default_rng(5)
+    need = next((m for m in range(n, 4 * n + 1) if np.median(
+        [heldout_rms(model, rng.choice(1500, m, replace=False), sigma) for _ in range(40)])
+        <= design.predicted_rms), None)
     print(f"\n{name}: N = {n}, sigma {sigma * 1e3:g} mm, {draws} draws, "
           f"{time.perf_counter() - t0:.0f} s")
     for k, v in med.items():
@@ -80,6 +85,9 @@ def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> 
     print(f"  predicted (designed) {pred * 1e3:.3f} mm vs measured RMS {rms_designed * 1e3:.3f}"
           f" mm: ratio {pred / rms_designed:.3f} (target 0.85-1.15); predicted random N "
           f"{np.median(predicted_random) * 1e3:.3f} mm")
+    print(f"  a random set predicts the designed set's error at {need} configurations "
+          f"({need / n:.2f} N; last draw's candidates)" if need else
+          f"  a random set does not reach the designed set's predicted error by {4 * n}")
 
 
 def design_bound(nominal, sigma: float, n: int) -> None:
