@@ -16,13 +16,23 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from calbench import __version__, jobs
-from calbench.api import auth_routes, errors, hardware_routes, jobs_routes, scheduler, sessions
+from calbench.api import (
+    auth_routes,
+    errors,
+    handeye_routes,
+    hardware_routes,
+    jobs_routes,
+    scheduler,
+    sessions,
+)
 from calbench.api.security import LoginLimiter, load_secret
 from calbench.api.site import open_sim_modules
+from calbench.api.site_robonaut import open_robonaut_module
 from calbench.api.state import AppState
 from calbench.settings import Settings
 from calbench.store.blobs import BlobStore
 from calbench.store.db import init_db, make_engine
+from calbench.workflow.handeye_solve import HANDEYE_SOLVERS
 from calbench.workflow.solvers import SOLVERS
 
 log = logging.getLogger("calbench.api")
@@ -30,7 +40,7 @@ log = logging.getLogger("calbench.api")
 
 def register_solvers() -> None:
     """Register the workflow's step solvers with the job queue (server and workers alike)."""
-    for kind, solve in SOLVERS.items():
+    for kind, solve in {**SOLVERS, **HANDEYE_SOLVERS}.items():
         jobs.register(kind, solve)
 
 
@@ -50,6 +60,10 @@ def build_state(settings: Settings) -> AppState:
     if settings.sim:
         with state.db() as db:
             state.rigs = open_sim_modules(db, settings.sim, settings.sim_seed)
+    if settings.sim_robonaut:
+        with state.db() as db:
+            state.rigs.update(open_robonaut_module(db, settings.sim_seed,
+                                                   settings.sim_camera_scale))
     if settings.embedded_workers > 0:
         state.consumer = jobs.start_embedded_consumer(huey, settings.embedded_workers,
                                                       engine=engine)
@@ -81,7 +95,8 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
     app = FastAPI(title="calbench", version=__version__, lifespan=lifespan,
                   description="Calibration workbench for vision-guided harvesting robots.")
     errors.install(app)
-    for module in (auth_routes, scheduler, sessions, jobs_routes, hardware_routes):
+    for module in (auth_routes, scheduler, sessions, jobs_routes, hardware_routes,
+                   handeye_routes):
         app.include_router(module.router)
     if pages:
         try:
@@ -91,3 +106,9 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
         if page_routes is not None:
             app.include_router(page_routes.router)
     return app
+
+
+def app_from_env() -> FastAPI:
+    """The app on `Settings()` from the CALBENCH_* environment: the factory for
+    `uvicorn --factory calbench.api.app:app_from_env --workers N` (several server processes)."""
+    return create_app(Settings())

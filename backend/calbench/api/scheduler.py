@@ -33,10 +33,9 @@ def list_modules(db: DbDep) -> list[dict[str, Any]]:
 @router.get("/modules/{module_id}/calibration", **role("read"),
             responses={200: {"description": "the published calibration document"},
                        304: {"description": "not modified (If-None-Match)"}})
-def calibration(module_id: str, request: Request, state: StateDep) -> Response:
+async def calibration(module_id: str, request: Request) -> Response:
     """The module's published calibration with its version as ETag; 404 when none is."""
-    with state.engine.connect() as conn:
-        got = module_repo.current_publication_body(conn, module_id)
+    got = request.app.state.calbench.publications.current(module_id)
     if got is None:
         raise NotFoundError(f"module {module_id!r} has no published calibration")
     version, body = got

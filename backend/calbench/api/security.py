@@ -137,7 +137,8 @@ def role(level: str) -> dict[str, Any]:
     """Decorator keywords for a route that needs `level` (module docstring)."""
     needed = LEVELS[level]
 
-    def check(request: Request) -> Principal | None:
+    async def check(request: Request) -> Principal | None:
+        # async: a sync dependency would cost a thread-pool hop on every request
         if needed == 0:
             return None
         who = principal_of(request)

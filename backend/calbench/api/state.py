@@ -20,6 +20,7 @@ from calbench.api.security import LoginLimiter, Principal, TokenCache
 from calbench.errors import NotFoundError
 from calbench.settings import Settings
 from calbench.store.blobs import BlobStore
+from calbench.store.hot import PublicationReader
 from calbench.store.models import ApiToken, Job, utcnow
 from calbench.store.results import create_job, get_job, update_job
 from calbench.workflow.rig import ModuleRig
@@ -39,9 +40,13 @@ class AppState:
     rigs: dict[str, ModuleRig] = field(default_factory=dict)
     tokens: TokenCache = field(default_factory=TokenCache)
     limiter: LoginLimiter = field(default_factory=lambda: LoginLimiter(5))
+    publications: PublicationReader = None  # type: ignore[assignment]  # made in __post_init__
     consumer: Any = None
     viewer: Any = None
     threads: list[threading.Thread] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.publications = PublicationReader(self.engine)
 
     def db(self) -> Session:
         return Session(self.engine)
