@@ -23,6 +23,15 @@ from db_services import postgres_schema_url
 HEAD = "0002"
 
 
+def test_head_revision_constant_is_alembics_head(engine: Engine) -> None:
+    from alembic.script import ScriptDirectory
+
+    from calbench.store.db import HEAD_REVISION, alembic_config
+
+    assert ScriptDirectory.from_config(alembic_config(engine)).get_current_head() == HEAD_REVISION
+    assert HEAD == HEAD_REVISION
+
+
 def test_sqlite_is_wal_with_foreign_keys(tmp_path: Path) -> None:
     engine = make_engine(Settings(data_dir=tmp_path / "data").db_url)
     with engine.connect() as conn:

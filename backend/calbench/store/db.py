@@ -13,17 +13,22 @@ import fcntl
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from alembic import command
-from alembic.config import Config
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.pool import StaticPool
 
 from calbench.errors import InvalidInputError
 
+if TYPE_CHECKING:
+    from alembic.config import Config
+
 MIGRATIONS_DIR = Path(__file__).parent / "migrations"
+# the newest revision in migrations/versions (a test checks it is Alembic's head): a database
+# already there is left alone without importing Alembic, which takes 0.7 s of every start-up
+HEAD_REVISION = "0002"
 SQLITE_BUSY_TIMEOUT_MS = 10_000
 
 
@@ -76,6 +81,8 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
 def alembic_config(engine: Engine) -> Config:
     """An Alembic configuration for `engine` built in code (script location: the package's
     migrations); `migrations/env.py` takes the connection from `config.attributes`."""
+    from alembic.config import Config  # imported when needed: alembic takes 0.7 s to import
+
     config = Config()
     config.set_main_option("script_location", str(MIGRATIONS_DIR))
     config.attributes["engine"] = engine
@@ -90,6 +97,10 @@ def init_db(engine: Engine, revision: str = "head") -> None:
     advisory lock held by the migrating transaction, a SQLite file through a lock file beside
     it (SQLite's DDL runs outside a transaction under pysqlite).
     """
+    if revision == "head" and _stored_revision(engine) == HEAD_REVISION:
+        return
+    from alembic import command
+
     config = alembic_config(engine)
     with _migration_lock(engine), engine.begin() as connection:
         if connection.dialect.name == "postgresql":
@@ -111,6 +122,15 @@ def _migration_lock(engine: Engine) -> Iterator[None]:
     with open(f"{database}.migrate-lock", "a+b") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
         yield
+
+
+def _stored_revision(engine: Engine) -> str | None:
+    try:
+        with engine.connect() as connection:
+            rows = connection.exec_driver_sql("SELECT version_num FROM alembic_version").all()
+    except DBAPIError:  # no alembic_version table yet: an empty database
+        return None
+    return rows[0][0] if len(rows) == 1 else None
 
 
 def current_revision(engine: Engine) -> str | None:
