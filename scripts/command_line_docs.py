@@ -38,8 +38,8 @@ Boards (`--board`): `chessboard` counts inner corners with `--cols` and `--rows`
 square side `--square` in metres. `dotgrid` is the kiwifruit grid of dots (13 x 17 dots, 50 mm
 apart).
 
-The server's own commands (`serve`, `demo`) come with the server; the generator adds every
-command to this page as it lands.
+`calbench serve` runs the workbench (API, pages, 3D view); `calbench demo` serves four
+simulated modules with demo users. The generator adds every new command to this page.
 """
 
 

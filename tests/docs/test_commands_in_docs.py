@@ -17,7 +17,7 @@ PAGES = sorted(
 )
 GENERATED = {ROOT / "docs" / "command-line.md"}
 # commands that the docs may name before they land (the server's)
-PENDING = {"serve", "demo"}
+PENDING: set[str] = set()
 
 
 def command_lines(page: Path) -> list[str]:

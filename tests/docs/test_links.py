@@ -12,7 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PAGES = sorted([ROOT / "README.md", ROOT / "CHANGELOG.md", *(ROOT / "docs").rglob("*.md")])
 # pages that other engineers are writing now: a link to one is allowed while it is absent
-PENDING = {ROOT / "docs" / "frames.md", ROOT / "docs" / "hand-eye.md"}
+PENDING: set[Path] = set()
 
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 FENCE = re.compile(r"^```.*?^```", flags=re.S | re.M)
