@@ -62,6 +62,12 @@ def test_no_page_cites_the_design_documents_outside_the_repository() -> None:
             assert name not in text, f"{page.relative_to(ROOT)} cites {name}"
 
 
+def test_the_io_modules_cite_the_formats_page_in_the_repository() -> None:
+    for module in sorted((ROOT / "backend" / "calbench" / "io").glob("*.py")):
+        text = module.read_text(encoding="utf-8")
+        assert "shared/FORMATS.md" not in text, f"{module.name} cites shared/FORMATS.md"
+
+
 def test_the_link_finder_finds_links() -> None:
     assert "formats.md" in links(ROOT / "docs" / "index.md")
     assert slug("Robot model: `calbench/robot@1`") == "robot-model-calbenchrobot1"
