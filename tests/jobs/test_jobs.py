@@ -12,15 +12,15 @@ from datetime import timedelta
 
 import job_solvers
 import pytest
-from sqlmodel import Session
+from sqlmodel import Session, select
 
 import calbench
 from calbench.errors import ConflictError, InvalidInputError
-from calbench.jobs import cancel, inputs_hash, recover_interrupted, rerun, submit
+from calbench.jobs import cancel, inputs_hash, recover_interrupted, requeue, rerun, submit
 from calbench.jobs.queue import HOST
 from calbench.store.blobs import BlobStore
-from calbench.store.models import utcnow
-from calbench.store.results import get_result, update_job
+from calbench.store.models import Result, utcnow
+from calbench.store.results import get_result, list_jobs, update_job
 from conftest import Stack
 
 
@@ -120,6 +120,21 @@ def test_stale_job_is_interrupted_and_reruns_to_the_same_document(stack: Stack) 
     assert docs == [{"sum": 15, "n": 3}] * 2
     assert first.inputs_hash == second.inputs_hash == stack.job(job_id).inputs_hash
     assert rerun(stack.engine, stack.huey, "0" * 32) is None
+
+
+def test_requeue_runs_a_job_whose_message_was_lost_once(stack: Stack) -> None:
+    job_id = submit(stack.engine, stack.huey, kind="test.sum", inputs={"values": [7]})
+    stack.huey.flush()
+    stack.consume()
+    assert requeue(stack.huey, stack.engine, job_id).state == "queued"  # type: ignore[union-attr]
+    requeue(stack.huey, stack.engine, job_id)  # a duplicate message
+    job = stack.wait(job_id)
+    assert job.state == "done"
+    time.sleep(0.2)
+    with Session(stack.engine) as db:
+        assert len(list_jobs(db)) == 1
+        assert [r.job_id for r in db.exec(select(Result))] == [job_id]  # one run, one result
+    assert requeue(stack.huey, stack.engine, "0" * 32) is None
 
 
 def test_job_of_a_dead_local_process_is_interrupted(stack: Stack) -> None:

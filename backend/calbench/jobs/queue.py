@@ -170,6 +170,17 @@ def rerun(engine: Engine, huey: Huey, job_id: str) -> str | None:
     )
 
 
+def requeue(huey: Huey, engine: Engine, job_id: str) -> Job | None:
+    """Queue job `job_id`'s message again when the job is still queued (its message lost with
+    a deleted queue file or a flushed Redis); a duplicate message is harmless, the claim runs
+    the job once. Returns the job, None if there is no such job."""
+    with Session(engine) as db:
+        job = get_job(db, job_id=job_id)
+    if job is not None and job.state == "queued":
+        huey.calbench_task(job_id)
+    return job
+
+
 def recover_interrupted(
     engine: Engine, stale_after: float, *, now: datetime | None = None
 ) -> list[str]:
