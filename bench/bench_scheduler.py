@@ -24,9 +24,8 @@ from sqlmodel import Session
 
 from calbench.hardware.sim import get_module
 from calbench.hardware.sim.truth_format import truth_to_dict
-from calbench.store import init_db, make_engine
+from calbench.store import init_db, make_engine, users
 from calbench.store import modules as module_repo
-from calbench.store import users
 
 SECONDS = 5
 
