@@ -92,11 +92,11 @@ def test_the_schema_files_are_the_generated_ones() -> None:
         "docs/schemas/ is out of date: run `.venv/bin/python -m calbench.io.schemas docs/schemas`"
     )
     assert sorted(p.name for p in SCHEMA_DIR.glob("*.json")) == sorted(
-        schemas.file_name(n) for n in schemas.SCHEMAS
+        schemas.file_name(n) for n in [*schemas.SCHEMAS, *schemas.API_SCHEMAS]
     )
 
 
-@pytest.mark.parametrize("name", sorted(schemas.SCHEMAS))
+@pytest.mark.parametrize("name", sorted([*schemas.SCHEMAS, *schemas.API_SCHEMAS]))
 def test_each_schema_is_a_valid_draft_2020_12_schema(name: str) -> None:
     jsonschema.Draft202012Validator.check_schema(schemas.schema_for(name))
 
@@ -115,6 +115,22 @@ def test_each_example_fits_its_schema_and_reads_back(name: str, doc: dict[str, A
     schemas.validate(doc)
     if name in READERS:
         READERS[name](doc)
+
+
+def test_the_scheduler_api_s_calibration_example_fits_its_schema() -> None:
+    page = ROOT / "docs" / "scheduler-api.md"
+    docs = examples()
+    answers = [json.loads(b) for b in json_blocks(page)]
+    calibration = next(a for a in answers if isinstance(a, dict) and "module_id" in a)
+    filled = fill(calibration, docs)
+    schemas.validate(filled, "published-calibration@1")
+    stereo_from_dict(filled["stereo"])
+    robot_from_dict(filled["robot"])
+    link = f"(schemas/{schemas.file_name('published-calibration@1')})"
+    assert link in page.read_text(encoding="utf-8")
+    del filled["T_b_w"]
+    with pytest.raises(InvalidInputError, match="T_b_w"):
+        schemas.validate(filled, "published-calibration@1")
 
 
 def test_what_calbench_writes_fits_the_schemas() -> None:

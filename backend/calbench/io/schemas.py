@@ -334,36 +334,73 @@ SCHEMAS: dict[str, Schema] = {
 }
 
 
+def _published_calibration() -> Schema:
+    row = {"type": "object", "properties": {"mean": NULLABLE_NUMBER, "max": NULLABLE_NUMBER,
+                                            "range": NULLABLE_NUMBER}}  # fmt: skip
+    table = {"type": "object", "properties": {"r_mm": row, "theta_deg": row, "z_mm": row}}
+    return {
+        "$schema": DRAFT,
+        "$id": "published-calibration-1.schema.json",
+        "title": "a module's published calibration (scheduler API v1)",
+        "description": "GET /api/v1/modules/{id}/calibration; see docs/scheduler-api.md. "
+                       "Clients ignore keys they do not know.",
+        "type": "object",
+        "properties": {
+            "module_id": STRING,
+            "version": {"type": "integer", "minimum": 1},
+            "published_at": {"type": "string", "format": "date-time"},
+            "stereo": _embedded(_stereo()),
+            "T_w_r": TRANSFORM,
+            "robot": _embedded(_robot()),
+            "T_b_w": TRANSFORM,
+            "kind": STRING,
+            "noise_m": NULLABLE_NUMBER,
+            "T_b_w_std": {"type": "object", "properties": {"rotvec_rad": vector(3),
+                                                           "t_m": vector(3)}},
+            "T_b_w_cov": matrix(6, 6),
+            "verification": {"type": "object", "properties": {"hand_eye": table,
+                                                              "before": table}},
+        },
+        "required": ["module_id", "version", "published_at", "stereo", "T_w_r", "robot", "T_b_w"],
+    }  # fmt: skip
+
+
+# documents without a "format" key, by name: the scheduler API's answers
+API_SCHEMAS: dict[str, Schema] = {"published-calibration@1": _published_calibration()}
+
+
 def schema_for(format_name: str) -> Schema:
     """The JSON Schema of a format ("calbench/camera@1"); InvalidInputError if unknown."""
     try:
-        return copy.deepcopy(SCHEMAS[format_name])
+        return copy.deepcopy((SCHEMAS | API_SCHEMAS)[format_name])
     except KeyError as exc:
-        known = ", ".join(SCHEMAS)
+        known = ", ".join([*SCHEMAS, *API_SCHEMAS])
         raise InvalidInputError(f"no schema for {format_name!r} (known: {known})") from exc
 
 
 def file_name(format_name: str) -> str:
     """The schema's file name in docs/schemas/: "calbench/camera@1" -> camera-1.schema.json."""
-    return str(SCHEMAS[format_name]["$id"])
+    return str(schema_for(format_name)["$id"])
 
 
-def validate(doc: Mapping[str, Any]) -> None:
-    """Check a document against the schema of its "format"; InvalidInputError naming the
-    first place that does not fit. Needs the `jsonschema` package."""
+def validate(doc: Mapping[str, Any], name: str | None = None) -> None:
+    """Check a document against the schema of its "format" (or the schema called `name`, for
+    the API's answers); InvalidInputError naming the first place that does not fit. Needs the
+    `jsonschema` package."""
     import jsonschema
 
-    schema = schema_for(str(doc.get("format")))
+    name = str(doc.get("format")) if name is None else name
+    schema = schema_for(name)
     validator = jsonschema.Draft202012Validator(schema)
     error = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "(document)"
-        raise InvalidInputError(f"{doc['format']} document, {where}: {error.message}")
+        raise InvalidInputError(f"{name} document, {where}: {error.message}")
 
 
 def render(format_name: str) -> str:
     """The schema file's text: indented JSON with a final newline."""
-    return json.dumps(SCHEMAS[format_name], indent=2) + "\n"
+    return json.dumps(schema_for(format_name), indent=2) + "\n"
 
 
 def write_all(directory: str | Path) -> list[Path]:
@@ -371,7 +408,7 @@ def write_all(directory: str | Path) -> list[Path]:
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for name in SCHEMAS:
+    for name in [*SCHEMAS, *API_SCHEMAS]:
         path = out / file_name(name)
         path.write_text(render(name), encoding="utf-8")
         paths.append(path)
@@ -382,7 +419,7 @@ def stale(directory: str | Path) -> list[str]:
     """The schema files in `directory` that are missing or differ from the code's schemas."""
     out = Path(directory)
     bad = []
-    for name in SCHEMAS:
+    for name in [*SCHEMAS, *API_SCHEMAS]:
         path = out / file_name(name)
         if not path.exists() or path.read_text(encoding="utf-8") != render(name):
             bad.append(str(path))
