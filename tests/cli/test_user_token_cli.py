@@ -134,10 +134,12 @@ def _worker_solves(settings: Settings, env_vars: dict[str, str]) -> None:
         stderr=subprocess.STDOUT,
     )
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 90  # a loaded 2-core machine takes long to import it all
         with Session(engine) as db:
             while (job := get_job(db, job_id=job_id)).state in ("queued", "running"):  # type: ignore[union-attr]
-                assert time.monotonic() < deadline and worker.poll() is None
+                if worker.poll() is not None:
+                    pytest.fail(f"the worker exited: {worker.communicate()[0].decode()[-2000:]}")
+                assert time.monotonic() < deadline, "the worker did not solve the job in time"
                 time.sleep(0.05)
                 db.expire_all()
             assert job.state == "done", job.error  # type: ignore[union-attr]
