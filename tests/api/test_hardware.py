@@ -1,0 +1,75 @@
+"""The hardware through the server: the live frame (JPEG, both images side by side, the
+detections drawn), the robot's joints, a move inside the limits, the emergency stop cutting a
+move short, and the server-sent events a page follows."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import cv2
+import numpy as np
+
+from calbench.hardware.sim import get_module
+
+
+def test_the_live_frame_is_both_images_side_by_side(clients) -> None:
+    got = clients["viewer"].get("/api/v1/modules/m1/frame.jpg", params={"target": "none"})
+    assert got.status_code == 200 and got.headers["content-type"] == "image/jpeg"
+    image = cv2.imdecode(np.frombuffer(got.content, np.uint8), cv2.IMREAD_COLOR)
+    seed = clients.app.state.calbench.settings.sim_seed
+    w, h = get_module("harvester", seed, "m1").rig.image_size
+    assert image.shape == (h, 2 * w, 3)
+
+
+def test_a_move_inside_the_limits_gets_there(clients) -> None:
+    robot = clients["viewer"].get("/api/v1/modules/m1/robot").json()
+    lo, hi = np.asarray(robot["lower"]), np.asarray(robot["upper"])
+    target = (lo + 0.55 * (hi - lo)).tolist()
+    moved = clients["technician"].post("/api/v1/modules/m1/robot/move", json={"joints": target})
+    assert moved.status_code == 200, moved.text
+    assert np.allclose(moved.json()["joints"], target, atol=1e-9)
+
+
+def test_the_emergency_stop_cuts_a_move_short(clients) -> None:
+    seed = clients.app.state.calbench.settings.sim_seed
+    arm = get_module("harvester", seed, "m1").arm
+    robot = clients["viewer"].get("/api/v1/modules/m1/robot").json()
+    lo, hi = np.asarray(robot["lower"]), np.asarray(robot["upper"])
+    start = np.asarray(robot["joints"])
+    target = np.where(start > (lo + hi) / 2, lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+    answer: dict = {}
+    fast, arm.speed_factor = arm.speed_factor, 0.05  # a move of many seconds
+    try:
+        thread = threading.Thread(target=lambda: answer.update(r=clients["technician"].post(
+            "/api/v1/modules/m1/robot/move", json={"joints": target.tolist()})))
+        thread.start()
+        time.sleep(0.5)
+        stopped = clients["technician"].post("/api/v1/estop")
+        thread.join(timeout=10)
+    finally:
+        arm.speed_factor = fast
+    assert stopped.status_code == 200 and stopped.json()["stopped"] == ["m1"]
+    assert answer["r"].status_code == 503 and "stopped" in answer["r"].json()["detail"]
+    now = np.asarray(clients["viewer"].get("/api/v1/modules/m1/robot").json()["joints"])
+    assert np.max(np.abs(now - target)) > 0.1  # it did not get there
+
+
+def test_the_event_stream_reports_steps_and_jobs(clients) -> None:
+    tech = clients["technician"]
+    sid = tech.post("/api/v1/modules/m1/sessions", json={"kind": "full"}).json()["id"]
+    job_id = tech.post(f"/api/v1/sessions/{sid}/steps/camera-to-world/run")
+    assert job_id.status_code == 409  # locked: it needs the stereo step
+    job_id = tech.post(f"/api/v1/sessions/{sid}/steps/kinematic/run").json()["job_id"]
+    with clients["viewer"].stream("GET", "/api/v1/events",
+                                  params={"session_id": sid, "seconds": 1.0}) as stream:
+        text = "".join(stream.iter_text())
+    events = [(block.split("\n")[0].removeprefix("event: "),
+               json.loads(block.split("\n")[1].removeprefix("data: ")))
+              for block in text.strip().split("\n\n")]
+    steps = {e["name"]: e["state"] for kind, e in events if kind == "step"}
+    assert steps["intrinsics"] == "ready" and steps["stereo"] == "locked"
+    jobs = [e for kind, e in events if kind == "job"]
+    assert jobs and jobs[0]["id"] == job_id and jobs[0]["kind"] == "sequence:kinematic"
+    assert 0.0 <= jobs[-1]["progress"] <= 1.0
