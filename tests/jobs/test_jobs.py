@@ -4,6 +4,7 @@ running by a dead worker is marked interrupted and reruns to the same document."
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -17,7 +18,7 @@ from sqlmodel import Session, select
 import calbench
 from calbench.errors import ConflictError, InvalidInputError
 from calbench.jobs import cancel, inputs_hash, recover_interrupted, requeue, rerun, submit
-from calbench.jobs.queue import HOST
+from calbench.jobs.queue import HOST, worker_id
 from calbench.store.blobs import BlobStore
 from calbench.store.models import Result, utcnow
 from calbench.store.results import get_result, list_jobs, update_job
@@ -103,7 +104,7 @@ def test_stale_job_is_interrupted_and_reruns_to_the_same_document(stack: Stack) 
             db,
             job_id=job_id,
             state="running",
-            worker="elsewhere:1:Worker-1",
+            worker="elsewhere:1:abcd0123:Worker-1",
             started_at=stale,
             heartbeat_at=stale,
         )
@@ -147,10 +148,28 @@ def test_job_of_a_dead_local_process_is_interrupted(stack: Stack) -> None:
             db,
             job_id=job_id,
             state="running",
-            worker=f"{HOST}:{dead.pid}:Worker-1",
+            worker=f"{HOST}:{dead.pid}:abcd0123:Worker-1",
             heartbeat_at=utcnow(),
         )
     assert recover_interrupted(stack.engine, 3600) == [job_id]
+
+
+def test_job_of_an_earlier_process_with_our_pid_is_interrupted(stack: Stack) -> None:
+    # a container restarted: the new server is pid 1 again, like the one that died
+    job_id = submit(stack.engine, stack.huey, kind="test.sum", inputs={"values": [1]})
+    stack.huey.flush()
+    with Session(stack.engine) as db:
+        update_job(
+            db,
+            job_id=job_id,
+            state="running",
+            heartbeat_at=utcnow(),
+            worker=f"{HOST}:{os.getpid()}:earlier0:Worker-1",
+        )
+    assert recover_interrupted(stack.engine, 3600) == [job_id]
+    with Session(stack.engine) as db:
+        update_job(db, job_id=job_id, state="running", worker=worker_id())
+    assert recover_interrupted(stack.engine, 3600) == []
 
 
 def test_fresh_heartbeat_keeps_a_running_job(stack: Stack) -> None:

@@ -17,7 +17,7 @@ from huey.consumer import Consumer
 from sqlalchemy import Engine, update
 
 from calbench.jobs.context import JOBS
-from calbench.jobs.queue import HOST, make_huey, recover_interrupted
+from calbench.jobs.queue import HOST, INSTANCE, make_huey, recover_interrupted
 from calbench.settings import Settings
 from calbench.store.db import init_db, make_engine
 from calbench.store.models import utcnow
@@ -67,7 +67,7 @@ class EmbeddedConsumer:
 
 
 def _interrupt_own(engine: Engine) -> None:
-    mine = f"{HOST}:{os.getpid()}:%"
+    mine = f"{HOST}:{os.getpid()}:{INSTANCE}:%"
     with engine.begin() as conn:
         conn.execute(
             update(JOBS)

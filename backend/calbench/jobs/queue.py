@@ -14,6 +14,7 @@ import hashlib
 import json
 import logging
 import os
+import secrets
 import socket
 import threading
 import uuid
@@ -39,6 +40,8 @@ log = logging.getLogger(__name__)
 
 TASK_NAME = "calbench.run_job"
 HOST = socket.gethostname()
+# tells this process from an earlier one with the same pid (a container restarted: pid 1 again)
+INSTANCE = secrets.token_hex(4)
 
 
 @dataclass
@@ -214,20 +217,18 @@ def recover_interrupted(
 
 
 def worker_id() -> str:
-    """This thread's worker name, `host:pid:thread`, as written into the jobs it runs."""
-    return f"{HOST}:{os.getpid()}:{threading.current_thread().name}"
+    """This thread's worker name, `host:pid:instance:thread`, as written into the jobs it runs
+    (`instance` is random per process)."""
+    return f"{HOST}:{os.getpid()}:{INSTANCE}:{threading.current_thread().name}"
 
 
 def _dead_local_worker(worker: str | None) -> bool:
-    if not worker:
+    parts = (worker or "").split(":", 3)
+    if len(parts) != 4 or parts[0] != HOST or not parts[1].isdigit():
         return False
-    host, _, rest = worker.partition(":")
-    pid_text = rest.partition(":")[0]
-    if host != HOST or not pid_text.isdigit():
-        return False
-    pid = int(pid_text)
+    pid = int(parts[1])
     if pid == os.getpid():
-        return False
+        return parts[2] != INSTANCE  # an earlier process that had our pid
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
