@@ -17,6 +17,7 @@ import pytest
 
 from calbench.geometry.se3 import invert
 from calbench.io.robot_format import robot_from_dict
+from calbench.io.schemas import validate
 
 from .conftest import run_and_solve
 
@@ -56,6 +57,7 @@ def published(clients) -> dict:
 
 def test_the_published_cameras_agree_with_the_simulator(published) -> None:
     doc, truth = published["doc"], published["truth"]
+    validate(doc, "published-calibration@1")
     for side in ("left", "right"):
         K, K_true = np.asarray(doc["stereo"][side]["K"]), np.asarray(truth["stereo"][side]["K"])
         assert abs(K[0, 0] / K_true[0, 0] - 1) < 0.003

@@ -12,6 +12,7 @@ from calbench.geometry.se3 import invert, transform_points
 from calbench.hardware.sim import get_module
 from calbench.hardware.sim.truth_format import truth_to_dict
 from calbench.io.robot_format import robot_from_dict
+from calbench.io.schemas import validate
 from calbench.store import modules as module_repo
 
 CALIBRATION_KEYS = {"module_id", "version", "published_at", "stereo", "T_w_r", "robot", "T_b_w"}
@@ -48,6 +49,7 @@ def test_the_calibration_carries_its_version_as_etag_and_answers_304(clients, pu
     assert got.status_code == 200 and got.headers["etag"] == '"2"'
     assert CALIBRATION_KEYS <= set(got.json()) and got.json()["version"] == 2
     assert got.json() == published[1]
+    validate(got.json(), "published-calibration@1")
     again = scheduler.get("/api/v1/modules/m1/calibration", headers={"If-None-Match": '"2"'})
     assert again.status_code == 304 and again.content == b""
     stale = scheduler.get("/api/v1/modules/m1/calibration", headers={"If-None-Match": '"1"'})

@@ -17,10 +17,14 @@ from calbench.api.deps import DbDep, StateDep
 from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
 from calbench.io.robot_format import robot_from_dict
+from calbench.io.schemas import schema_for
 from calbench.solve.uncertainty import transform_points_with_std
 from calbench.store import modules as module_repo
 
 router = APIRouter(prefix="/api/v1", tags=["scheduler"])
+# the one definition of the document, io's (docs/schemas/published-calibration-1.schema.json)
+_CALIBRATION = {k: v for k, v in schema_for("published-calibration@1").items()
+                if k not in ("$schema", "$id")}
 
 
 @router.get("/modules", **role("read"))
@@ -30,8 +34,9 @@ def list_modules(db: DbDep) -> list[dict[str, Any]]:
             for m, v in module_repo.list_modules_with_versions(db)]
 
 
-@router.get("/modules/{module_id}/calibration", **role("read"),
-            responses={200: {"description": "the published calibration document"},
+@router.get("/modules/{module_id}/calibration", **role("read"), response_class=Response,
+            responses={200: {"description": "the published calibration document",
+                             "content": {"application/json": {"schema": _CALIBRATION}}},
                        304: {"description": "not modified (If-None-Match)"}})
 async def calibration(module_id: str, request: Request) -> Response:
     """The module's published calibration with its version as ETag; 404 when none is."""
