@@ -2,10 +2,13 @@
 
     .venv/bin/python scripts/command_line_docs.py            # rewrite docs/command-line.md
     .venv/bin/python scripts/command_line_docs.py --check    # exit 1 if it is out of date
+    .venv/bin/python scripts/command_line_docs.py --list     # the command paths, one a line
 
 Every command and group of `calbench` (hidden ones left out) is run with `--help` in this
 process, at a fixed width of 100 columns and without colour, exactly as a user's terminal of
-that width shows it. tests/docs/test_command_line_docs.py checks that the page is up to date.
+that width shows it. Run it in a fresh process: the commands are listed in the order their
+modules register them, which an earlier import of one of them would change.
+tests/docs/test_command_line_docs.py checks that the page is up to date.
 """
 
 from __future__ import annotations
@@ -94,6 +97,10 @@ def render() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
+    if "--list" in args:
+        for path in commands():
+            print(" ".join(["calbench", *path]))
+        return 0
     text = render()
     if "--check" in args:
         if not PAGE.exists() or PAGE.read_text(encoding="utf-8") != text:
