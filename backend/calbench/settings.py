@@ -33,6 +33,8 @@ class Settings(BaseSettings):
     max_image_pixels: int = 50_000_000
     sim: int = 0
     sim_seed: int = 0
+    sim_robonaut: bool = False  # also a simulated Robonaut module r1 (api/site_robonaut.py)
+    sim_camera_scale: float | None = None  # r1's image size over 640x480 (None: 640x480)
     site_file: Path | None = None
     login_attempts_per_minute: int = 5
     job_stale_after_s: float = 30.0

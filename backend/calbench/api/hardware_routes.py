@@ -113,7 +113,8 @@ def _sim(module_id: str, state) -> Any:
     if hardware.get("robot", {}).get("adapter") != "sim":
         raise NotFoundError(f"module {module_id!r} is not simulated")
     cfg = hardware["robot"]
-    return get_module(cfg["preset"], int(cfg.get("seed", 0)), cfg.get("module", module_id))
+    return get_module(cfg["preset"], int(cfg.get("seed", 0)), cfg.get("module", module_id),
+                      camera_scale=cfg.get("camera_scale"))
 
 
 @router.get("/sim/modules/{module_id}/truth", **role("technician"))

@@ -29,7 +29,7 @@ FileDep = Annotated[UploadFile, File()]
 
 
 class SessionCreate(BaseModel):
-    kind: Literal["full", "daily"]
+    kind: Literal["full", "daily", "handeye-full", "handeye-daily", "labtest"]
 
 
 def session_view(db, session_id: int) -> dict[str, Any]:

@@ -96,3 +96,49 @@ class Fixture(Protocol):
         controller believes, onto each target dot xy_g (N, 2) m of the mounted tool, touch
         off, mark and read each dot; None for a dot the arm cannot reach."""
         ...
+
+
+@dataclass(frozen=True)
+class SphereView:
+    """What the head sees of the sphere fixture in the hand now (seed 001, GenVisCalData):
+    the arm's joint readings (n,) rad, the neck's (m,) rad, the rig's depth map from disparity
+    (H, W) m along the right camera's optical axis (NaN where no disparity was found), read
+    together at time t s."""
+
+    arm_joints: NDArray[np.float64]
+    neck_joints: NDArray[np.float64]
+    depth: NDArray[np.float64]
+    t: float
+
+
+@runtime_checkable
+class SphereFixture(Protocol):
+    """A camera on a chain of its own (a neck) watching a sphere of known radius held in the
+    hand (seed 001's calibration fixture). `neck` is the chain's Robot; `radius` is the
+    sphere's, m. The arm itself is the module's Robot.
+
+    On real hardware the head tracks the hand and the depth comes from the stereo pair; the
+    simulator plays the head and, for gathering by observation, the operator who moves the arm.
+    """
+
+    neck: Robot
+    radius: float
+
+    def configurations(self, n: int, seed: int) -> NDArray[np.float64]:
+        """n arm configurations (n, n_arm) rad, inside the limits, in which the head can see
+        the sphere (a prerecorded set drawn for this module)."""
+        ...
+
+    def point_head(self) -> None:
+        """Turn the neck so the sphere is in the middle of the view (blocks until settled)."""
+        ...
+
+    def look(self) -> SphereView:
+        """The joints of arm and neck and the depth map now; nothing moves."""
+        ...
+
+    def operator_step(self, k: int) -> None:
+        """The k-th move of whoever moves the arm when gathering by observation (a
+        teleoperator, a teach pendant; the simulator's scripted operator): blocks until the
+        arm is still again. HardwareError where no such operator can be driven."""
+        ...

@@ -169,7 +169,9 @@ DAILY = Procedure(
     ),
 )
 
-PROCEDURES = {p.kind: p for p in (FULL, DAILY)}
+from calbench.workflow.handeye import HANDEYE_DAILY, HANDEYE_FULL  # noqa: E402  (uses StepSpec)
+
+PROCEDURES = {p.kind: p for p in (FULL, DAILY, HANDEYE_FULL, HANDEYE_DAILY)}
 
 
 def procedure(kind: str) -> Procedure:

@@ -20,7 +20,7 @@ from calbench.geometry.se3 import rotation_angle
 from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.store.models import Publication
-from calbench.workflow import sessions
+from calbench.workflow import handeye_gather, sessions
 
 DRIFT_FACTOR = 3.0
 """A daily check finds a full calibration due when the current calibration's held-out error
@@ -85,6 +85,8 @@ def publication_document(db: Session, session_id: int) -> dict[str, Any]:
     results = sessions.step_results(db, session_id)
     if cal.kind == "full":
         return _full_document(results)
+    if cal.kind in ("handeye-full", "handeye-daily"):  # workflow/handeye_gather.py
+        return handeye_gather.publication_document(db, session_id)
     if "offsets" not in results:
         raise ConflictError("solve the joint offsets before publishing")
     base = module_repo.get_publication(db, module_id=cal.module_id, version=cal.base_version or 0)
