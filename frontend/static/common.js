@@ -126,9 +126,13 @@ function mmOf(doc, key) {
   if (doc[key] != null && typeof doc[key] === "number") return doc[key] * 1000;
   return null;
 }
-function fmtMM(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${Number(v).toFixed(digits)} mm`; }
-function fmtDeg(rad, digits = 2) { return rad == null ? "–" : `${(rad * 180 / Math.PI).toFixed(digits)}°`; }
-function fmtPx(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${Number(v).toFixed(digits)} px`; }
+function fixed(v, digits) {
+  const s = Number(v).toFixed(digits);
+  return /^-0\.?0*$/.test(s) ? s.slice(1) : s; // no "-0.00"
+}
+function fmtMM(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${fixed(v, digits)} mm`; }
+function fmtDeg(rad, digits = 2) { return rad == null || !isFinite(rad) ? "–" : `${fixed(rad * 180 / Math.PI, digits)}°`; }
+function fmtPx(v, digits = 2) { return v == null || !isFinite(v) ? "–" : `${fixed(v, digits)} px`; }
 
 function fmtAge(seconds) {
   if (seconds == null || !isFinite(seconds)) return "–";

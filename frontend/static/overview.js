@@ -75,7 +75,7 @@ async function loadOverview() {
   rows.sort((a, b) => (a.s.position ?? a.i) - (b.s.position ?? b.i));
   list.replaceChildren(...rows.map(({ m, s, i }) => moduleCard(m, s, i)));
   const harvester = rows.find((r) => r.s.harvester)?.s.harvester;
-  if (harvester) document.getElementById("harvester-name").textContent = `Harvester ${harvester}`;
+  if (harvester) document.getElementById("harvester-name").textContent = harvester.charAt(0).toUpperCase() + harvester.slice(1);
   const due = rows.filter((r) => r.s.full_due).length;
   summary.textContent = `${modules.length} modules` + (due ? `; a full calibration is due on ${due}.` : "; none is due for a full calibration.")
     + (canWrite() ? "" : " You are logged in as a viewer: you can look at everything and change nothing.");

@@ -4,10 +4,11 @@
 
 const PLOT_CONFIG = { responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
-async function drawFigure(target, fig) {
+/* Draw a figure dict into target (an element or its id); overrides replace layout keys. */
+async function drawFigure(target, fig, overrides = {}) {
   const node = typeof target === "string" ? document.getElementById(target) : target;
   if (!node || !fig) return null;
-  const layout = { ...(fig.layout || {}), autosize: true };
+  const layout = { ...(fig.layout || {}), autosize: true, ...overrides };
   await Plotly.react(node, fig.data || [], layout, PLOT_CONFIG);
   node.dataset.rendered = "1";
   return node;

@@ -80,10 +80,11 @@ function renderChecks(doc) {
 
 function stepSpec(doc) {
   const meta = W.session.steps.find((s) => s.name === W.current) || {};
+  const spec = ((W.procedures || {})[W.session.kind] || []).find((s) => s.name === W.current) || {};
   return {
-    capture: doc.capture ?? meta.capture ?? "",
-    target: doc.target ?? meta.target ?? "",
-    solver: doc.solver ?? meta.solver ?? "",
+    capture: doc.capture ?? meta.capture ?? spec.capture ?? "",
+    target: doc.target ?? meta.target ?? spec.target ?? "",
+    solver: doc.solver ?? meta.solver ?? spec.solver ?? "",
   };
 }
 
@@ -257,6 +258,9 @@ function renderCaptures(doc) {
   if (caps.length > shown.length) box.append(el("p", { class: "muted" }, `and ${caps.length - shown.length} earlier views`));
 }
 
+// The hint is written under the plot, so the plot needs no title.
+const COMPACT = { title: { text: "" }, margin: { l: 50, r: 10, t: 10, b: 40 }, height: 300 };
+
 /* The coverage of the views, per camera (viz.figures.coverage_map of the step's detected
  * points), and the spread of board tilts when the step document gives the views' tilts. */
 async function renderCoverage(doc) {
@@ -269,10 +273,10 @@ async function renderCoverage(doc) {
     const [side, plot, hint] = entry;
     const c = cov[side] || {};
     const title = document.querySelector(`#${plot}`).previousElementSibling;
-    title.textContent = `Corners over the ${side} image`;
+    title.textContent = `${W.spec.target === "checkerboard" ? "Corners" : "Dots"} seen over the ${side} image`;
     if (c.image_size && c.points && c.points.length) {
       const map = await figure("coverage_map", { image_size: c.image_size, corners_px_list: [c.points] });
-      await drawFigure(plot, map.figure);
+      await drawFigure(plot, map.figure, COMPACT);
       $(hint).textContent = map.hint;
     } else {
       Plotly.purge($(plot));
@@ -283,7 +287,7 @@ async function renderCoverage(doc) {
   if (tilts && tilts.length) {
     const t = await figure("tilt_spread", { tilts_deg: tilts });
     document.querySelector("#tilt-plot").previousElementSibling.textContent = "Board tilts";
-    await drawFigure("tilt-plot", t.figure);
+    await drawFigure("tilt-plot", t.figure, COMPACT);
     $("tilt-hint").textContent = t.hint;
   }
 }
@@ -295,9 +299,11 @@ function showProgress(job) {
   const p = Math.max(0, Math.min(1, Number(job.progress || 0)));
   bar.style.width = `${(job.state === "done" ? 1 : p) * 100}%`;
   $("progress").dataset.state = job.state || "";
+  $("progress").dataset.job = job.id || "";
   $("progress").dataset.progress = String(p);
-  $("progress-label").textContent = `${job.kind ? job.kind + ": " : ""}${job.state || "queued"}` +
-    (job.message ? ` · ${job.message}` : "") + (job.state === "running" ? ` · ${Math.round(p * 100)} %` : "") +
+  const what = !job.kind ? "" : job.kind.startsWith("sequence:") ? "Automatic sequence" : `Solver ${job.kind}`;
+  $("progress-label").textContent = `${what ? what + ": " : ""}${job.state || "queued"}` +
+    (job.message && job.message !== job.state ? ` · ${job.message}` : "") + (job.state === "running" ? ` · ${Math.round(p * 100)} %` : "") +
     (job.error && job.error !== job.message ? ` · ${job.error}` : "");
   const cancel = $("cancel-job");
   if (cancel) cancel.classList.toggle("hidden", FINAL_JOB.includes(job.state));
@@ -320,6 +326,7 @@ async function pickJob(doc) {
 function resetProgress() {
   $("progress").firstElementChild.style.width = "0";
   $("progress").dataset.state = "";
+  $("progress").dataset.job = "";
   $("progress-label").textContent = "No job for this step yet.";
   const cancel = $("cancel-job");
   if (cancel) cancel.classList.add("hidden");
@@ -398,8 +405,10 @@ async function cameraPlots(parent, doc, side) {
   if (!per.length) return;
   const names = per.map((p) => p.view), rms = per.map((p) => p.rms_px);
   const rejected = rejectedNames(doc).filter((n) => !names.includes(n));
+  const all = [...names, ...rejected];
   const fig = await figure("reprojection_bars", {
-    per_view_rms_px: [...rms, ...rejected.map(() => 0)], names: [...names, ...rejected], rejected,
+    per_view_rms_px: [...rms, ...rejected.map(() => 0)], names: all,
+    rejected: all.map((n) => rejected.includes(n)),
   });
   await drawFigure(plotBox(parent, `plot-bars-${side}`, `Reprojection error per view, ${side} camera`), fig);
 }
@@ -487,19 +496,23 @@ async function renderResults(doc) {
         await figure("residual_histogram", { residuals: res, unit: "mm", title: "World to base residuals" }));
     }
   } else if (r.before && r.after && r.before.table) { // verification
-    await drawFigure(plotBox(plots, "plot-table", "Errors before and after calibration (Tables 4-5)", "plot small"),
-      await figure("verification_table", { before: r.before.table, after: r.after.table }));
-    const box = el("div", { class: "grid2" });
-    plots.append(box);
-    for (const which of ["before", "after"]) {
-      const v = r[which];
-      const fig = await figure("verification_arrows", {
-        target_xy_mm: v.target_mm.map((p) => [p[0], p[1]]), measured_xy_mm: v.measured_mm.map((p) => [p[0], p[1]]),
-        z_err_mm: v.dz_mm, centre_xy_mm: W.step.centre_xy_mm || [0, 0],
-        title: which === "before" ? "Before calibration" : "After calibration",
-      });
-      await drawFigure(plotBox(box, `plot-arrows-${which}`, which === "before" ? "Before" : "After"), fig);
-    }
+    const arrows = (which) => figure("verification_arrows", {
+      target_xy_mm: r[which].target_mm.map((p) => [p[0], p[1]]),
+      measured_xy_mm: r[which].measured_mm.map((p) => [p[0], p[1]]),
+      z_err_mm: r[which].dz_mm, centre_xy_mm: W.step.centre_xy_mm || [0, 0],
+      title: which === "before" ? "Before calibration (nominal arm)" : "After calibration",
+    });
+    const [table, before, after] = await Promise.all([
+      figure("verification_table", { before: r.before.table, after: r.after.table }),
+      arrows("before"), arrows("after")]);
+    nums.append(numbers([
+      ["Dots marked, nominal arm / calibrated arm", `${r.before.n} / ${r.after.n}`],
+      ["Average r error, before → after", `${fmtMM(r.before.table.r_mm.mean)} → ${fmtMM(r.after.table.r_mm.mean)}`],
+      ["Average z error, before → after", `${fmtMM(r.before.table.z_mm.mean)} → ${fmtMM(r.after.table.z_mm.mean)}`],
+    ]));
+    await drawFigure(plotBox(plots, "plot-table", "Errors before and after calibration (seed 000 Tables 4-5)", "plot table"), table, { height: 190 });
+    await drawFigure(plotBox(plots, "plot-arrows-after", "Error arrows after calibration (Figs. 10-11)", "plot tall"), after, { height: 560 });
+    await drawFigure(plotBox(plots, "plot-arrows-before", "Error arrows before calibration", "plot tall"), before, { height: 560 });
   } else {
     nums.append(el("pre", {}, JSON.stringify(r, null, 1).slice(0, 2000)));
   }
@@ -617,6 +630,7 @@ function wire() {
 
 async function main() {
   await requireUser();
+  W.procedures = await api("/ui/procedures");
   wire();
   await loadSession();
   listen();

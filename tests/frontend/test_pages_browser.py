@@ -71,11 +71,15 @@ def test_a_viewer_sees_everything_and_no_controls(context, server, login, shoot)
     assert not errors, errors
 
 
-def _wait_job_done(page) -> None:
+def _click_and_wait_job(page, button) -> None:
+    """Click a button that starts a job; wait until the progress bar shows that job ended."""
+    before = page.get_attribute("#progress", "data-job") or ""
+    button.click()
     page.wait_for_function(
-        "() => ['done', 'failed', 'cancelled', 'interrupted']"
-        ".includes(document.getElementById('progress').dataset.state)",
-        timeout=JOB_TIMEOUT_MS,
+        "(before) => { const p = document.getElementById('progress');"
+        " return p.dataset.job && p.dataset.job !== before"
+        " && ['done', 'failed', 'cancelled', 'interrupted'].includes(p.dataset.state); }",
+        arg=before, timeout=JOB_TIMEOUT_MS,
     )
     state = page.get_attribute("#progress", "data-state")
     assert state == "done", page.inner_text("#progress-label")
@@ -91,6 +95,24 @@ def _wait_step_state(page, name: str, states: tuple[str, ...]) -> None:
         " return li && states.includes(li.dataset.state); }",
         arg=[name, list(states)], timeout=JOB_TIMEOUT_MS,
     )
+
+
+def _do_step(page, name: str) -> None:
+    """Open step `name`, run its automatic sequence if it has one, solve it, see it done."""
+    page.evaluate("(n) => { location.hash = 'step=' + n; }", name)
+    page.wait_for_function("(n) => document.querySelector('#steps li.current')"
+                           "?.dataset.step === n", arg=name)
+    _wait_step_state(page, name, ("ready", "capturing", "done", "stale"))
+    page.wait_for_timeout(300)
+    run = page.locator("#btn-run:not(.hidden)")
+    if run.count() and run.is_enabled():
+        _click_and_wait_job(page, run)
+    solve = page.locator("#btn-solve:not(.hidden)")
+    if solve.count():
+        page.wait_for_function("() => !document.getElementById('btn-solve').disabled")
+        _click_and_wait_job(page, solve)
+    _wait_step_state(page, name, ("done",))
+    print(f"step {name}: done")
 
 
 @pytest.mark.timeout(1500)
@@ -129,21 +151,11 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     assert page.locator("#captures .capture-thumb").count() == before + 1
 
     for name in names:
-        page.evaluate("(n) => { location.hash = 'step=' + n; }", name)
-        page.wait_for_function("(n) => document.querySelector('#steps li.current')"
-                               "?.dataset.step === n", arg=name)
-        _wait_step_state(page, name, ("ready", "capturing", "done", "stale"))
-        page.wait_for_timeout(300)
-        run = page.locator("#btn-run:not(.hidden)")
-        if run.count() and run.is_enabled():
-            run.click()
-            _wait_job_done(page)
-        solve = page.locator("#btn-solve:not(.hidden)")
-        if solve.count():
-            page.wait_for_function("() => !document.getElementById('btn-solve').disabled")
-            solve.click()
-            _wait_job_done(page)
-        _wait_step_state(page, name, ("done",))
+        try:
+            _do_step(page, name)
+        except Exception:
+            shoot(page, f"failure-{name}")
+            raise
         if name == first:
             page.wait_for_selector("#results-plots .js-plotly-plot .main-svg")
             page.wait_for_selector("#coverage-plot .main-svg")

@@ -14,6 +14,7 @@ controls are built only for a technician or an admin; a viewer's page has no suc
     GET  /static/{path}               frontend/static (css, js)
     GET  /static/vendor/plotly.min.js plotly.js as the plotly wheel ships it
     POST /ui/figures/{name}           viz.figures.<name>(**body) as a plotly figure dict
+    GET  /ui/procedures               the procedures' steps as data (what each captures, solves)
 
 `router` is included by `create_app`. The frontend directory is the checkout's `frontend/`
 (the package is installed editable, as `make` does).
@@ -31,6 +32,7 @@ from fastapi.templating import Jinja2Templates
 
 from calbench.errors import InvalidInputError, NotFoundError
 from calbench.viz import figures
+from calbench.workflow.procedures import PROCEDURES
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 STATIC_DIR = FRONTEND_DIR / "static"
@@ -114,3 +116,17 @@ def figure(name: str, body: dict[str, Any] = Body(...)) -> dict[str, Any]:  # no
     except TypeError as exc:  # a missing or unknown argument
         raise InvalidInputError(f"figure {name}: {exc}") from exc
     return out.to_dict() if hasattr(out, "to_dict") else out
+
+
+@router.get("/ui/procedures")
+def procedures() -> dict[str, Any]:
+    """Each session kind's steps as the workflow defines them (name, title, needs, capture,
+    target, solver), so the wizard knows which steps have a solver without a copy of its own."""
+    return {
+        kind: [
+            {"name": s.name, "title": s.title, "needs": list(s.needs), "capture": s.capture,
+             "target": s.target, "min_captures": s.min_captures, "solver": s.solver}
+            for s in proc.steps
+        ]
+        for kind, proc in PROCEDURES.items()
+    }
