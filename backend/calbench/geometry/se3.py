@@ -18,6 +18,8 @@ from calbench.geometry import so3
 # |R^T R - I| a rotation may show: five significant digits, as docs/formats.md prints
 # matrices, leave up to ~3e-5; a scale or shear error of a tenth of a millimetre per metre fails
 ROTATION_TOL = 1e-4
+_EYE3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
@@ -35,21 +37,22 @@ def check_transform(T: ArrayLike, name: str = "T") -> NDArray[np.float64]:
         raise InvalidInputError(f"{name} contains NaN or infinite values")
     batch = arr.reshape(-1, 4, 4)
     R = batch[:, :3, :3]
-    off = np.abs(np.einsum("nij,nik->njk", R, R) - np.eye(3)).max(axis=(1, 2))
-    row = np.abs(batch[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1)
-    reflected = np.linalg.det(R) < 0
-    bad = (off > ROTATION_TOL) | reflected | (row > ROTATION_TOL)
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        where = f"{name}[{i}]" if arr.ndim == 3 else name
-        if off[i] > ROTATION_TOL:
-            detail = f"its rotation is not orthonormal (|R^T R - I| = {off[i]:.3g})"
-        elif reflected[i]:
-            detail = "its rotation is a reflection (determinant -1)"
-        else:
-            detail = f"its last row is {' '.join(f'{v:g}' for v in batch[i, 3])}, not 0 0 0 1"
-        raise InvalidInputError(f"{where} is not a rigid transform: {detail}")
-    return arr
+    dev = np.abs(np.swapaxes(R, -1, -2) @ R - _EYE3)
+    dev_row = np.abs(batch[:, 3] - _LAST_ROW)
+    det = np.linalg.det(R)
+    # whole-batch maxima first: the solvers check their input on every call (bench_handeye)
+    if dev.max() <= ROTATION_TOL and dev_row.max() <= ROTATION_TOL and det.min() > 0:
+        return arr
+    off, row = dev.max(axis=(1, 2)), dev_row.max(axis=1)
+    i = int(np.argmax((off > ROTATION_TOL) | (det <= 0) | (row > ROTATION_TOL)))
+    where = f"{name}[{i}]" if arr.ndim == 3 else name
+    if off[i] > ROTATION_TOL:
+        detail = f"its rotation is not orthonormal (|R^T R - I| = {off[i]:.3g})"
+    elif det[i] <= 0:
+        detail = "its rotation is a reflection (determinant -1)"
+    else:
+        detail = f"its last row is {' '.join(f'{v:g}' for v in batch[i, 3])}, not 0 0 0 1"
+    raise InvalidInputError(f"{where} is not a rigid transform: {detail}")
 
 
 def from_R_t(R: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
