@@ -16,11 +16,12 @@ PENDING: set[Path] = set()
 
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 FENCE = re.compile(r"^```.*?^```", flags=re.S | re.M)
+COMMENT = re.compile(r"<!--.*?-->", flags=re.S)
 EXTERNAL = ("http://", "https://", "mailto:")
 
 
 def links(page: Path) -> list[str]:
-    text = FENCE.sub("", page.read_text(encoding="utf-8"))
+    text = COMMENT.sub("", FENCE.sub("", page.read_text(encoding="utf-8")))
     text = re.sub(r"`[^`\n]*`", "", text)  # inline code is not a link
     return LINK.findall(text)
 
