@@ -127,9 +127,11 @@ function setButtons(doc, spec) {
     run.textContent = spec.capture === "dots" ? "Drive the arm to the dots" : "Run the automatic sequence";
   }
   if (solve) {
-    solve.classList.toggle("hidden", !spec.solver);
-    solve.disabled = !(capturing || doc.state === "done");
-    solve.textContent = doc.state === "done" ? "Solve again" : "Solve";
+    // A step without a solver (the daily drive) is checked and accepted by the same call.
+    solve.dataset.solver = spec.solver;
+    solve.classList.toggle("hidden", !spec.solver && (!spec.capture || doc.state === "done"));
+    solve.disabled = !(capturing || (doc.state === "done" && spec.solver));
+    solve.textContent = !spec.solver ? "Accept the readings" : doc.state === "done" ? "Solve again" : "Solve";
   }
   if (redo) redo.disabled = !(doc.state === "done" || doc.state === "failed" || doc.state === "stale");
   if (cap) cap.disabled = !capturing;
@@ -382,8 +384,12 @@ function refresh() {
 
 async function startJob(button, action, what) {
   const job = await act(button, () => api(`${stepPath(W.current)}/${action}`, { method: "POST", json: {} }));
-  if (job && (job.id || job.job_id)) followJob(job.id ? job : { id: job.job_id, ...job });
-  toast(`${what} started.`, "info");
+  if (job && job.job_id) {
+    followJob({ id: job.job_id });
+    toast(`${what} started.`, "info");
+  } else {
+    toast("Step done.", "ok");
+  }
   await refresh();
 }
 

@@ -110,11 +110,17 @@ def log_in(page, server: Server, name: str) -> None:
     page.wait_for_selector("body[data-loaded='1']")
 
 
-def screenshot(page, name: str, *, readme: bool = False, full_page: bool = True, **kwargs) -> Path:
-    """A screenshot in tests/artifacts/ (and docs/images/ for the README's chosen ones)."""
+def screenshot(page, name: str, *, readme: bool = False, full_page: bool = True,
+               element=None) -> Path:
+    """A screenshot of the page (or of `element`, a locator) in tests/artifacts/, and in
+    docs/images/ for the ones the README and the guides show."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     path = ARTIFACTS / f"{name}.png"
-    page.screenshot(path=str(path), full_page=full_page, **kwargs)
+    if element is not None:
+        element.scroll_into_view_if_needed()
+        element.screenshot(path=str(path))
+    else:
+        page.screenshot(path=str(path), full_page=full_page)
     if readme:
         README_IMAGES.mkdir(parents=True, exist_ok=True)
         (README_IMAGES / f"{name}.png").write_bytes(path.read_bytes())

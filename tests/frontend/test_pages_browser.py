@@ -110,9 +110,34 @@ def _do_step(page, name: str) -> None:
     solve = page.locator("#btn-solve:not(.hidden)")
     if solve.count():
         page.wait_for_function("() => !document.getElementById('btn-solve').disabled")
-        _click_and_wait_job(page, solve)
+        if solve.get_attribute("data-solver"):
+            _click_and_wait_job(page, solve)
+        else:  # a step that only gathers is accepted at once
+            solve.click()
     _wait_step_state(page, name, ("done",))
     print(f"step {name}: done")
+
+
+def _step_shots(page, shoot, name: str) -> None:
+    """The plots of a solved step render (plotly's SVG); the guides' screenshots."""
+    if name in ("intrinsics", "stereo", "camera-to-world"):
+        page.wait_for_selector("#coverage-plot .main-svg")
+    if name in ("intrinsics", "stereo", "kinematic", "integration", "verification"):
+        page.wait_for_selector("#results-plots .js-plotly-plot .main-svg", timeout=60_000)
+    page.evaluate("window.scrollTo(0, 0)")
+    page.wait_for_timeout(500)
+    if name == "intrinsics":
+        shoot(page, "wizard", readme=True, full_page=False)
+        shoot(page, "intrinsics-results", element=page.locator("#results-card"))
+    elif name == "stereo":
+        shoot(page, "stereo-step", readme=True, full_page=False)
+    elif name == "kinematic":
+        shoot(page, "kinematic-measurements", readme=True,
+              element=page.locator("#measurements-card"))
+    elif name == "verification":
+        page.wait_for_selector("#plot-arrows-before .main-svg", timeout=60_000)
+        shoot(page, "plots", readme=True, element=page.locator("#results-card"))
+        shoot(page, "error-arrows", readme=True, element=page.locator("#plot-arrows-after"))
 
 
 @pytest.mark.timeout(1500)
@@ -156,16 +181,10 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
         except Exception:
             shoot(page, f"failure-{name}")
             raise
-        if name == first:
-            page.wait_for_selector("#results-plots .js-plotly-plot .main-svg")
-            page.wait_for_selector("#coverage-plot .main-svg")
-            shoot(page, "wizard", readme=True)
+        _step_shots(page, shoot, name)
 
-    # Plots of the verification: the error arrows and the before / after table.
-    page.wait_for_selector("#results-plots .js-plotly-plot .main-svg")
-    plots = page.locator("#results-plots .js-plotly-plot")
-    assert plots.count() >= 1
-    shoot(page, "plots", readme=True)
+    # The verification's plots: the before / after table and the error arrows.
+    assert page.locator("#results-plots .js-plotly-plot .main-svg").count() >= 3
 
     # Publish, showing the difference from the current version.
     page.wait_for_selector("#publish-table")
@@ -175,6 +194,62 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     assert "Published version" in page.inner_text("#toast")
     calib = page.request.get(f"{server.url}/api/v1/modules/m1/calibration")
     assert calib.status == 200 and calib.json()["version"] >= 1
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-loaded='1']")
+    page.wait_for_timeout(1500)
+    shoot(page, "overview", readme=True)
+    assert not errors, errors
+
+
+def test_a_viewer_sees_the_wizard_without_controls(browser, server, login, shoot) -> None:
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    page = ctx.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "viewer")
+    sessions = page.request.get(server.url + "/api/v1/sessions?module_id=m1").json()
+    if not sessions:
+        pytest.skip("no session of m1 to look at (the full calibration test makes one)")
+    page.goto(f"{server.url}/sessions/{sessions[-1]['id']}")
+    page.wait_for_selector("body[data-loaded='1']")
+    page.wait_for_selector("#steps li")
+    controls = "#btn-run, #btn-solve, #btn-redo, #btn-capture, #btn-publish, #csv-import, " \
+        "#measurements-save, #auto-capture, #cancel-job, #captures button"
+    assert page.locator(controls).count() == 0
+    assert page.locator("#csv-export").count() == 1  # reading is allowed
+    shoot(page, "wizard-viewer")
+    answer = page.request.post(
+        f"{server.url}/api/v1/sessions/{sessions[-1]['id']}/steps/intrinsics/captures")
+    assert answer.status == 403
+    assert not errors, errors
+    ctx.close()
+
+
+@pytest.mark.timeout(900)
+def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
+    page = context.new_page()
+    errors = _watch_errors(page)
+    login(page, server, "tech")
+    if page.request.get(server.url + "/api/v1/modules/m1/calibration").status != 200:
+        pytest.skip("m1 has no published calibration (the full calibration test publishes one)")
+    assert page.request.post(server.url + "/api/v1/sim/modules/m1/power-cycle").ok
+    page.locator(".module-card[data-module-id='m1'] button.start-daily").click()
+    page.wait_for_url(re.compile(r".*/sessions/\d+$"))
+    page.wait_for_selector("body[data-loaded='1']")
+    sid = int(page.url.rsplit("/", 1)[1])
+    session = page.request.get(f"{server.url}/api/v1/sessions/{sid}").json()
+    assert session["kind"] == "daily"
+    for step in session["steps"]:
+        _do_step(page, step["name"])
+    page.wait_for_selector("#publish-table")
+    if page.is_enabled("#btn-publish"):
+        page.click("#btn-publish")
+        page.wait_for_selector("#toast.ok")
+    shoot(page, "daily-check", readme=True, full_page=False)
+    page.goto(server.url + "/modules/m1/history")
+    page.wait_for_selector("body[data-loaded='1']")
+    if page.request.get(server.url + "/api/v1/modules/m1/calibration").json().get("daily"):
+        page.wait_for_selector("#drift-plot .main-svg")
+    shoot(page, "history", readme=True)
     assert not errors, errors
 
 
@@ -184,17 +259,10 @@ def test_the_3d_view_loads_in_its_iframe(context, server, login, shoot) -> None:
     page.wait_for_selector("#viser-slot-frame")
     frame = page.frame_locator("#viser-slot-frame")
     frame.locator("canvas").first.wait_for(timeout=60_000)
-    page.wait_for_timeout(3000)  # viser's first frames
     page.locator("#viser-slot").scroll_into_view_if_needed()
-    shoot(page, "viser", readme=True, full_page=False)
-
-
-def test_history_draws_the_drift_chart(context, server, login, shoot) -> None:
-    page = context.new_page()
-    errors = _watch_errors(page)
-    login(page, server, "viewer")
-    page.goto(server.url + "/modules/m1/history")
-    page.wait_for_selector("body[data-loaded='1']")
-    assert page.locator("#versions tbody tr").count() >= 1
-    shoot(page, "history")
-    assert not errors, errors
+    page.wait_for_timeout(4000)  # viser's first frames
+    close = frame.locator("[class*='Notification-close'], [class*='notification'] button")
+    if close.count():  # the notice that WebGL runs in software, as it does here
+        close.first.click()
+        page.wait_for_timeout(500)
+    shoot(page, "viser", readme=True, element=page.locator("#viser-slot-frame"))
