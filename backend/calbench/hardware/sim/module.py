@@ -25,6 +25,7 @@ from calbench.geometry.se3 import compose, from_rotvec_t, invert
 from calbench.hardware.sim import fruit_scene as _fruit
 from calbench.hardware.sim import marking as _marking
 from calbench.hardware.sim import sphere_fixture as _sphere
+from calbench.hardware.sim import sphere_render as _sphere_render
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.fruit import FruitScene, render_scene
@@ -150,6 +151,7 @@ class SimModule:
     mark_plate_points = _marking.mark_plate_points
     mark_dots = _marking.mark_dots
     observe_sphere = _sphere.observe_sphere
+    observe_sphere_rendered = _sphere_render.observe_sphere_rendered  # images -> depth -> finder
     sphere_view = _sphere.sphere_view
     fruit_scene = _fruit.fruit_scene
     fruit_view = _fruit.fruit_view

@@ -66,8 +66,18 @@ def _right_disparity(
         speckleRange=2,
         mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     )
-    raw = sgbm.compute(np.ascontiguousarray(rect_r[:, ::-1]), np.ascontiguousarray(rect_l[:, ::-1]))
-    d = raw[:, ::-1].astype(np.float64) / 16.0  # SGBM's fixed point has 4 fractional bits
+
+    def right_referenced(a: NDArray[np.uint8], b: NDArray[np.uint8]) -> NDArray[np.float64]:
+        raw = sgbm.compute(np.ascontiguousarray(b[:, ::-1]), np.ascontiguousarray(a[:, ::-1]))
+        out = raw[:, ::-1].astype(np.float64) / 16.0  # SGBM's fixed point: 4 fractional bits
+        out[out <= 0] = np.nan
+        return out
+
+    # 3WAY aggregates its paths from above only, which pulled sphere centres ~1.3 mm down the
+    # image (tests/hardware/sim/test_sphere_render.py); the mean with the upside-down pair's
+    # disparity cancels that (at twice the cost, a third of the 8-path MODE_HH's)
+    d = (right_referenced(rect_l, rect_r)
+         + right_referenced(rect_l[::-1], rect_r[::-1])[::-1]) / 2
     d[d <= 0] = np.nan
     return d
 
