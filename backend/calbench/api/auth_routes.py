@@ -10,7 +10,7 @@ from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, Field
 
 from calbench import __version__
-from calbench.api.deps import DbDep, StateDep, UserDep
+from calbench.api.deps import DbDep, RowId, StateDep, UserDep
 from calbench.api.security import COOKIE, SESSION_HOURS, role, sign_session
 from calbench.errors import NotFoundError
 from calbench.store import users as user_repo
@@ -84,7 +84,7 @@ def create_token(body: TokenCreate, db: DbDep) -> dict[str, Any]:
 
 
 @router.delete("/tokens/{token_id}", **role("admin"))
-def revoke_token(token_id: int, db: DbDep, state: StateDep) -> dict[str, Any]:
+def revoke_token(token_id: RowId, db: DbDep, state: StateDep) -> dict[str, Any]:
     """Revoke a token; it stops working at once."""
     row = user_repo.revoke_token(db, token_id=token_id)
     if row is None:

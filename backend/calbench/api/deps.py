@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Request
 from sqlmodel import Session
 
 from calbench.api.security import Principal, current
@@ -24,3 +24,7 @@ def get_db(request: Request) -> Iterator[Session]:
 StateDep = Annotated[AppState, Depends(get_state)]
 DbDep = Annotated[Session, Depends(get_db)]
 UserDep = Annotated[Principal, Depends(current)]
+
+# ids in paths: positive and within the 64-bit integers the databases hold
+SessionId = Annotated[int, Path(ge=1, le=2**62, description="a session's id")]
+RowId = Annotated[int, Path(ge=1, le=2**62)]

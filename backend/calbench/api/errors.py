@@ -23,6 +23,12 @@ def install(app: FastAPI) -> None:
         return JSONResponse({"detail": str(exc), "error": type(exc).__name__},
                             status_code=exc.http_status)
 
+    @app.exception_handler(OverflowError)
+    async def overflow_error(request: Request, exc: OverflowError) -> JSONResponse:
+        # a number too large for the database (an id past 64 bits): the request's, not ours
+        return JSONResponse({"detail": f"a number in the request is out of range ({exc})",
+                             "error": "InvalidInputError"}, status_code=422)
+
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         errors = exc.errors()

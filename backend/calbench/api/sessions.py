@@ -12,7 +12,7 @@ from fastapi import APIRouter, File, Query, Response, UploadFile
 from pydantic import BaseModel, Field
 
 from calbench import jobs
-from calbench.api.deps import DbDep, StateDep, UserDep
+from calbench.api.deps import DbDep, RowId, SessionId, StateDep, UserDep
 from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
 from calbench.hardware.protocols import StereoFrame
@@ -32,7 +32,7 @@ class SessionCreate(BaseModel):
     kind: Literal["full", "daily", "handeye-full", "handeye-daily", "labtest"]
 
 
-def session_view(db, session_id: int) -> dict[str, Any]:
+def session_view(db, session_id: SessionId) -> dict[str, Any]:
     """A session with its steps (state, message, what they need and capture)."""
     steps = sessions.refresh(db, session_id)
     cal, proc = sessions.get_session(db, session_id)
@@ -68,7 +68,7 @@ def list_sessions(db: DbDep, module_id: str | None = None) -> list[dict[str, Any
 
 
 @router.get("/sessions/{session_id}", **role("read"))
-def get_session(session_id: int, db: DbDep) -> dict[str, Any]:
+def get_session(session_id: SessionId, db: DbDep) -> dict[str, Any]:
     """A session and its steps."""
     return session_view(db, session_id)
 
@@ -82,7 +82,7 @@ def _capture_view(c) -> dict[str, Any]:
 
 
 @router.get("/sessions/{session_id}/steps/{name}", **role("read"))
-def get_step(session_id: int, name: str, db: DbDep) -> dict[str, Any]:
+def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     """A step: state, instructions, what is missing, its captures, readings and result."""
     sessions.refresh(db, session_id)
     _, spec, step = sessions.get_step(db, session_id, name)
@@ -122,7 +122,7 @@ def _coverage(caps) -> dict[str, Any]:
 
 @router.post("/sessions/{session_id}/steps/{name}/captures", status_code=201,
              **role("technician"))
-def capture_now(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+def capture_now(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
     """Capture the module's stereo frame now into the step."""
     cal, _ = sessions.get_session(db, session_id)
     c = capture.capture_now(db, state.blobs, state.rig(cal.module_id), session_id, name)
@@ -131,7 +131,7 @@ def capture_now(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[
 
 @router.post("/sessions/{session_id}/steps/{name}/captures/upload", status_code=201,
              **role("technician"))
-async def upload(session_id: int, name: str, db: DbDep, state: StateDep, left: FileDep,
+async def upload(session_id: SessionId, name: str, db: DbDep, state: StateDep, left: FileDep,
                  right: FileDep) -> dict[str, Any]:
     """A capture from uploaded left and right images (PNG or JPEG)."""
     limit = state.settings.max_upload_bytes
@@ -149,7 +149,7 @@ async def upload(session_id: int, name: str, db: DbDep, state: StateDep, left: F
 
 @router.get("/sessions/{session_id}/steps/{name}/captures/{seq}/{side}.png",
             **role("read"), response_class=Response)
-def capture_image(session_id: int, name: str, seq: int, side: Literal["left", "right"],
+def capture_image(session_id: SessionId, name: str, seq: RowId, side: Literal["left", "right"],
                   db: DbDep, state: StateDep) -> Response:
     """A stored image of a capture, as captured (PNG)."""
     for c in session_repo.list_captures(db, session_id=session_id, step_name=name):
@@ -159,7 +159,7 @@ def capture_image(session_id: int, name: str, seq: int, side: Literal["left", "r
 
 
 @router.delete("/sessions/{session_id}/steps/{name}/captures/{seq}", **role("technician"))
-def drop(session_id: int, name: str, seq: int, db: DbDep,
+def drop(session_id: SessionId, name: str, seq: RowId, db: DbDep,
          reason: str = Query(..., min_length=1, max_length=200)) -> dict[str, Any]:
     """Drop a capture from the solve; it is kept with the reason."""
     sessions.require_open(db, session_id, name)
@@ -172,7 +172,7 @@ def drop(session_id: int, name: str, seq: int, db: DbDep,
 
 
 @router.post("/sessions/{session_id}/steps/{name}/run", status_code=202, **role("technician"))
-def run(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+def run(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
     """Run the step's automatic sequence on the module's fixture (present the board in its
     views, or drive the marker over the dots): a job in this server, which owns the robot."""
     cal, spec, _ = sessions.require_open(db, session_id, name)
@@ -232,7 +232,7 @@ class Reading(BaseModel):
 
 
 @router.put("/sessions/{session_id}/steps/{name}/measurements", **role("technician"))
-def put_readings(session_id: int, name: str, body: list[Reading], db: DbDep,
+def put_readings(session_id: SessionId, name: str, body: list[Reading], db: DbDep,
                  user: UserDep) -> dict[str, Any]:
     """Enter or correct marker deviations (metres) by dot key (the capture's `c001`...)."""
     sessions.require_open(db, session_id, name)
@@ -243,7 +243,7 @@ def put_readings(session_id: int, name: str, body: list[Reading], db: DbDep,
     return {"stored": len(body)}
 
 
-def _check_keys(db, session_id: int, name: str, keys: list[str]) -> None:
+def _check_keys(db, session_id: SessionId, name: str, keys: list[str]) -> None:
     known = {capture.dot_key(c.seq) for c in session_repo.list_captures(
         db, session_id=session_id, step_name=name) if c.joints is not None}
     unknown = [k for k in keys if k not in known]
@@ -254,7 +254,7 @@ def _check_keys(db, session_id: int, name: str, keys: list[str]) -> None:
 
 @router.get("/sessions/{session_id}/steps/{name}/measurements.csv", **role("read"),
             response_class=Response)
-def readings_csv(session_id: int, name: str, db: DbDep) -> Response:
+def readings_csv(session_id: SessionId, name: str, db: DbDep) -> Response:
     """The readings as CSV: key, dx_mm, dy_mm, source."""
     out = io.StringIO()
     writer = csv.writer(out)
@@ -265,7 +265,7 @@ def readings_csv(session_id: int, name: str, db: DbDep) -> Response:
 
 
 @router.post("/sessions/{session_id}/steps/{name}/measurements.csv", **role("technician"))
-async def import_csv(session_id: int, name: str, db: DbDep, user: UserDep,
+async def import_csv(session_id: SessionId, name: str, db: DbDep, user: UserDep,
                      file: FileDep) -> dict[str, Any]:
     """Import readings from CSV (columns key, dx_mm, dy_mm; a header row)."""
     sessions.require_open(db, session_id, name)
@@ -284,7 +284,7 @@ async def import_csv(session_id: int, name: str, db: DbDep, user: UserDep,
 
 
 @router.post("/sessions/{session_id}/steps/{name}/solve", status_code=202, **role("technician"))
-def solve(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+def solve(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
     """Solve the step from its captures: a job (follow it with /events or /jobs/{id}); a
     step that only gathers data is checked and marked done at once (job_id null)."""
     cal, spec, _ = sessions.require_open(db, session_id, name)
@@ -301,14 +301,14 @@ def solve(session_id: int, name: str, db: DbDep, state: StateDep) -> dict[str, A
 
 
 @router.post("/sessions/{session_id}/steps/{name}/redo", **role("technician"))
-def redo(session_id: int, name: str, db: DbDep) -> dict[str, Any]:
+def redo(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     """Back to capturing; the steps that used this one become stale."""
     stale = sessions.redo(db, session_id, name)
     return {"stale": stale, "session": session_view(db, session_id)}
 
 
 @router.get("/sessions/{session_id}/publish", **role("read"))
-def preview(session_id: int, db: DbDep) -> dict[str, Any]:
+def preview(session_id: SessionId, db: DbDep) -> dict[str, Any]:
     """The document publishing would make, and its difference from the current version."""
     cal, _ = sessions.get_session(db, session_id)
     doc = publish.publication_document(db, session_id)
@@ -319,7 +319,7 @@ def preview(session_id: int, db: DbDep) -> dict[str, Any]:
 
 
 @router.post("/sessions/{session_id}/publish", status_code=201, **role("technician"))
-def do_publish(session_id: int, db: DbDep, user: UserDep) -> dict[str, Any]:
+def do_publish(session_id: SessionId, db: DbDep, user: UserDep) -> dict[str, Any]:
     """Publish the session as the module's next calibration version."""
     pub = publish.publish_session(db, session_id, user.name)
     return {"module_id": pub.module_id, "version": pub.version,
@@ -327,7 +327,7 @@ def do_publish(session_id: int, db: DbDep, user: UserDep) -> dict[str, Any]:
 
 
 @router.get("/results/{result_id}", **role("read"))
-def get_result(result_id: int, db: DbDep) -> dict[str, Any]:
+def get_result(result_id: RowId, db: DbDep) -> dict[str, Any]:
     """A solver's result: its document, inputs hash, solver version and options."""
     r = result_repo.get_result(db, result_id=result_id)
     if r is None:
