@@ -22,6 +22,7 @@ from calbench.api import (
     handeye_routes,
     hardware_routes,
     jobs_routes,
+    labtest_routes,
     scheduler,
     sessions,
 )
@@ -33,6 +34,7 @@ from calbench.settings import Settings
 from calbench.store.blobs import BlobStore
 from calbench.store.db import init_db, make_engine
 from calbench.workflow.handeye_solve import HANDEYE_SOLVERS
+from calbench.workflow.labtest_run import LABTEST_SOLVERS
 from calbench.workflow.solvers import SOLVERS
 
 log = logging.getLogger("calbench.api")
@@ -40,7 +42,7 @@ log = logging.getLogger("calbench.api")
 
 def register_solvers() -> None:
     """Register the workflow's step solvers with the job queue (server and workers alike)."""
-    for kind, solve in {**SOLVERS, **HANDEYE_SOLVERS}.items():
+    for kind, solve in {**SOLVERS, **HANDEYE_SOLVERS, **LABTEST_SOLVERS}.items():
         jobs.register(kind, solve)
 
 
@@ -96,7 +98,7 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
                   description="Calibration workbench for vision-guided harvesting robots.")
     errors.install(app)
     for module in (auth_routes, scheduler, sessions, jobs_routes, hardware_routes,
-                   handeye_routes):
+                   handeye_routes, labtest_routes):
         app.include_router(module.router)
     if pages:
         try:

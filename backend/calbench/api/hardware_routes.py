@@ -21,6 +21,7 @@ from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.vision.stereo import target_points
 from calbench.viz.overlay import draw_detections
+from calbench.workflow import labtest_run
 from calbench.workflow.targets import default_target
 
 router = APIRouter(prefix="/api/v1", tags=["hardware"])
@@ -53,6 +54,7 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
         "full_due": pub is None or bool(daily and daily["full_due"]),
         "open_session": None if not open_sessions else open_sessions[0].id,
         "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
+        "lab_test": labtest_run.latest_verdict(db, module_id),
     }
 
 

@@ -13,7 +13,7 @@ from sqlmodel import Session
 from calbench.errors import InvalidInputError
 from calbench.hardware.registry import open_adapter
 from calbench.hardware.sim import get_module
-from calbench.hardware.sim.fixture import SimFixture
+from calbench.hardware.sim.lab_fruit import SimLabFixture
 from calbench.io.robot_format import robot_to_dict
 from calbench.store import modules as module_repo
 from calbench.workflow.rig import ModuleRig, rig_from_settings
@@ -52,6 +52,6 @@ def open_sim_modules(db: Session, n: int, seed: int = 0) -> dict[str, ModuleRig]
         )
         robot = open_adapter(settings["robot"]["adapter"], "robot", settings["robot"])
         camera = open_adapter(settings["camera"]["adapter"], "camera", settings["camera"])
-        fixture = SimFixture(get_module(SIM_PRESET, seed, module_id), seed)
+        fixture = SimLabFixture(get_module(SIM_PRESET, seed, module_id), seed)  # + lab test
         rigs[module_id] = rig_from_settings(module_id, settings, robot, camera, fixture)
     return rigs

@@ -142,3 +142,30 @@ class SphereFixture(Protocol):
         teleoperator, a teach pendant; the simulator's scripted operator): blocks until the
         arm is still again. HardwareError where no such operator can be driven."""
         ...
+
+
+@runtime_checkable
+class FruitFixture(Protocol):
+    """Fruit placed before a module for its lab test (seed 000 §6: fake kiwifruit hung from
+    the lab ceiling; seed 002 §3.3: chilies before the rig), and where they and the gripper
+    truly are when something can tell (the simulator; on real hardware the technician
+    measures the gripper's error and `truth` gives None). Positions are in the world frame, m.
+    """
+
+    def place_fruit(self, n: int, seed: int, *, unreachable: int = 0) -> int:
+        """Hang n fruit where the rig sees them, apart from each other, and `unreachable` more
+        that the rig sees but the arm cannot reach; returns how many were placed."""
+        ...
+
+    def clear_fruit(self) -> None:
+        """Take the fruit away (the rig sees the measurement rig again)."""
+        ...
+
+    def fruit_truth(self) -> NDArray[np.float64] | None:
+        """The placed fruit's true centres (N, 3) m, world frame; None where unknown."""
+        ...
+
+    def gripper_truth(self) -> NDArray[np.float64] | None:
+        """Where the gripper's pick point truly is now (3,) m, world frame; None where
+        unknown."""
+        ...

@@ -18,7 +18,7 @@ from calbench.geometry.se3 import invert
 from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.store.models import Capture
-from calbench.workflow import handeye_gather, sessions
+from calbench.workflow import handeye_gather, labtest_run, sessions
 from calbench.workflow.capture import dot_key
 from calbench.workflow.checks import check_views
 from calbench.workflow.procedures import StepSpec
@@ -68,6 +68,8 @@ def solver_inputs(
     cal, spec, _ = sessions.get_step(db, session_id, name)
     if cal.kind in ("handeye-full", "handeye-daily"):  # workflow/handeye_gather.py
         return handeye_gather.solver_inputs(db, session_id, name, hardware)
+    if cal.kind == "labtest":  # workflow/labtest_run.py
+        return labtest_run.solver_inputs(db, session_id, name, hardware)
     nominal, T_b_w_nominal = nominal_of(cal.module_id, hardware)
     plate = plate_of(hardware)
     results = sessions.step_results(db, session_id)

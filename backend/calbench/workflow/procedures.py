@@ -170,8 +170,9 @@ DAILY = Procedure(
 )
 
 from calbench.workflow.handeye import HANDEYE_DAILY, HANDEYE_FULL  # noqa: E402  (uses StepSpec)
+from calbench.workflow.labtest import LABTEST  # noqa: E402
 
-PROCEDURES = {p.kind: p for p in (FULL, DAILY, HANDEYE_FULL, HANDEYE_DAILY)}
+PROCEDURES = {p.kind: p for p in (FULL, DAILY, HANDEYE_FULL, HANDEYE_DAILY, LABTEST)}
 
 
 def procedure(kind: str) -> Procedure:

@@ -87,6 +87,8 @@ def publication_document(db: Session, session_id: int) -> dict[str, Any]:
         return _full_document(results)
     if cal.kind in ("handeye-full", "handeye-daily"):  # workflow/handeye_gather.py
         return handeye_gather.publication_document(db, session_id)
+    if cal.kind == "labtest":
+        raise ConflictError("a lab test publishes no calibration: its report is its result")
     if "offsets" not in results:
         raise ConflictError("solve the joint offsets before publishing")
     base = module_repo.get_publication(db, module_id=cal.module_id, version=cal.base_version or 0)
