@@ -40,7 +40,7 @@ class Coverage:
                 "empty_cells": [list(c) for c in self.empty_cells], "hint": self.hint}
 
 
-def _region(col: int, row: int, cols: int, rows: int) -> str:
+def region_name(col: int, row: int, cols: int, rows: int) -> str:
     """'top left', 'bottom', 'centre', ... for a cell, by the image third it lies in."""
     fx, fy = (col + 0.5) / cols, (row + 0.5) / rows
     v = "top" if fy < 1 / 3 else "bottom" if fy > 2 / 3 else ""
@@ -86,7 +86,7 @@ def coverage_map(
     corners = np.concatenate(views) if views else np.zeros((0, 2))
     counts = cell_counts((width, height), corners, (cols, rows))
     empty = tuple((int(c), int(r)) for r, c in zip(*np.nonzero(counts < min_corners), strict=True))
-    regions = list(dict.fromkeys(_region(c, r, cols, rows) for c, r in empty))
+    regions = list(dict.fromkeys(region_name(c, r, cols, rows) for c, r in empty))
     hint = (
         f"No corners yet at the {', '.join(regions)} of the image: hold the board there."
         if empty else "Corners cover every part of the image."

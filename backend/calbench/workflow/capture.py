@@ -25,8 +25,10 @@ from calbench.io.robot_format import robot_from_dict
 from calbench.store import sessions as session_repo
 from calbench.store.blobs import BlobStore
 from calbench.store.models import Capture
-from calbench.vision.stereo import target_points
+from calbench.vision.camera import CameraModel
+from calbench.vision.stereo import board_pose, target_points
 from calbench.vision.targets import CircularDotArray, DotGrid
+from calbench.viz.coverage import board_tilts_deg
 from calbench.workflow import sessions
 from calbench.workflow.procedures import StepSpec
 from calbench.workflow.rig import ModuleRig
@@ -35,16 +37,34 @@ from calbench.workflow.targets import default_target
 Progress = Callable[[float, str], None]
 
 
+GUESSED_FOV_DEG = 70.0
+"""The horizontal field of view assumed before the intrinsics are known, to estimate how far a
+captured board leans (the check of the spread of tilts needs only its sign and rough size)."""
+
+
+def lean_deg(obj: np.ndarray, uv: np.ndarray, image_size: tuple[int, int]) -> list[float]:
+    """The board's lean towards image right and down (deg) from its detection, by PnP with a
+    guessed camera (GUESSED_FOV_DEG, principal point at the centre, no distortion)."""
+    w, h = image_size
+    f = w / 2 / np.tan(np.radians(GUESSED_FOV_DEG) / 2)
+    guess = CameraModel(K=np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]]),
+                        dist=np.zeros(5), image_size=(w, h))
+    return np.round(board_tilts_deg(board_pose(guess, obj, uv)[None])[0], 2).tolist()
+
+
 def detection_summary(frame: StereoFrame, target_kind: str) -> dict[str, Any]:
-    """What the detector found in each image: {"left": {"found", "n", "points"}, ...}."""
+    """What the detector found in each image: {"left": {"found", "n", "points", "tilt_deg"},
+    ...}; tilt_deg is the board's estimated lean (see `lean_deg`)."""
     target = default_target(target_kind)
     out: dict[str, Any] = {}
     for side, image in (("left", frame.left), ("right", frame.right)):
         got = target_points(image, target)
+        size = (image.shape[1], image.shape[0])
         out[side] = {
             "found": got is not None,
             "n": 0 if got is None else len(got[1]),
             "points": [] if got is None else np.round(got[1], 2).tolist(),
+            "tilt_deg": None if got is None else lean_deg(got[0], got[1], size),
         }
     return out
 
