@@ -140,7 +140,8 @@ async def upload(session_id: SessionId, name: str, db: DbDep, state: StateDep, l
         data = await part.read(limit + 1)
         if len(data) > limit:
             raise InvalidInputError(f"{part.filename}: larger than the {limit} byte upload limit")
-        images.append(decode_image(data, part.filename or "upload"))
+        images.append(decode_image(data, part.filename or "upload",
+                                   state.settings.max_image_pixels))
     _, spec, _ = sessions.require_open(db, session_id, name)
     c = capture.store_frame(db, state.blobs, session_id, spec,
                             StereoFrame(images[0], images[1], 0.0), {"uploaded": True})

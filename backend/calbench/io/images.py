@@ -1,5 +1,5 @@
-"""Calibration images and files: reading (refusing missing, unreadable and truncated files),
-reading a camera's set lazily, and writing.
+"""Calibration images and files: reading (refusing missing, unreadable, truncated and oversized
+files), reading a camera's set lazily, and writing.
 
 `cv2.imread` returns None for a file it cannot read and, for a truncated JPEG, a silently
 grey-filled partial image; corners found in such an image would be wrong. So the file is read
@@ -10,11 +10,18 @@ terminal; `write_image` encodes by the file's suffix and writes atomically. `pai
 a stereo rig's left and right files by name: names that match once "left"/"right" (or a
 leading "l"/"r" token) are removed, e.g. left01.jpg <-> right01.jpg or left/img_07.png <->
 right/img_07.png.
+
+The image size limit lives here, for the command line (`MAX_IMAGE_PIXELS`) and the server's
+uploads (which pass `Settings.max_image_pixels`) alike: `check_image_header` reads the size a
+PNG (IHDR), JPEG (SOFn) or BMP header claims and refuses an image above the limit before a
+byte is decoded, since a small file can claim 60000 x 60000 pixels (a decompression bomb) and
+decoding it would allocate gigabytes. Other formats are checked on the decoded size.
 """
 
 from __future__ import annotations
 
 import re
+import struct
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -30,20 +37,121 @@ from calbench.io._document import write_bytes_atomic
 _SIDE = re.compile(r"left|right|(?:^|(?<=[_\-. ]))[lr](?=[_\-. \d])", re.IGNORECASE)
 _JPEG_SOI, _JPEG_EOI = b"\xff\xd8", b"\xff\xd9"
 _PNG_SIGNATURE, _PNG_IEND = b"\x89PNG\r\n\x1a\n", b"IEND\xaeB`\x82"
+_BMP_SIGNATURE = b"BM"
+# a 50 MP default: generous for real calibration cameras (the largest industrial sensors are
+# ~25-50 MP), far below the gigabytes a decompression bomb asks OpenCV to allocate
+MAX_IMAGE_PIXELS = 50_000_000
+# JPEG start-of-frame markers (baseline, progressive, lossless, ...): C0-CF except DHT C4,
+# JPG C8 and DAC CC, which share the range but carry no frame size
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+# markers that stand alone, without a length: TEM, RST0-7, SOI, EOI
+_JPEG_STANDALONE = frozenset({0x01, *range(0xD0, 0xDA)})
 
 
-def _check_complete(path: Path, data: bytes) -> None:
+def _check_complete(name: str | Path, data: bytes) -> None:
     if data.startswith(_JPEG_SOI) and not data.rstrip(b"\x00\r\n\t ").endswith(_JPEG_EOI):
-        raise InvalidInputError(f"image file {path} is truncated (the JPEG end marker is missing)")
+        raise InvalidInputError(f"image {name} is truncated (the JPEG end marker is missing)")
     if data.startswith(_PNG_SIGNATURE) and _PNG_IEND not in data[-64:]:
-        raise InvalidInputError(f"image file {path} is truncated (the PNG IEND chunk is missing)")
+        raise InvalidInputError(f"image {name} is truncated (the PNG IEND chunk is missing)")
 
 
-def read_image(path: str | Path) -> NDArray[np.uint8]:
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) of the IHDR chunk, which the PNG standard puts first; None if absent."""
+    if len(data) < 24 or data[12:16] != b"IHDR":
+        return None
+    return struct.unpack(">II", data[16:24])
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) of the first SOFn segment before the scan data; None if there is none
+    (or it defers the height to a DNL marker, height 0)."""
+    i, n = 2, len(data)
+    while i + 4 <= n:
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill bytes may precede a marker
+            i += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            i += 2
+            continue
+        if marker == 0xDA:  # start of scan: the frame header comes before it
+            return None
+        (length,) = struct.unpack(">H", data[i + 2:i + 4])
+        if marker in _JPEG_SOF:
+            if i + 9 > n:
+                return None
+            height, width = struct.unpack(">HH", data[i + 5:i + 9])
+            return (width, height) if height else None
+        i += 2 + length
+    return None
+
+
+def _bmp_size(data: bytes) -> tuple[int, int] | None:
+    """(width, |height|) of a BITMAPINFOHEADER-style BMP header (height < 0: top-down)."""
+    if len(data) < 26:
+        return None
+    width, height = struct.unpack("<ii", data[18:26])
+    return abs(width), abs(height)
+
+
+def header_size(data: bytes) -> tuple[int, int] | None:
+    """(width, height) an encoded image's header claims, for PNG, JPEG and BMP; None for
+    another format or a header that does not give it."""
+    if data.startswith(_PNG_SIGNATURE):
+        return _png_size(data)
+    if data.startswith(_JPEG_SOI):
+        return _jpeg_size(data)
+    if data.startswith(_BMP_SIGNATURE):
+        return _bmp_size(data)
+    return None
+
+
+def _check_pixels(name: str | Path, width: int, height: int, max_pixels: int) -> None:
+    if width * height > max_pixels:
+        raise InvalidInputError(
+            f"image {name} is {width}x{height} = {width * height / 1e6:.1f} megapixels, above "
+            f"the limit of {max_pixels / 1e6:g} megapixels"
+        )
+
+
+def check_image_header(data: bytes, name: str | Path, max_pixels: int = MAX_IMAGE_PIXELS) -> None:
+    """InvalidInputError naming `name` when the encoded image is empty, truncated (a JPEG
+    without its end marker, a PNG without IEND) or its header claims more than `max_pixels`
+    pixels; nothing is decoded."""
+    if not data:
+        raise InvalidInputError(f"image {name} is empty")
+    _check_complete(name, data)
+    size = header_size(data)
+    if size is not None:
+        _check_pixels(name, *size, max_pixels)
+
+
+def decode_image(
+    data: bytes, name: str, max_pixels: int = MAX_IMAGE_PIXELS
+) -> NDArray[np.uint8]:
+    """Decode an encoded image (PNG, JPEG, ...) held in memory, an upload or a stored blob, as
+    uint8 BGR (H, W, 3); InvalidInputError naming `name` when it is empty, truncated, larger
+    than `max_pixels` (refused by its header before decoding, `check_image_header`) or not an
+    image OpenCV decodes."""
+    check_image_header(data, name, max_pixels)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error as exc:  # OpenCV's own size limit, or a decoder's failure
+        raise InvalidInputError(f"image {name} cannot be decoded: {exc.msg.strip()}") from exc
+    if image is None or image.size == 0:
+        raise InvalidInputError(f"image {name} is not an image OpenCV can decode (or is corrupt)")
+    # a format whose header we do not read is checked once decoded
+    _check_pixels(name, image.shape[1], image.shape[0], max_pixels)
+    return image
+
+
+def read_image(path: str | Path, max_pixels: int = MAX_IMAGE_PIXELS) -> NDArray[np.uint8]:
     """Read an image file as uint8 BGR (H, W, 3) (grey files are expanded to three channels).
 
     Raises InvalidInputError naming the file when it is missing, not a file, empty, not an
-    image format OpenCV decodes, or a truncated JPEG/PNG.
+    image format OpenCV decodes, a truncated JPEG/PNG, or above `max_pixels` (`decode_image`).
     """
     p = Path(path)
     if not p.exists():
@@ -56,11 +164,7 @@ def read_image(path: str | Path) -> NDArray[np.uint8]:
         raise InvalidInputError(f"cannot read image file {p}: {exc.strerror}") from exc
     if not data:
         raise InvalidInputError(f"image file {p} is empty")
-    _check_complete(p, data)
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if image is None or image.size == 0:
-        raise InvalidInputError(f"image file {p} is not an image OpenCV can decode (or is corrupt)")
-    return image
+    return decode_image(data, f"file {p}", max_pixels)
 
 
 def read_images(
@@ -117,19 +221,6 @@ def pair_files(left: Sequence[Path], right: Sequence[Path]) -> list[tuple[Path, 
     if len({q for _, q in pairs}) != len(pairs):
         raise InvalidInputError("several left images match the same right image name")
     return pairs
-
-
-def decode_image(data: bytes, name: str) -> NDArray[np.uint8]:
-    """Decode an encoded image (PNG, JPEG, ...) held in memory, an upload or a stored blob, as
-    uint8 BGR (H, W, 3); InvalidInputError naming `name` when it is empty, truncated or not an
-    image OpenCV decodes."""
-    if not data:
-        raise InvalidInputError(f"image {name} is empty")
-    _check_complete(Path(name), data)
-    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    if image is None or image.size == 0:
-        raise InvalidInputError(f"image {name} is not an image OpenCV can decode (or is corrupt)")
-    return image
 
 
 def encode_png(image: NDArray[np.uint8]) -> bytes:
