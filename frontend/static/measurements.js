@@ -21,7 +21,8 @@ const Measurements = (() => {
     const read = new Map((doc.measurements || []).map((m) => [m.key, m]));
     return (doc.captures || []).filter((c) => c.joints && !c.dropped).map((c) => {
       const key = dotKey(c.seq), m = read.get(key) || {};
-      return { key, label: dotLabel(c), dx: m.dx ?? null, dy: m.dy ?? null, source: m.source || "" };
+      return { key, label: dotLabel(c), dx: m.dx ?? null, dy: m.dy ?? null, source: m.source || "",
+        xy: (c.meta || {}).xy_g || null };
     });
   }
 
@@ -55,6 +56,23 @@ const Measurements = (() => {
     after = onChange;
     rows = rowsOf(doc);
     render();
+    plotDots().catch((e) => console.warn("dots plot", e));
+  }
+
+  /* The read dots on the board: an arrow from each mark to its grid dot (viz.figures'
+   * verification arrows, z left at 0: the dial reads it apart). */
+  async function plotDots() {
+    const node = document.getElementById("measurements-plot");
+    const read = rows.filter((r) => r.xy && r.dx != null && r.dy != null);
+    if (!read.length) { Plotly.purge(node); node.dataset.rendered = ""; return; }
+    const target = read.map((r) => [r.xy[0] * 1000, r.xy[1] * 1000]);
+    const fig = await figure("verification_arrows", {
+      target_xy_mm: target, measured_xy_mm: read.map((r, i) => [target[i][0] + r.dx * 1000, target[i][1] + r.dy * 1000]),
+      z_err_mm: read.map(() => 0), centre_xy_mm: [0, 0], title: "Marks on the board",
+    });
+    fig.data = fig.data.filter((t) => t.name !== "polar grid" && t.name !== "angles");
+    fig.data.forEach((t) => { if (t.marker && t.marker.colorbar) t.marker.showscale = false; });
+    await drawFigure(node, fig, { showlegend: false });
   }
 
   function edited() {

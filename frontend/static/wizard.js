@@ -39,6 +39,7 @@ function renderSteps() {
 async function go(name) {
   if (name !== W.current) history.replaceState(null, "", `#step=${encodeURIComponent(name)}`);
   W.current = name;
+  delete root.dataset.step;
   renderSteps();
   await loadStep();
 }
@@ -89,7 +90,9 @@ function stepSpec(doc) {
 }
 
 async function loadStep() {
-  const doc = await api(stepPath(W.current));
+  const name = W.current;
+  const doc = await api(stepPath(name));
+  if (name !== W.current) return; // the technician has moved on meanwhile
   W.step = doc;
   const spec = stepSpec(doc);
   W.spec = spec;
@@ -112,10 +115,11 @@ async function loadStep() {
   if (views) renderCaptures(doc);
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
   if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
-  renderResults(doc).catch((e) => toast("Plots: " + e.message, "error"));
+  showResults(doc);
   renderOverlay(doc);
   pickJob(doc).catch(() => {});
   renderPublish().catch(() => {});
+  root.dataset.step = name; // the panel shows this step (the browser tests wait for it)
 }
 
 function setButtons(doc, spec) {
@@ -417,6 +421,16 @@ async function cameraPlots(parent, doc, side) {
     rejected: all.map((n) => rejected.includes(n)),
   });
   await drawFigure(plotBox(parent, `plot-bars-${side}`, `Reprojection error per view, ${side} camera`), fig);
+}
+
+/* Results render one at a time (their figures come from the server), the newest document
+ * only: two reloads close together never draw the plots twice. */
+function showResults(doc) {
+  W.resultsDoc = doc;
+  W.resultsChain = (W.resultsChain || Promise.resolve()).then(() => {
+    if (W.resultsDoc !== doc) return null;
+    return renderResults(doc);
+  }).catch((e) => toast("Plots: " + e.message, "error"));
 }
 
 async function renderResults(doc) {

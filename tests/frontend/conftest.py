@@ -116,6 +116,7 @@ def screenshot(page, name: str, *, readme: bool = False, full_page: bool = True,
     docs/images/ for the ones the README and the guides show."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     path = ARTIFACTS / f"{name}.png"
+    page.evaluate("document.getElementById('toast')?.classList.add('hidden')")
     if element is not None:
         element.scroll_into_view_if_needed()
         element.screenshot(path=str(path))

@@ -11,6 +11,7 @@ Screenshots go to tests/artifacts/ and the README's to docs/images/.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -97,15 +98,18 @@ def _wait_step_state(page, name: str, states: tuple[str, ...]) -> None:
     )
 
 
-def _do_step(page, name: str) -> None:
-    """Open step `name`, run its automatic sequence if it has one, solve it, see it done."""
+def _open_step(page, name: str) -> None:
     page.evaluate("(n) => { location.hash = 'step=' + n; }", name)
-    page.wait_for_function("(n) => document.querySelector('#steps li.current')"
-                           "?.dataset.step === n", arg=name)
+    page.wait_for_selector(f"#wizard-root[data-step='{name}']")
     _wait_step_state(page, name, ("ready", "capturing", "done", "stale"))
     page.wait_for_timeout(300)
+
+
+def _do_step(page, name: str, *, run_sequence: bool = True) -> None:
+    """Open step `name`, run its automatic sequence if it has one, solve it, see it done."""
+    _open_step(page, name)
     run = page.locator("#btn-run:not(.hidden)")
-    if run.count() and run.is_enabled():
+    if run_sequence and run.count() and run.is_enabled():
         _click_and_wait_job(page, run)
     solve = page.locator("#btn-solve:not(.hidden)")
     if solve.count():
@@ -118,6 +122,13 @@ def _do_step(page, name: str) -> None:
     print(f"step {name}: done")
 
 
+def _publish(page) -> None:
+    page.evaluate("document.getElementById('toast').classList.add('hidden')")
+    page.click("#btn-publish")
+    page.wait_for_function("() => document.getElementById('toast').textContent"
+                           ".includes('Published version')")
+
+
 def _step_shots(page, shoot, name: str) -> None:
     """The plots of a solved step render (plotly's SVG); the guides' screenshots."""
     if name in ("intrinsics", "stereo", "camera-to-world"):
@@ -127,10 +138,13 @@ def _step_shots(page, shoot, name: str) -> None:
     page.evaluate("window.scrollTo(0, 0)")
     page.wait_for_timeout(500)
     if name == "intrinsics":
+        page.set_viewport_size({"width": 1280, "height": 1700})  # the live view and coverage
+        page.wait_for_timeout(800)
         shoot(page, "wizard", readme=True, full_page=False)
+        page.set_viewport_size({"width": 1280, "height": 900})
         shoot(page, "intrinsics-results", element=page.locator("#results-card"))
     elif name == "stereo":
-        shoot(page, "stereo-step", readme=True, full_page=False)
+        shoot(page, "stereo-step", readme=True, element=page.locator("#live-card"))
     elif name == "kinematic":
         shoot(page, "kinematic-measurements", readme=True,
               element=page.locator("#measurements-card"))
@@ -175,6 +189,16 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     assert page.get_attribute("#steps li.current", "data-step") == first
     assert page.locator("#captures .capture-thumb").count() == before + 1
 
+    # Auto-capture: the simulated board holds still, so one view is taken, and no more
+    # until the board has moved.
+    page.check("#auto-capture")
+    page.wait_for_function(
+        "(n) => document.querySelectorAll('#captures .capture-thumb').length > n",
+        arg=before + 1, timeout=60_000)
+    page.uncheck("#auto-capture")
+    page.wait_for_timeout(1500)
+    assert len(page.request.get(step_url).json()["captures"]) == before + 2
+
     for name in names:
         try:
             _do_step(page, name)
@@ -189,9 +213,7 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     # Publish, showing the difference from the current version.
     page.wait_for_selector("#publish-table")
     page.wait_for_function("() => !document.getElementById('btn-publish').disabled")
-    page.click("#btn-publish")
-    page.wait_for_selector("#toast.ok")
-    assert "Published version" in page.inner_text("#toast")
+    _publish(page)
     calib = page.request.get(f"{server.url}/api/v1/modules/m1/calibration")
     assert calib.status == 200 and calib.json()["version"] >= 1
     page.goto(server.url + "/")
@@ -238,12 +260,36 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     sid = int(page.url.rsplit("/", 1)[1])
     session = page.request.get(f"{server.url}/api/v1/sessions/{sid}").json()
     assert session["kind"] == "daily"
-    for step in session["steps"]:
-        _do_step(page, step["name"])
+    drive, offsets = (s["name"] for s in session["steps"])
+    _open_step(page, drive)
+    run = page.locator("#btn-run")
+    _click_and_wait_job(page, run)
+    # The deviations table: export as CSV, import it back (the same readings, source csv).
+    page.wait_for_selector("#measurements tbody tr[data-key]")
+    with page.expect_download() as got:
+        page.click("#csv-export")
+    csv_text = Path(got.value.path()).read_text()
+    assert csv_text.splitlines()[0] == "key,dx_mm,dy_mm,source"
+    rows = len(csv_text.splitlines()) - 1
+    assert rows == page.locator("#measurements tbody tr[data-key]").count() > 0
+    upload = Path(got.value.path()).with_name("readings.csv")
+    upload.write_text(csv_text)
+    page.set_input_files("#csv-import", str(upload))
+    page.wait_for_function("() => document.getElementById('toast').textContent"
+                           ".includes('Imported')")
+    page.wait_for_function("() => document.querySelector('#measurements tbody td:last-child')"
+                           "?.textContent === 'csv'")
+    _do_step(page, drive, run_sequence=False)
+    _do_step(page, offsets)
+    # Redo the offsets: back to be solved again.
+    redo = page.locator("#btn-redo")
+    redo.click()
+    redo.click()  # the second press confirms
+    _wait_step_state(page, offsets, ("ready", "capturing", "stale"))
+    _do_step(page, offsets)
     page.wait_for_selector("#publish-table")
     if page.is_enabled("#btn-publish"):
-        page.click("#btn-publish")
-        page.wait_for_selector("#toast.ok")
+        _publish(page)
     shoot(page, "daily-check", readme=True, full_page=False)
     page.goto(server.url + "/modules/m1/history")
     page.wait_for_selector("body[data-loaded='1']")
