@@ -199,3 +199,34 @@ def test_review_drops_a_sample_with_its_reason_and_saves_the_set(clients, full) 
     kept = configurations_from_dict(
         tech.get(f"/api/v1/sessions/{new}/handeye/configurations").json())
     assert len(kept.ids) == 2
+
+
+def test_the_live_overlay_shows_the_ball_and_its_predictions_where_the_api_says(clients, full):
+    import cv2
+
+    # the daily session: as built is the full calibration (the power cycle moved the encoders
+    # since), updated is the daily one
+    tech = clients["technician"]
+    sid = next(s["id"] for s in tech.get("/api/v1/sessions", params={"module_id": "r1"}).json()
+               if s["kind"] == "handeye-daily")
+    rig = clients.app.state.calbench.rigs["r1"]
+    with rig.lock:
+        rig.fixture.operator_step(7)  # the scripted operator holds the arm in view
+    live = tech.get(f"/api/v1/sessions/{sid}/handeye/live.json").json()
+    assert live["found"] is True, live["reason"]
+    assert live["distance_after_m"] < 3e-3 < 0.01 < live["distance_before_m"]
+    assert set(live["stages_s"]) == {"models", "depth", "ball", "predictions"}
+    shot = tech.get(f"/api/v1/sessions/{sid}/handeye/live.jpg")
+    assert shot.status_code == 200 and shot.headers["content-type"] == "image/jpeg"
+    image = cv2.imdecode(np.frombuffer(shot.content, np.uint8), cv2.IMREAD_COLOR)
+    width = image.shape[1] // 2
+
+    def colour(side: str, key: str) -> np.ndarray:
+        u, v = np.rint(live["pixels"][side][key]).astype(int)
+        return image[v, u + (width if side == "right" else 0)].astype(int)
+
+    for side in ("left", "right"):  # red measured (BGR), on top of its predictions
+        b, g, r = colour(side, "measured")
+        assert r > 150 and g < 100 and b < 100, (side, b, g, r)
+    b, g, r = colour("left", "before")  # the as-built prediction, blue, centimetres away
+    assert b > 150 and g < 100 and r < 100, (b, g, r)

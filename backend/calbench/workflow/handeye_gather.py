@@ -1,5 +1,6 @@
-"""Hand-eye sessions of a module whose cameras ride on a neck (seed 001): the procedures, the two
-ways of gathering, the live overlay's numbers, and what a session solves and publishes.
+"""Hand-eye sessions of a module whose cameras ride on a neck (seed 001; the procedures are in
+workflow/handeye.py): the two ways of gathering, the live overlay's numbers, the review, and
+what a session solves (workflow/handeye_solve.py) and publishes.
 
 A sample is one still pose: the arm's joints (n,) rad, the neck's (m,) rad and the sphere's
 centre found in the right camera frame r (3,) m with its std, stored as a capture of the
