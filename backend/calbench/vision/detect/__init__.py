@@ -1,5 +1,7 @@
 """Target detectors: pixel features in the order of their target's `object_points()`: checkerboard
-corners, the dot grid's dots, and colour blobs (fruit); a detector run over one camera's images.
+corners, the dot grid's dots, ChArUco corners, circle grids, and colour blobs (fruit); a detector
+run over one camera's images. `detect_board` detects any board and returns the one kind of
+detection (`BoardDetection`: ids, image points, board points) that the solvers take.
 
 Callers import from the package (`calbench.vision.detect.NAME`), never a submodule.
 """
@@ -15,6 +17,16 @@ from calbench.vision.detect.blobs import (
     detect_blobs,
     hsv_mask,
 )
+from calbench.vision.detect.board import (
+    BoardImages,
+    detect_board,
+    detect_board_images,
+    require_board_found,
+)
+from calbench.vision.detect.charuco import (
+    MIN_CORNERS,
+    detect_charuco,
+)
 from calbench.vision.detect.chessboard import (
     COARSE_SIDE_PX,
     MIN_COARSE_SPACING_PX,
@@ -23,6 +35,12 @@ from calbench.vision.detect.chessboard import (
     detect_chessboard,
     extends_beyond,
     refine_corners,
+)
+from calbench.vision.detect.circlegrid import (
+    detect_circlegrid,
+)
+from calbench.vision.detect.detection import (
+    BoardDetection,
 )
 from calbench.vision.detect.dotgrid import (
     MATCH_RADIUS,
@@ -46,12 +64,15 @@ from calbench.vision.detect.images import (
 __all__ = [
     "Blob",
     "BlobDetection",
+    "BoardDetection",
+    "BoardImages",
     "COARSE_SIDE_PX",
     "ChessboardDetection",
     "DetectedImages",
     "DotGridDetection",
     "MATCH_RADIUS",
     "MIN_COARSE_SPACING_PX",
+    "MIN_CORNERS",
     "RejectedBlob",
     "RejectedDot",
     "SEED_CHILI_HSV",
@@ -59,8 +80,12 @@ __all__ = [
     "canonical_order",
     "common_dots",
     "detect_blobs",
+    "detect_board",
+    "detect_board_images",
+    "detect_charuco",
     "detect_chessboard",
     "detect_chessboard_images",
+    "detect_circlegrid",
     "detect_dotgrid",
     "detect_images",
     "dot_mask",
@@ -68,6 +93,7 @@ __all__ = [
     "hsv_mask",
     "image_names",
     "refine_corners",
+    "require_board_found",
     "require_found",
     "to_gray",
 ]

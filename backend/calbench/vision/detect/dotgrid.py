@@ -105,7 +105,9 @@ def dot_mask(
     return on.astype(np.uint8) * 255
 
 
-def _weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.float64]:
+def weighted_centre(gray: NDArray[np.uint8], box, dark: bool) -> NDArray[np.float64]:
+    """Sub-pixel centre (2,) px of the dot in box (x, y, w, h) px: the centroid of the grey
+    levels scaled between the paper around it (0) and the darkest ink (1)."""
     x, y, w, h = box
     x0, y0 = max(x - 2, 0), max(y - 2, 0)
     x1, y1 = min(x + w + 2, gray.shape[1]), min(y + h + 2, gray.shape[0])
@@ -129,7 +131,7 @@ def _blobs(gray, mask, dark: bool, min_area_px: float):
     rejected: list[RejectedDot] = []
     for k in range(1, n):
         x, y, w, h, area = (int(v) for v in stats[k])
-        c = _weighted_centre(gray, (x, y, w, h), dark)
+        c = weighted_centre(gray, (x, y, w, h), dark)
         reason = None
         if area < min_area_px:
             reason = f"too small: {area} px < {min_area_px:.0f} px"

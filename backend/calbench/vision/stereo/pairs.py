@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 
 from calbench.geometry.se3 import invert, rotation_angle
 from calbench.vision.camera import CameraModel
-from calbench.vision.detect import detect_chessboard, detect_dotgrid
+from calbench.vision.detect import detect_board
 from calbench.vision.stereo.calibrate import board_pose
-from calbench.vision.targets import Checkerboard, DotGrid
+from calbench.vision.targets import Board, CharucoTarget, CircleGrid
 
 TargetPoints = tuple[NDArray[np.float64], NDArray[np.float64]]
 """A detection: target points (N, 3) metres and their pixels (N, 2)."""
@@ -89,19 +89,29 @@ def align_right_labels(
     return out
 
 
-def target_points(image: NDArray[np.uint8], target: Checkerboard | DotGrid) -> TargetPoints | None:
-    """Detect a checkerboard or dot grid in an image; (object points, pixels) or None."""
-    if isinstance(target, DotGrid):
-        det = detect_dotgrid(image, target)
-        return (det.object_points(target), det.points) if det.found else None
-    cb = detect_chessboard(image, target)
-    return (target.object_points(), cb.corners) if cb.found and cb.corners is not None else None
+def board_symmetries(target: Board) -> tuple[float, ...]:
+    """Rotations (rad) about the target's z axis under which its detections may be relabelled:
+    none for a ChArUco board (every corner has its id), a half turn for an asymmetric circle
+    grid, else `target_symmetries`."""
+    if isinstance(target, CharucoTarget):
+        return (0.0,)
+    if isinstance(target, CircleGrid) and target.asymmetric:
+        return (0.0, np.pi)
+    return target_symmetries(target.cols, target.rows)
+
+
+def target_points(image: NDArray[np.uint8], target: Board) -> TargetPoints | None:
+    """Detect any board in an image (`detect.detect_board`); (object points (N, 3) m, pixels
+    (N, 2)) or None."""
+    return detect_board(image, target).points()
 
 
 def common_points(
     a: TargetPoints, b: TargetPoints
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Object points (N, 3) found in both detections and their pixels (N, 2) in each."""
+    """Object points (N, 3) found in both detections and their pixels (N, 2) in each: the
+    features matched by their board point, which is their id (a ChArUco pair may see two
+    different parts of the board)."""
     (obj_a, uv_a), (obj_b, uv_b) = a, b
     key_a = {tuple(np.round(p, 9)): i for i, p in enumerate(obj_a)}
     pairs = [(key_a[k], j) for j, k in enumerate(map(tuple, np.round(obj_b, 9))) if k in key_a]

@@ -27,11 +27,11 @@ from calbench.vision.intrinsics import IntrinsicsResult, calibrate_intrinsics, c
 from calbench.vision.stereo.calibrate import StereoResult, board_pose, calibrate_stereo
 from calbench.vision.stereo.pairs import (
     TargetPoints,
+    board_symmetries,
     stereo_views,
     target_points,
-    target_symmetries,
 )
-from calbench.vision.targets import Checkerboard, DotGrid
+from calbench.vision.targets import Board, board_name, dot_radius
 
 MIN_PAIRS = 3
 """Fewest images of each camera, and fewest pairs with the target found in both, that a rig is
@@ -70,9 +70,10 @@ class RigCalibration:
     pairs: tuple[int, ...]
 
 
-def target_name(target: Checkerboard | DotGrid) -> str:
-    """"chessboard" or "dotgrid", as the command line names the target in its messages."""
-    return "dotgrid" if isinstance(target, DotGrid) else "chessboard"
+def target_name(target: Board) -> str:
+    """The board's `--board` name ("chessboard", "dotgrid", "charuco", ...), as the command
+    line names the target in its messages."""
+    return board_name(target)
 
 
 def _calibrate(
@@ -111,7 +112,7 @@ def calibrate_camera_views(
 
 
 def _camera(
-    side: str, detections, size, target: Checkerboard | DotGrid, min_pairs: int
+    side: str, detections, size, target: Board, min_pairs: int
 ) -> CameraCalibration:
     found = sum(d is not None for d in detections)
     if found < min_pairs:
@@ -119,8 +120,7 @@ def _camera(
             f"the {target_name(target)} was found in only {found} of {len(detections)} {side} "
             f"images; need at least {min_pairs}"
         )
-    radius = target.dot_radius if isinstance(target, DotGrid) else 0.0
-    return calibrate_camera_views(detections, size, dot_radius=radius)
+    return calibrate_camera_views(detections, size, dot_radius=dot_radius(target))
 
 
 def calibrate_rig_views(
@@ -128,7 +128,7 @@ def calibrate_rig_views(
     detections_r: Sequence[TargetPoints | None],
     image_size_l: tuple[int, int],
     image_size_r: tuple[int, int],
-    target: Checkerboard | DotGrid,
+    target: Board,
     *,
     refine_intrinsics: bool = True,
     min_pairs: int = MIN_PAIRS,
@@ -150,7 +150,7 @@ def calibrate_rig_views(
     right = _camera("right", detections_r, image_size_r, target, min_pairs)
     cam_l, cam_r = left.result.camera, right.result.camera
     sv = stereo_views(left.detections, right.detections, cam_l, cam_r,
-                      target_symmetries(target.cols, target.rows))
+                      board_symmetries(target))
     if len(sv.pairs) < min_pairs:
         raise InvalidInputError(
             f"the {target_name(target)} was found in both images of only {len(sv.pairs)} of "
@@ -164,7 +164,7 @@ def calibrate_rig_views(
 def calibrate_rig(
     images_l: Iterable[NDArray[np.uint8]],
     images_r: Iterable[NDArray[np.uint8]],
-    target: Checkerboard | DotGrid,
+    target: Board,
     *,
     names_l: Sequence[str] | None = None,
     names_r: Sequence[str] | None = None,
@@ -172,7 +172,7 @@ def calibrate_rig(
     min_pairs: int = MIN_PAIRS,
 ) -> RigCalibration:
     """A stereo rig from image pairs (uint8 BGR (H, W, 3), pair k = images_l[k], images_r[k];
-    iterables, so a file reader may yield them one at a time) of a checkerboard or dot grid.
+    iterables, so a file reader may yield them one at a time) of any board.
 
     names_l, names_r: the images' names in messages (default "image N"). The left images are
     all detected first, then the right ones; then `calibrate_rig_views`.
