@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import io
+import threading
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, File, Query, Response, UploadFile
@@ -320,9 +321,12 @@ def preview(session_id: SessionId, db: DbDep) -> dict[str, Any]:
 
 
 @router.post("/sessions/{session_id}/publish", status_code=201, **role("technician"))
-def do_publish(session_id: SessionId, db: DbDep, user: UserDep) -> dict[str, Any]:
+def do_publish(session_id: SessionId, db: DbDep, user: UserDep,
+               state: StateDep) -> dict[str, Any]:
     """Publish the session as the module's next calibration version."""
     pub = publish.publish_session(db, session_id, user.name)
+    if state.viewer is not None:  # the 3D view shows the new calibration
+        threading.Thread(target=state.viewer.refresh, name="viewer-refresh", daemon=True).start()
     return {"module_id": pub.module_id, "version": pub.version,
             "published_at": pub.document["published_at"]}
 
