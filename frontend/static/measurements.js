@@ -8,20 +8,20 @@ const Measurements = (() => {
 
   const dotKey = (seq) => "c" + String(seq).padStart(3, "0");
 
-  function dotLabel(c) {
+  function dotLabel(c, step) {
     const m = c.meta || {};
     const parts = [];
     if (m.dot != null) parts.push(`dot ${m.dot}`);
-    if (m.height != null) parts.push(`at ${Math.round(m.height * (m.height < 10 ? 1000 : 1))} mm`);
-    if (m.model) parts.push(m.model === "before" ? "nominal arm" : "calibrated arm");
-    return parts.join(" ") || `capture ${c.seq}`;
+    if (m.height != null) parts.push(`${Math.round(m.height * (m.height < 10 ? 1000 : 1))} mm`);
+    if (m.model && step === "verification") parts.push(m.model === "before" ? "nominal arm" : "calibrated");
+    return parts.join(", ") || `capture ${c.seq}`;
   }
 
   function rowsOf(doc) {
     const read = new Map((doc.measurements || []).map((m) => [m.key, m]));
     return (doc.captures || []).filter((c) => c.joints && !c.dropped).map((c) => {
       const key = dotKey(c.seq), m = read.get(key) || {};
-      return { key, label: dotLabel(c), dx: m.dx ?? null, dy: m.dy ?? null, source: m.source || "",
+      return { key, label: dotLabel(c, doc.name), dx: m.dx ?? null, dy: m.dy ?? null, source: m.source || "",
         xy: (c.meta || {}).xy_g || null };
     });
   }
@@ -42,7 +42,7 @@ const Measurements = (() => {
       const cells = editable
         ? [el("td", {}, mmInput(dx, m.key, "dx")), el("td", {}, mmInput(dy, m.key, "dy"))]
         : [el("td", {}, dx == null ? "–" : dx.toFixed(2)), el("td", {}, dy == null ? "–" : dy.toFixed(2))];
-      return el("tr", { dataset: { key: m.key } }, el("td", {}, `${m.key} · ${m.label}`), ...cells,
+      return el("tr", { dataset: { key: m.key } }, el("td", {}, m.key, " ", el("span", { class: "muted" }, m.label)), ...cells,
         el("td", { class: "muted" }, m.source));
     }));
     if (!rows.length) body.append(el("tr", {}, el("td", { colspan: 4, class: "muted" }, "No marker dots yet: drive the arm to the dots first.")));

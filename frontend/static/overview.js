@@ -52,7 +52,12 @@ function moduleCard(mod, status, index) {
   if (canWrite()) {
     const full = el("button", { type: "button", class: "start-full", onclick: (e) => start(e.currentTarget, mod.id, "full") }, "Full calibration");
     const daily = el("button", { type: "button", class: "secondary start-daily", onclick: (e) => start(e.currentTarget, mod.id, "daily") }, "Daily check");
-    card.append(el("div", { class: "buttons" }, full, daily));
+    const others = Object.entries(PROCS).filter(([kind]) => kind !== "full" && kind !== "daily");
+    const other = others.length ? el("select", {
+      class: "start-other", "aria-label": "Start another kind of session",
+      onchange: (e) => { const kind = e.currentTarget.value; e.currentTarget.value = ""; if (kind) start(e.currentTarget, mod.id, kind); },
+    }, el("option", { value: "" }, "Other session…"), others.map(([kind, p]) => el("option", { value: kind }, p.title || kind))) : null;
+    card.append(el("div", { class: "buttons" }, full, daily), other);
   }
   card.append(el("a", { href: `/modules/${encodeURIComponent(mod.id)}/history` }, "History and drift"));
   return card;
@@ -63,8 +68,11 @@ async function start(button, moduleId, kind) {
   location.href = `/sessions/${session.id}`;
 }
 
+let PROCS = {};
+
 async function loadOverview() {
   await requireUser();
+  PROCS = await api("/ui/procedures");
   const list = document.getElementById("modules");
   const summary = document.getElementById("overview-summary");
   let modules = await api("/modules");

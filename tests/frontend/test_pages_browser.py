@@ -271,7 +271,10 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     csv_text = Path(got.value.path()).read_text()
     assert csv_text.splitlines()[0] == "key,dx_mm,dy_mm,source"
     rows = len(csv_text.splitlines()) - 1
-    assert rows == page.locator("#measurements tbody tr[data-key]").count() > 0
+    assert rows > 0
+    page.wait_for_function(  # the table shows every dot of the CSV (once the step reloaded)
+        "(n) => document.querySelectorAll('#measurements tbody tr[data-key]').length === n",
+        arg=rows)
     upload = Path(got.value.path()).with_name("readings.csv")
     upload.write_text(csv_text)
     page.set_input_files("#csv-import", str(upload))

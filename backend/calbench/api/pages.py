@@ -120,13 +120,14 @@ def figure(name: str, body: dict[str, Any] = Body(...)) -> dict[str, Any]:  # no
 
 @router.get("/ui/procedures")
 def procedures() -> dict[str, Any]:
-    """Each session kind's steps as the workflow defines them (name, title, needs, capture,
-    target, solver), so the wizard knows which steps have a solver without a copy of its own."""
+    """Each session kind's title and steps as the workflow defines them (name, title, needs,
+    capture, target, solver), so the pages know the kinds and which steps have a solver
+    without a copy of their own."""
     return {
-        kind: [
+        kind: {"title": proc.title, "steps": [
             {"name": s.name, "title": s.title, "needs": list(s.needs), "capture": s.capture,
              "target": s.target, "min_captures": s.min_captures, "solver": s.solver}
             for s in proc.steps
-        ]
+        ]}
         for kind, proc in PROCEDURES.items()
     }
