@@ -1,4 +1,4 @@
-"""`calbench calibrate intrinsics`: one camera's intrinsics from checkerboard images."""
+"""`calbench calibrate intrinsics`: one camera's intrinsics from images of any board."""
 
 from __future__ import annotations
 
@@ -8,12 +8,24 @@ from typing import Annotated
 import typer
 
 from calbench.cli import calibrate_app
+from calbench.cli._board import (
+    DEFAULT_DICTIONARY,
+    BoardOpt,
+    ColsOpt,
+    DictionaryOpt,
+    DotRadiusOpt,
+    MarkerOpt,
+    RowsOpt,
+    SquareOpt,
+    board_from_options,
+)
 from calbench.errors import InvalidInputError
 from calbench.io.camera_format import EXPORTS, camera_to_dict, export_camera, write_camera
 from calbench.io.images import read_images
-from calbench.vision.detect import detect_chessboard_images, require_found
-from calbench.vision.intrinsics import DIST_NAMES, IntrinsicsResult, calibrate_intrinsics
-from calbench.vision.targets import Checkerboard
+from calbench.vision.detect import detect_board_images, require_board_found
+from calbench.vision.intrinsics import DIST_NAMES, IntrinsicsResult
+from calbench.vision.stereo import calibrate_camera_views
+from calbench.vision.targets import dot_radius as board_dot_radius
 
 
 def summary(result: IntrinsicsResult, n_images: int, rejected: list[tuple[str, str]]) -> str:
@@ -37,14 +49,15 @@ def summary(result: IntrinsicsResult, n_images: int, rejected: list[tuple[str, s
 
 @calibrate_app.command("intrinsics")
 def calibrate_intrinsics_command(
-    images: Annotated[list[Path], typer.Argument(help="Checkerboard images of one camera.")],
+    images: Annotated[list[Path], typer.Argument(help="Images of the board, one camera.")],
     out: Annotated[Path, typer.Option("--out", help="Output calbench/camera@1 JSON file.")],
-    board: Annotated[str, typer.Option("--board", help="Target type: chessboard.")] = (
-        "chessboard"
-    ),
-    cols: Annotated[int, typer.Option("--cols", help="Inner corners along a row.")] = 9,
-    rows: Annotated[int, typer.Option("--rows", help="Inner corners along a column.")] = 6,
-    square: Annotated[float, typer.Option("--square", help="Square side in metres.")] = 0.08,
+    board: BoardOpt = "chessboard",
+    cols: ColsOpt = 9,
+    rows: RowsOpt = 6,
+    square: SquareOpt = 0.08,
+    marker: MarkerOpt = None,
+    dictionary: DictionaryOpt = DEFAULT_DICTIONARY,
+    dot_radius: DotRadiusOpt = None,
     export: Annotated[
         str | None, typer.Option("--export", help="Also write opencv-yaml or ros-camera-info.")
     ] = None,
@@ -52,24 +65,23 @@ def calibrate_intrinsics_command(
         str, typer.Option("--distortion", help="auto, k1k2, k1k2p1p2, k1k2p1p2k3 or rational.")
     ] = "auto",
 ) -> None:
-    """Calibrate one camera's intrinsics (Zhang + Levenberg-Marquardt) from checkerboard images."""
-    if board != "chessboard":
-        raise InvalidInputError(f"unsupported board {board!r} for intrinsics; use chessboard")
+    """Calibrate one camera's intrinsics (Zhang + Levenberg-Marquardt) from images of a board."""
     if export is not None and export not in EXPORTS:
         raise InvalidInputError(
             f"unknown export format {export!r}; use one of {', '.join(EXPORTS)}"
         )
-    target = Checkerboard(cols=cols, rows=rows, square=square)
-    detected = detect_chessboard_images(
+    target = board_from_options(board, cols, rows, square, marker=marker,
+                                dictionary=dictionary, dot_radius=dot_radius)  # fmt: skip
+    detected = detect_board_images(
         read_images(images, desc="detecting"), target, names=[p.name for p in images]
     )
-    require_found(detected, target)
-    found = detected.found
-    object_points = [target.object_points()] * len(found)
-    result = calibrate_intrinsics(
-        object_points, detected.corners(found), detected.image_size, distortion=distortion
-    )
-    names = [detected.names[i] for i in found]
+    require_board_found(detected, target)
+    calibrated = calibrate_camera_views(
+        [d.points() for d in detected.detections], detected.image_size,
+        dot_radius=board_dot_radius(target), distortion=distortion,
+    )  # fmt: skip
+    result = calibrated.result
+    names = [detected.names[i] for i in calibrated.found]
     not_found = detected.not_found()
     doc = camera_to_dict(
         result.camera, result=result, view_names=names, rejected_before=not_found

@@ -8,9 +8,12 @@ next option. The two sets must pair up: the same number of files, and names that
 "left"/"right" (or a leading "l"/"r" token) are removed, e.g. left01.jpg <-> right01.jpg or
 left/img_07.png <-> right/img_07.png (`io.images.pair_files`). The calibration is
 `vision.stereo.calibrate_rig`: each camera's intrinsics from all of its images in which the
-target was found, the rig from the pairs found in both. `--board dotgrid` takes the seed's dot
-grid (`--cols 17 --rows 13 --square 0.05`, square = dot pitch, and `--dot-radius 0.008`), whose
-centroids are corrected for perspective and distortion (0 turns the correction off).
+target was found, the rig from the pairs found in both. The board options are every command's
+(`cli/_board.py`): `--board dotgrid` takes the seed's dot grid (`--cols 17 --rows 13 --square
+0.05`, square = dot pitch, and `--dot-radius 0.008`), whose centroids are corrected for
+perspective and distortion (0 turns the correction off), as are a circle grid's (`circles`,
+`acircles`); `--board charuco` (`--marker`, `--dictionary`) matches a pair by corner id, so the
+two cameras may each see a different part of the board.
 By default both cameras' intrinsics are refined with the rig (the embedded cameras and their std
 are then the stereo bundle's), so the rig's std account for the intrinsics' uncertainty;
 `--fix-intrinsics` holds each camera's own calibration fixed, as cv2.stereoCalibrate does by
@@ -27,11 +30,21 @@ import numpy as np
 import typer
 
 from calbench.cli import calibrate_app
+from calbench.cli._board import (
+    DEFAULT_DICTIONARY,
+    BoardOpt,
+    ColsOpt,
+    DictionaryOpt,
+    DotRadiusOpt,
+    MarkerOpt,
+    RowsOpt,
+    SquareOpt,
+    board_from_options,
+)
 from calbench.errors import InvalidInputError
 from calbench.io.images import pair_files, read_images
 from calbench.io.stereo_format import export_stereo_opencv_yaml, rig_to_dict, write_stereo
 from calbench.vision.stereo import StereoResult, calibrate_rig
-from calbench.vision.targets import Checkerboard, DotGrid
 
 EXPORTS = ("opencv-yaml",)
 
@@ -74,20 +87,6 @@ def summary(res: StereoResult, n_pairs: int, rejected: list[tuple[str, str]]) ->
     )
 
 
-def _target(
-    board: str, cols: int, rows: int, square: float, dot_radius: float
-) -> Checkerboard | DotGrid:
-    """The target the options name (board checked by the caller); InvalidInputError for a dot
-    radius of half the pitch or more."""
-    if board == "chessboard":
-        return Checkerboard(cols, rows, square)
-    if not 0 <= dot_radius < square / 2:
-        raise InvalidInputError(
-            f"--dot-radius must be >= 0 and below half the pitch ({square / 2} m), "
-            f"got {dot_radius} m"
-        )
-    return DotGrid(cols, rows, square, dot_radius)
-
 
 @calibrate_app.command(
     "stereo",
@@ -96,13 +95,13 @@ def _target(
 def calibrate_stereo_command(
     ctx: typer.Context,
     out: Annotated[Path, typer.Option("--out", help="Output calbench/stereo@1 JSON file.")],
-    board: Annotated[str, typer.Option("--board", help="chessboard or dotgrid.")] = "chessboard",
-    cols: Annotated[int, typer.Option("--cols", help="Inner corners (dots) along a row.")] = 9,
-    rows: Annotated[int, typer.Option("--rows", help="Inner corners (dots) along a column.")] = 6,
-    square: Annotated[float, typer.Option("--square", help="Square side or pitch, m.")] = 0.08,
-    dot_radius: Annotated[
-        float, typer.Option("--dot-radius", help="Dot radius, m (dotgrid; 0: no correction).")
-    ] = DotGrid().dot_radius,
+    board: BoardOpt = "chessboard",
+    cols: ColsOpt = 9,
+    rows: RowsOpt = 6,
+    square: SquareOpt = 0.08,
+    marker: MarkerOpt = None,
+    dictionary: DictionaryOpt = DEFAULT_DICTIONARY,
+    dot_radius: DotRadiusOpt = None,
     export: Annotated[str | None, typer.Option("--export", help="Also write opencv-yaml.")] = None,
     fix_intrinsics: Annotated[
         bool,
@@ -112,11 +111,10 @@ def calibrate_stereo_command(
     ] = False,
 ) -> None:
     """Calibrate a stereo rig: --left L... --right R... (the files following each flag)."""
-    if board not in ("chessboard", "dotgrid"):
-        raise InvalidInputError(f"unsupported board {board!r}; use chessboard or dotgrid")
     if export is not None and export not in EXPORTS:
         raise InvalidInputError(f"unknown export format {export!r}; use {', '.join(EXPORTS)}")
-    target = _target(board, cols, rows, square, dot_radius)
+    target = board_from_options(board, cols, rows, square, marker=marker,
+                                dictionary=dictionary, dot_radius=dot_radius)  # fmt: skip
     pairs = pair_files(*split_sides(list(ctx.args)))
     names_l, names_r = [p.name for p, _ in pairs], [q.name for _, q in pairs]
     cal = calibrate_rig(

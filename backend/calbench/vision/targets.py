@@ -218,6 +218,7 @@ class CircleGrid:
     spacing, so a row's circles are 2 spacing apart and alternate rows are offset by one
     spacing (OpenCV's sample convention). dot_radius: metres (None: a quarter of the nearest
     neighbours' distance: spacing / 4, or spacing * sqrt(2) / 4 for the asymmetric grid).
+    correct_centroids: whether a calibration removes the dots' centroid bias (`dot_radius`).
     """
 
     cols: int = 4
@@ -225,6 +226,7 @@ class CircleGrid:
     spacing: float = 0.02
     asymmetric: bool = True
     dot_radius: float | None = None
+    correct_centroids: bool = True
 
     def __post_init__(self) -> None:
         if self.cols < 2 or self.rows < 2 or self.cols * self.rows < 6:
@@ -291,5 +293,5 @@ def dot_radius(board: Board) -> float:
     """Radius in metres of a dot board's dots (for the centroid correction); 0 for boards
     whose features are corners."""
     if isinstance(board, CircleGrid):
-        return board.radius
+        return board.radius if board.correct_centroids else 0.0
     return board.dot_radius if isinstance(board, DotGrid) else 0.0

@@ -82,7 +82,7 @@ def require_board_found(detected: BoardImages, board: Board) -> None:
     reasons = [d.reason for d in detected.detections if d.reason]
     hint = next((r for r in reasons if r != "board not found"), None)
     raise InvalidInputError(
-        f"the {board.cols}x{board.rows} {board_name(board)} board was not found in any of the "
+        f"the {board_name(board)} {board.cols}x{board.rows} board was not found in any of the "
         f"{len(detected.names)} images"
         + (f" ({hint.removeprefix('board not found: ')})" if hint else "")
     )

@@ -77,10 +77,15 @@ def target_name(target: Board) -> str:
 
 
 def _calibrate(
-    detections: Sequence[TargetPoints | None], found: Sequence[int], size: tuple[int, int]
+    detections: Sequence[TargetPoints | None],
+    found: Sequence[int],
+    size: tuple[int, int],
+    distortion: str = "auto",
 ) -> IntrinsicsResult:
     views = [d for d in (detections[i] for i in found) if d is not None]
-    return calibrate_intrinsics([v[0] for v in views], [v[1] for v in views], size)
+    return calibrate_intrinsics(
+        [v[0] for v in views], [v[1] for v in views], size, distortion=distortion
+    )
 
 
 def calibrate_camera_views(
@@ -88,15 +93,16 @@ def calibrate_camera_views(
     image_size: tuple[int, int],
     *,
     dot_radius: float = 0.0,
+    distortion: str = "auto",
 ) -> CameraCalibration:
     """Intrinsics from every image in which the target was found (detections: per image
     (object points (N, 3) m, pixels (N, 2)) or None; image_size (width, height) px). With
-    dot_radius > 0 (m, a dot grid) the centroids are corrected at the previous round's poses
-    and the camera recalibrated, DOT_ROUNDS times."""
+    dot_radius > 0 (m, a dot board) the centroids are corrected at the previous round's poses
+    and the camera recalibrated, DOT_ROUNDS times. distortion: as `calibrate_intrinsics`."""
     raw = list(detections)
     found = [i for i, d in enumerate(raw) if d is not None]
     dets = list(raw)
-    result = _calibrate(dets, found, image_size)
+    result = _calibrate(dets, found, image_size, distortion)
     for _ in range(DOT_ROUNDS if dot_radius > 0 else 0):
         dets = list(raw)
         for j, i in enumerate(found):
@@ -107,7 +113,7 @@ def calibrate_camera_views(
                 else board_pose(result.camera, obj, uv)
             )
             dets[i] = (obj, corrected_centroids(result.camera, T_c_g, obj, uv, dot_radius))
-        result = _calibrate(dets, found, image_size)
+        result = _calibrate(dets, found, image_size, distortion)
     return CameraCalibration(result, tuple(found), tuple(dets))
 
 
