@@ -73,3 +73,22 @@ def test_the_event_stream_reports_steps_and_jobs(clients) -> None:
     jobs = [e for kind, e in events if kind == "job"]
     assert jobs and jobs[0]["id"] == job_id and jobs[0]["kind"] == "sequence:kinematic"
     assert 0.0 <= jobs[-1]["progress"] <= 1.0
+
+
+def test_without_a_fixture_the_arm_is_driven_dot_by_dot_and_the_readings_entered(clients) -> None:
+    tech = clients["technician"]
+    sid = tech.post("/api/v1/modules/m1/sessions", json={"kind": "full"}).json()["id"]
+    step = f"/api/v1/sessions/{sid}/steps/kinematic"
+    made = tech.post(f"{step}/dots", json={"height": 0.8, "dot": 110})
+    assert made.status_code == 201, made.text
+    key = made.json()["key"]
+    joints = made.json()["joints"]
+    assert np.allclose(clients["viewer"].get("/api/v1/modules/m1/robot").json()["joints"], joints)
+    put = tech.put(f"{step}/measurements", json=[{"key": key, "dx": 0.0012, "dy": -0.0004}])
+    assert put.status_code == 200
+    readings = tech.get(f"{step}/measurements.csv").text.splitlines()
+    assert readings == ["key,dx_mm,dy_mm,source", f"{key},1.200,-0.400,technician"]
+    before = clients["viewer"].get("/api/v1/modules/m1/robot").json()["joints"]
+    far = tech.post(f"{step}/dots", json={"height": 1.5, "dot": 0})
+    assert far.status_code == 422 and "nothing moved" in far.json()["detail"]
+    assert clients["viewer"].get("/api/v1/modules/m1/robot").json()["joints"] == before

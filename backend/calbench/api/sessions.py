@@ -227,6 +227,23 @@ def _replayed_dots(db, full_session_id: int | None) -> list[dict[str, Any]] | No
     return dots[::3] or None
 
 
+class DotTarget(BaseModel):
+    height: float = Field(..., ge=0.3, le=1.5, description="plate height above the base, m")
+    dot: int = Field(..., ge=0, le=10_000, description="index of the dot on the step's board")
+
+
+@router.post("/sessions/{session_id}/steps/{name}/dots", status_code=201, **role("technician"))
+def drive_to_dot(session_id: SessionId, name: str, body: DotTarget, db: DbDep,
+                 state: StateDep) -> dict[str, Any]:
+    """On a module without an automatic fixture: drive the marker onto a dot (limits checked
+    before anything moves) and record the joints; enter the dot's deviation afterwards."""
+    cal, _, _ = sessions.require_open(db, session_id, name)
+    base, _ = _sequence_plan(db, cal, name)
+    c = capture.drive_to_dot(db, state.rig(cal.module_id), session_id, name,
+                             height=body.height, dot=body.dot, base=base)
+    return _capture_view(c) | {"key": capture.dot_key(c.seq)}
+
+
 class Reading(BaseModel):
     key: str = Field(..., min_length=1, max_length=32)
     dx: float = Field(..., ge=-0.1, le=0.1, description="m")

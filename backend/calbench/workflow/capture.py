@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from sqlmodel import Session
 
-from calbench.errors import ConflictError, InvalidInputError
-from calbench.geometry.se3 import compose, invert
+from calbench.errors import ConflictError, InvalidInputError, LimitError
+from calbench.geometry.se3 import compose, from_rotvec_t, invert, transform_points
 from calbench.hardware.protocols import StereoFrame
 from calbench.io.images import encode_png
 from calbench.io.robot_format import robot_from_dict
@@ -30,7 +30,7 @@ from calbench.vision.stereo import board_pose, target_points
 from calbench.vision.targets import CircularDotArray, DotGrid
 from calbench.viz.coverage import board_tilts_deg
 from calbench.workflow import sessions
-from calbench.workflow.procedures import StepSpec
+from calbench.workflow.procedures import PRESS, StepSpec
 from calbench.workflow.rig import ModuleRig
 from calbench.workflow.targets import default_target
 
@@ -196,6 +196,41 @@ def _store_dot(db, session_id: int, spec: StepSpec, target: dict[str, Any], read
         db, session_id=session_id, step_name=spec.name, source="sim",
         values=[(dot_key(capture.seq), reading.dx, reading.dy)],
     )
+
+
+def drive_to_dot(
+    db: Session, rig: ModuleRig, session_id: int, name: str, *, height: float, dot: int,
+    base: dict[str, Any] | None = None,
+) -> Capture:
+    """On a rig without a fixture: drive the marker onto dot `dot` of the step's board at
+    plate height `height` (m) through the inverse kinematics of the nominal arm (or the
+    calibration `base`), checked against the joint limits before anything moves, and record
+    the joints; the technician then touches off, marks, and enters the dot's deviation (and
+    the dial's reading) in the table under the capture's key."""
+    _, spec, _ = sessions.require_open(db, session_id, name)
+    if spec.capture != "dots":
+        raise ConflictError(f"step {name} captures images, not marker dots")
+    target = DotGrid() if spec.target == "dotgrid" else CircularDotArray()
+    if not 0 <= dot < target.n_points:
+        raise InvalidInputError(f"dot {dot} is not on the board (0 to {target.n_points - 1})")
+    model = robot_from_dict(base["robot"] if base else rig.nominal)
+    T_b_w = np.asarray(base["T_b_w"]) if base else rig.T_b_w_nominal
+    T_w_g = rig.plate.T_w_g(height)
+    xy = target.object_points()[dot, :2]
+    aim_w = compose(T_w_g, from_rotvec_t(np.zeros(3), [xy[0], xy[1], PRESS]))[:3, 3]
+    ik = model.inverse_kinematics(transform_points(T_b_w, aim_w[None, :]))
+    if not ik.success[0]:
+        raise LimitError(f"dot {dot} at {height * 1e3:.0f} mm: {ik.reasons[0]}; nothing moved")
+    rig.move_to(ik.q[0])
+    with rig.lock:
+        joints = rig.robot.read_joints()
+    capture = session_repo.add_capture(
+        db, session_id=session_id, step_name=name, joints=joints.tolist(),
+        meta={"height": height, "dot": dot, "xy_g": xy.tolist(), "T_w_g": T_w_g.tolist(),
+              "dial": PRESS, "model": "after" if base else "nominal"},
+    )
+    sessions.mark_capturing(db, session_id, name)
+    return capture
 
 
 def dot_key(seq: int) -> str:

@@ -14,6 +14,10 @@ from dataclasses import dataclass
 
 from calbench.errors import InvalidInputError
 
+PRESS = 0.004
+"""The marker spring's compression aimed at when touching off, m (seed 000 §4: the dial gauge
+reads it); a marked dot's z error is the dial's reading minus this."""
+
 
 @dataclass(frozen=True)
 class StepSpec:

@@ -38,6 +38,7 @@ from calbench.vision.stereo import (
     triangulate_points,
 )
 from calbench.vision.targets import Checkerboard, DotGrid
+from calbench.workflow.procedures import PRESS
 from calbench.workflow.targets import target_from_dict
 
 
@@ -55,9 +56,7 @@ class Context(Protocol):
 
 Solver = Callable[[Mapping[str, Any], Context], dict[str, Any]]
 
-PRESS = 0.004
-"""The marker spring's compression aimed at when touching off, m: a verification dot's z error
-is the dial's reading minus this."""
+
 
 
 def _detect_side(
@@ -221,12 +220,17 @@ def solve_kinematic(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     """The arm's geometry from the marker dots (seed 000 §4.3): LM on the xyz residuals of the
     marked dots in the world frame, the full variant (every identifiable parameter and the
     base pose T_w_b, the prior given). A kinematic-result@1 document."""
+    from calbench.io.uncertainty_format import arm_uncertainty_to_dict
+    from calbench.solve.uncertainty import arm_uncertainty
+
     ctx.progress(0.1, f"calibrating the arm on {len(inputs['samples'])} marker dots")
     dataset = _dataset(inputs, inputs["samples"], inputs["robot"])
     result = calibrate(dataset, inputs.get("variant", "full"))
     doc = result_to_dict(result)
     doc["residuals_mm"] = (result.evaluation.errors * 1e3).tolist()
     doc["ids"] = list(dataset.ids)
+    # the parameters' covariance, for the arm's term of the transform endpoint's point_base_std
+    doc["arm_uncertainty"] = arm_uncertainty_to_dict(arm_uncertainty(result, dataset))
     return doc
 
 
