@@ -78,13 +78,17 @@ def board_from_options(
             )
         return CharucoTarget(cols, rows, square, marker, dictionary)
     if board in ("circles", "acircles"):
-        return CircleGrid(cols, rows, square, board == "acircles", dot_radius or None,
-                          correct_centroids=dot_radius != 0)  # fmt: skip
+        return CircleGrid(
+            cols,
+            rows,
+            square,
+            board == "acircles",
+            dot_radius or None,
+            correct_centroids=dot_radius != 0,
+        )
     radius = DotGrid().dot_radius if dot_radius is None else dot_radius
     if not 0 <= radius < square / 2:
         raise InvalidInputError(
-            f"--dot-radius must be >= 0 and below half the pitch ({square / 2} m), "
-            f"got {radius} m"
+            f"--dot-radius must be >= 0 and below half the pitch ({square / 2} m), got {radius} m"
         )
     return DotGrid(cols, rows, square, radius)
-

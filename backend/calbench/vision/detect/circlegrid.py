@@ -146,6 +146,19 @@ def _why_not_found(gray: NDArray[np.uint8], board: CircleGrid) -> str:
     )
 
 
+def _find(gray: NDArray[np.uint8], board: CircleGrid, flags: int):
+    """OpenCV's grid (N, 1, 2) or None. Its search is brittle (one grey level can flip it):
+    its default blob detector and the clustering search are tried when the first fails."""
+    for extra, detector in ((0, _blob_detector()), (0, None), (cv2.CALIB_CB_CLUSTERING, None)):
+        kwargs = {} if detector is None else {"blobDetector": detector}
+        ok, found = cv2.findCirclesGrid(  # type: ignore[call-overload]
+            gray, (board.cols, board.rows), flags=flags | extra, **kwargs
+        )
+        if ok and found is not None:
+            return found
+    return None
+
+
 def detect_circlegrid(image: NDArray[np.uint8], board: CircleGrid) -> BoardDetection:
     """Find every circle of `board` in an image (uint8 (H, W) grey or (H, W, 3) BGR; dark
     circles on light paper).
@@ -157,17 +170,17 @@ def detect_circlegrid(image: NDArray[np.uint8], board: CircleGrid) -> BoardDetec
     """
     gray = to_gray(image)
     flags = cv2.CALIB_CB_ASYMMETRIC_GRID if board.asymmetric else cv2.CALIB_CB_SYMMETRIC_GRID
-    centres = None
-    # OpenCV's grid search is brittle (one grey level can flip it): its default blob detector
-    # and the clustering search are tried when the first attempt fails.
-    for extra, detector in ((0, _blob_detector()), (0, None), (cv2.CALIB_CB_CLUSTERING, None)):
-        kwargs = {} if detector is None else {"blobDetector": detector}
-        ok, found = cv2.findCirclesGrid(  # type: ignore[call-overload]
-            gray, (board.cols, board.rows), flags=flags | extra, **kwargs
-        )
-        if ok and found is not None:
-            centres = found
+    centres = _find(gray, board, flags)
+    for factor in (2, 4):
+        # OpenCV's grid search fails on very large dots (a print scanned at 10 px/mm): look
+        # again in a reduced copy, and refine the centres at full resolution below
+        if centres is not None or min(gray.shape) < 240 * factor:
             break
+        small = cv2.resize(gray, None, fx=1.0 / factor, fy=1.0 / factor,
+                           interpolation=cv2.INTER_AREA)  # fmt: skip
+        found = _find(small, board, flags)  # type: ignore[arg-type]
+        if found is not None:
+            centres = (found.reshape(-1, 2) + 0.5) * factor - 0.5
     if centres is None:
         return BoardDetection.missing(_why_not_found(gray, board))
     points, areas, blobs = _refine(gray, centres.reshape(-1, 2).astype(np.float64))
