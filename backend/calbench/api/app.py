@@ -27,7 +27,7 @@ from calbench.api import (
     sessions,
 )
 from calbench.api.security import LoginLimiter, load_secret
-from calbench.api.site import open_sim_modules
+from calbench.api.site import open_sim_modules, open_site_modules
 from calbench.api.site_robonaut import open_robonaut_module
 from calbench.api.state import AppState
 from calbench.settings import Settings
@@ -59,9 +59,12 @@ def build_state(settings: Settings) -> AppState:
     state = AppState(settings=settings, engine=engine, blobs=BlobStore(settings.blob_dir),
                      huey=huey, secret=load_secret(settings.data_dir),
                      limiter=LoginLimiter(settings.login_attempts_per_minute))
+    if settings.site_file is not None:
+        with state.db() as db:
+            state.rigs.update(open_site_modules(db, settings.site_file))
     if settings.sim:
         with state.db() as db:
-            state.rigs = open_sim_modules(db, settings.sim, settings.sim_seed)
+            state.rigs.update(open_sim_modules(db, settings.sim, settings.sim_seed))
     if settings.sim_robonaut:
         with state.db() as db:
             state.rigs.update(open_robonaut_module(db, settings.sim_seed,
@@ -107,6 +110,9 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
             page_routes = None  # type: ignore[assignment]
         if page_routes is not None:
             app.include_router(page_routes.router)
+            from calbench.api import handeye_pages  # the hand-eye and lab-test pages
+
+            app.include_router(handeye_pages.router)
     return app
 
 

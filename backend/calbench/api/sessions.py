@@ -179,6 +179,7 @@ def run(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[st
     views, or drive the marker over the dots): a job in this server, which owns the robot."""
     cal, spec, _ = sessions.require_open(db, session_id, name)
     rig = state.rig(cal.module_id)
+    capture.require_fixture(rig)
     base, dots = _sequence_plan(db, cal, name)
 
     def work(ctx: jobs.JobContext) -> None:

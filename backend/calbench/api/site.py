@@ -14,7 +14,8 @@ from calbench.errors import InvalidInputError
 from calbench.hardware.registry import open_adapter
 from calbench.hardware.sim import get_module
 from calbench.hardware.sim.lab_fruit import SimLabFixture
-from calbench.io.robot_format import robot_to_dict
+from calbench.hardware.site import load_site, open_module
+from calbench.io.robot_format import read_robot, robot_to_dict
 from calbench.store import modules as module_repo
 from calbench.workflow.rig import ModuleRig, rig_from_settings
 
@@ -54,4 +55,31 @@ def open_sim_modules(db: Session, n: int, seed: int = 0) -> dict[str, ModuleRig]
         camera = open_adapter(settings["camera"]["adapter"], "camera", settings["camera"])
         fixture = SimLabFixture(get_module(SIM_PRESET, seed, module_id), seed)  # + lab test
         rigs[module_id] = rig_from_settings(module_id, settings, robot, camera, fixture)
+    return rigs
+
+
+def open_site_modules(db: Session, site_file) -> dict[str, ModuleRig]:
+    """Store and open the modules of a site file (hardware/site.py): each through its adapters,
+    with its nominal arm and T_b_w from the file's `nominal` table (needed to drive the marker
+    before any calibration) and the plate's reference from `plate`; no fixture: the technician
+    mounts, tilts and reads."""
+    site = load_site(site_file)
+    rigs = {}
+    for position, m in enumerate(site.modules):
+        if "robot" not in m.nominal or "T_b_w" not in m.nominal:
+            raise InvalidInputError(
+                f"{site_file}: module {m.id} needs a [modules.nominal] table with robot (a "
+                "calbench/robot@1 file) and T_b_w (4x4) to be calibrated"
+            )
+        settings = {
+            "robot": {"adapter": m.robot.adapter, **m.robot.settings},
+            "camera": {"adapter": m.camera.adapter, **m.camera.settings},
+            "nominal": {"robot": robot_to_dict(read_robot(m.nominal["robot"])),
+                        "T_b_w": m.nominal["T_b_w"]},
+            "plate": dict(m.plate),
+        }
+        module_repo.upsert_module(db, module_id=m.id, name=m.name, harvester=site.name,
+                                  position=position, hardware=settings)
+        robot, camera = open_module(m)
+        rigs[m.id] = rig_from_settings(m.id, settings, robot, camera)
     return rigs

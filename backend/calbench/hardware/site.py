@@ -47,7 +47,7 @@ from calbench.errors import InvalidInputError
 from calbench.hardware.protocols import Robot, StereoCamera
 from calbench.hardware.registry import adapter_names, open_adapter
 
-_MODULE_KEYS = {"id", "name", "robot", "camera"}
+_MODULE_KEYS = {"id", "name", "robot", "camera", "nominal", "plate"}
 
 
 @dataclass(frozen=True)
@@ -60,12 +60,18 @@ class AdapterConfig:
 
 @dataclass(frozen=True)
 class ModuleConfig:
-    """One harvester module: its id, display name, robot and stereo camera."""
+    """One harvester module: its id, display name, robot and stereo camera; `nominal` what is
+    known of it before calibrating ("robot": the robot@1 file of the nominal arm, resolved
+    against the site file's folder, "T_b_w": the nominal world-to-base transform, 4x4 rows)
+    and `plate` where the constraint plate's reference setting is ("T_w_ref", "h_ref",
+    "heights"); both optional tables."""
 
     id: str
     name: str
     robot: AdapterConfig
     camera: AdapterConfig
+    nominal: Mapping[str, Any] = field(default_factory=dict)
+    plate: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -91,11 +97,12 @@ def load_site(path: str | Path, *, known_adapters: list[str] | None = None) -> S
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InvalidInputError(f"cannot read the site configuration {path}: {exc}") from exc
-    return parse_site(text, source=str(path), known_adapters=known_adapters)
+    return parse_site(text, source=str(path), known_adapters=known_adapters, folder=path.parent)
 
 
 def parse_site(
-    text: str, *, source: str = "<site configuration>", known_adapters: list[str] | None = None
+    text: str, *, source: str = "<site configuration>", known_adapters: list[str] | None = None,
+    folder: Path | None = None,
 ) -> SiteConfig:
     """Parse and check a site configuration given as TOML text; `source` names it in errors.
 
@@ -111,7 +118,8 @@ def parse_site(
     if not isinstance(modules_raw, list) or not modules_raw:
         raise InvalidInputError(f"{source}: needs at least one [[modules]] entry")
     modules = tuple(
-        _module(_table(m, f"modules[{i}]", source), f"modules[{i}]", source, known)
+        _module(_table(m, f"modules[{i}]", source), f"modules[{i}]", source, known,
+                folder or Path.cwd())
         for i, m in enumerate(modules_raw)
     )
     seen: set[str] = set()
@@ -129,7 +137,9 @@ def open_module(module: ModuleConfig) -> tuple[Robot, StereoCamera]:
     return robot, camera
 
 
-def _module(raw: dict[str, Any], where: str, source: str, known: list[str]) -> ModuleConfig:
+def _module(
+    raw: dict[str, Any], where: str, source: str, known: list[str], folder: Path
+) -> ModuleConfig:
     unknown = sorted(set(raw) - _MODULE_KEYS)
     if unknown:
         raise InvalidInputError(
@@ -145,11 +155,16 @@ def _module(raw: dict[str, Any], where: str, source: str, known: list[str]) -> M
             raise InvalidInputError(f"{source}: {where}.{role} is missing (module '{module_id}')")
         devices[role] = _adapter(_table(raw[role], f"{where}.{role}", source), f"{where}.{role}",
                                  source, known)  # fmt: skip
+    nominal = dict(_table(raw.get("nominal", {}), f"{where}.nominal", source))
+    if "robot" in nominal:
+        nominal["robot"] = str(folder / _string(nominal["robot"], f"{where}.nominal.robot", source))
     return ModuleConfig(
         id=module_id,
         name=_string(raw.get("name", module_id), f"{where}.name", source),
         robot=devices["robot"],
         camera=devices["camera"],
+        nominal=MappingProxyType(nominal),
+        plate=MappingProxyType(dict(_table(raw.get("plate", {}), f"{where}.plate", source))),
     )
 
 

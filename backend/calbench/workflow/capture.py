@@ -115,16 +115,22 @@ def run_sequence(
     step's own choice.
     """
     _, spec, _ = sessions.require_open(db, session_id, name)
-    if rig.fixture is None:
-        raise ConflictError(
-            f"module {rig.module_id} has no automatic fixture: the technician presents the "
-            "board and marks the dots; capture each view and enter the readings"
-        )
+    require_fixture(rig)
     if spec.capture in ("views", "pose"):
         return _present_views(db, blobs, rig, session_id, spec, progress)
     if spec.capture == "dots":
         return _mark(db, rig, session_id, spec, progress, base, dots)
     raise ConflictError(f"step {name} captures nothing; solve it")
+
+
+def require_fixture(rig: ModuleRig) -> None:
+    """ConflictError saying what to do instead when the module has no automatic fixture."""
+    if rig.fixture is None:
+        raise ConflictError(
+            f"module {rig.module_id} has no automatic fixture: the technician presents the "
+            "board and marks the dots; capture each view, drive to each dot and enter the "
+            "readings"
+        )
 
 
 def _present_views(db, blobs, rig: ModuleRig, session_id: int, spec: StepSpec,
