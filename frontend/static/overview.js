@@ -6,9 +6,8 @@
 const PLACES = ["front left", "front right", "rear left", "rear right"];
 
 function placeName(status, index) {
-  const pos = status.position ?? index;
-  const place = PLACES[pos] || PLACES[index] || `position ${pos}`;
-  return `Position ${Number(pos) + 1} · ${place}`;
+  const pos = Number(status.position ?? index);
+  return PLACES[pos] ? `Position ${pos + 1} · ${PLACES[pos]}` : `Position ${pos + 1}`;
 }
 
 function driftFacts(status) {
@@ -47,7 +46,7 @@ function moduleCard(mod, status, index) {
   );
   if (active != null) {
     card.append(el("p", {}, pill(`session ${active} open`, "info"), " ",
-      el("a", { href: `/sessions/${active}`, class: "resume" }, "Continue it")));
+      el("a", { href: `/sessions/${active}`, class: "resume" }, canWrite() ? "Continue it" : "Look at it")));
   }
   if (canWrite()) {
     const full = el("button", { type: "button", class: "start-full", onclick: (e) => start(e.currentTarget, mod.id, "full") }, "Full calibration");
@@ -65,7 +64,7 @@ function moduleCard(mod, status, index) {
 
 async function start(button, moduleId, kind) {
   const session = await act(button, () => api(`/modules/${encodeURIComponent(moduleId)}/sessions`, { method: "POST", json: { kind } }));
-  location.href = `/sessions/${session.id}`;
+  location.href = `/sessions/${session.id}`; // the wizard, or the session kind's own page
 }
 
 let PROCS = {};
@@ -73,7 +72,6 @@ let PROCS = {};
 async function loadOverview() {
   await requireUser();
   PROCS = await api("/ui/procedures");
-  const list = document.getElementById("modules");
   const summary = document.getElementById("overview-summary");
   let modules = await api("/modules");
   if (modules && modules.modules) modules = modules.modules;
@@ -81,9 +79,17 @@ async function loadOverview() {
     api(`/modules/${encodeURIComponent(m.id)}/status`).catch((e) => ({ error: e.message }))));
   const rows = modules.map((m, i) => ({ m, s: statuses[i] || {}, i }));
   rows.sort((a, b) => (a.s.position ?? a.i) - (b.s.position ?? b.i));
-  list.replaceChildren(...rows.map(({ m, s, i }) => moduleCard(m, s, i)));
-  const harvester = rows.find((r) => r.s.harvester)?.s.harvester;
-  if (harvester) document.getElementById("harvester-name").textContent = harvester.charAt(0).toUpperCase() + harvester.slice(1);
+  // One box per harvester, its modules in their places.
+  const groups = new Map();
+  for (const r of rows) {
+    const h = r.s.harvester || "";
+    if (!groups.has(h)) groups.set(h, []);
+    groups.get(h).push(r);
+  }
+  document.getElementById("harvesters").replaceChildren(...[...groups].map(([name, group]) => el("section",
+    { class: "harvester", dataset: { harvester: name } },
+    el("span", { class: "harvester-label" }, name ? name.charAt(0).toUpperCase() + name.slice(1) : "Modules"),
+    el("div", { class: "modules" }, group.map(({ m, s }, k) => moduleCard(m, s, k))))));
   const due = rows.filter((r) => r.s.full_due).length;
   summary.textContent = `${modules.length} modules` + (due ? `; a full calibration is due on ${due}.` : "; none is due for a full calibration.")
     + (canWrite() ? "" : " You are logged in as a viewer: you can look at everything and change nothing.");

@@ -13,7 +13,7 @@ const W = {
 };
 const FINAL_JOB = ["done", "failed", "cancelled", "interrupted"];
 const CAPTURING = ["ready", "capturing", "stale", "failed"];
-const TARGET_NAMES = { checkerboard: "checkerboard", dotgrid: "dot grid", circular: "circular dot array", sphere: "the ball in the hand" };
+const TARGET_NAMES = { checkerboard: "checkerboard", dotgrid: "dot grid", circular: "circular dot array" };
 
 const $ = (id) => document.getElementById(id);
 const stepPath = (name) => `/sessions/${SID}/steps/${encodeURIComponent(name)}`;
@@ -47,7 +47,7 @@ async function go(name) {
 async function loadSession() {
   W.session = await api(`/sessions/${SID}`);
   const s = W.session;
-  $("session-title").textContent = `${s.kind === "daily" ? "Daily check" : s.kind === "full" ? "Full calibration" : s.kind} of ${s.module_name || s.module_id}`;
+  $("session-title").textContent = `${s.kind === "daily" ? "Daily check" : s.kind === "full" ? "Full calibration" : s.title || s.kind} of ${s.module_id}`;
   $("session-sub").replaceChildren(
     `Session ${s.id} · ${s.state} · started ${fmtTime(s.created_at)}${s.created_by ? " by " + s.created_by : ""}` +
     (s.base_version != null ? ` · from version ${s.base_version}` : " · no version published before") + " · ",
@@ -107,15 +107,12 @@ async function loadStep() {
 
   const views = spec.capture === "views" || spec.capture === "pose";
   const dots = spec.capture === "dots";
-  const sphere = spec.capture === "sphere";
-  $("live-card").classList.toggle("hidden", !views && !sphere);
-  $("samples-card").classList.toggle("hidden", !sphere);
+  $("live-card").classList.toggle("hidden", !views);
   $("coverage-card").classList.toggle("hidden", !views);
   $("captures-card").classList.toggle("hidden", !views);
   $("measurements-card").classList.toggle("hidden", !dots);
   setButtons(doc, spec);
-  if (views) startLive(spec.target); else if (sphere) startLive("sphere"); else stopLive();
-  if (sphere) renderSamples(doc);
+  if (views) startLive(spec.target); else stopLive();
   if (views) renderCaptures(doc);
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
   if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
@@ -132,14 +129,8 @@ function setButtons(doc, spec) {
   if (run) {
     run.classList.toggle("hidden", !spec.capture);
     run.disabled = !capturing;
-    run.textContent = spec.capture === "dots" ? "Drive the arm to the dots"
-      : spec.capture === "sphere" ? "Drive the configurations" : "Run the automatic sequence";
+    run.textContent = spec.capture === "dots" ? "Drive the arm to the dots" : "Run the automatic sequence";
   }
-  const op = $("btn-operator");
-  if (op) { op.classList.toggle("hidden", spec.capture !== "sphere"); op.disabled = !capturing; }
-  if (cap) cap.textContent = spec.capture === "sphere" ? "Log this pose" : "Capture";
-  const auto = $("auto-capture");
-  if (auto) auto.closest("label").classList.toggle("hidden", spec.capture === "sphere");
   if (solve) {
     // A step without a solver (the daily drive) is checked and accepted by the same call.
     solve.dataset.solver = spec.solver;
@@ -181,16 +172,12 @@ function startLive(target) {
   const live = { target, module: W.session.module_id, stop: false, prev: null, still: 0, armed: true, busy: false, url: null };
   W.live = live;
   $("live-target").textContent = TARGET_NAMES[target] ? `(${TARGET_NAMES[target]})` : "";
-  $("live-img").alt = target === "sphere" ? "Live view: the left image with the ball measured (red) and predicted (blue), the right camera's depth map with the updated prediction (green)" : "Live stereo view (left and right), detections drawn";
   const img = $("live-img"), badge = $("live-badge");
   const tick = async () => {
     if (live.stop) return;
     try {
       const q = target ? `?target=${encodeURIComponent(target)}` : "";
-      const url0 = target === "sphere" ? `/sessions/${SID}/handeye/live.jpg`
-        : `/modules/${encodeURIComponent(live.module)}/frame.jpg${q}`;
-      const res = await api(url0, { raw: true });
-      if (target === "sphere" && (live.n = (live.n || 0) + 1) % 3 === 1) liveNumbers().catch(() => {});
+      const res = await api(`/modules/${encodeURIComponent(live.module)}/frame.jpg${q}`, { raw: true });
       const found = res.headers.get("x-calbench-found") ?? res.headers.get("x-found");
       const blob = await res.blob();
       if (live.stop) return;
@@ -204,7 +191,7 @@ function startLive(target) {
       live.still = diff < STILL_DIFF ? live.still + 1 : 0;
       if (diff > MOVED_DIFF) live.armed = true;
       const seen = found == null ? null : found === "1" || found === "true";
-      if (target !== "sphere") badge.textContent = (seen === null ? "" : seen ? "board found · " : "board not found · ") + (live.still >= STILL_FRAMES ? "still" : "moving");
+      badge.textContent = (seen === null ? "" : seen ? "board found · " : "board not found · ") + (live.still >= STILL_FRAMES ? "still" : "moving");
       badge.classList.toggle("found", seen === true);
       $("still-note").textContent = live.still >= STILL_FRAMES ? "The board is still." : "Hold the board still to capture.";
       const auto = $("auto-capture");
@@ -230,8 +217,7 @@ function stopLive() {
 async function capture(button, how = "manual") {
   if (W.live) W.live.busy = true;
   try {
-    const target = W.spec.capture === "sphere" ? `/sessions/${SID}/handeye/observe` : stepPath(W.current) + "/captures";
-    const cap = await act(button, () => api(target, { method: "POST", json: {} }));
+    const cap = await act(button, () => api(stepPath(W.current) + "/captures", { method: "POST", json: {} }));
     const n = cap && cap.seq != null ? ` ${cap.seq}` : "";
     const f = (cap && cap.found) || {};
     const missed = ["left", "right"].filter((side) => f[side] && !f[side].found);
@@ -241,75 +227,6 @@ async function capture(button, how = "manual") {
   } finally {
     if (W.live) W.live.busy = false;
   }
-}
-
-/* ---------- hand-eye: the ball in the hand ---------- */
-
-/* The live overlay's numbers (GET .../handeye/live.json): found or why not, and how far each
- * prediction lies from the measured ball. */
-async function liveNumbers() {
-  const n = await api(`/sessions/${SID}/handeye/live.json`);
-  const mm = (m) => (m == null ? "–" : fmtMM(m * 1000, 1));
-  $("live-badge").textContent = n.found
-    ? `ball found · as built ${mm(n.distance_before_m)} · updated ${mm(n.distance_after_m)}`
-    : `ball not found: ${n.reason || ""}`;
-  $("live-badge").classList.toggle("found", !!n.found);
-  $("live-img").dataset.overlay = JSON.stringify(n.pixels || {});
-}
-
-function renderSamples(doc) {
-  const caps = captureList(doc);
-  const kept = caps.filter((c) => !c.dropped);
-  $("samples-count").textContent = `(${kept.length} kept${caps.length > kept.length ? `, ${caps.length - kept.length} dropped` : ""})`;
-  const body = document.querySelector("#samples tbody");
-  body.replaceChildren(...caps.slice().reverse().map((c) => {
-    const m = c.meta || {};
-    return el("tr", { class: c.dropped ? "muted" : "", dataset: { seq: c.seq } },
-      el("td", {}, el("button", { type: "button", class: "small secondary", onclick: () => reviewSample(c.seq) }, `#${c.seq}`)),
-      el("td", {}, (m.source || "") + (m.config_id ? ` ${m.config_id}` : "") + (c.dropped ? ` · dropped: ${c.dropped}` : "")),
-      el("td", {}, m.rms_m == null ? "–" : (m.rms_m * 1000).toFixed(2)),
-      el("td", {}, m.n_inliers ?? "–"));
-  }));
-  if (!caps.length) body.append(el("tr", {}, el("td", { colspan: 4, class: "muted" }, "No sample yet.")));
-}
-
-/* A logged sample again (GET .../handeye/samples/{seq}): the ball measured and predicted in
- * both images, drawn as the overlay's colours on the image frame, and the distances. */
-async function reviewSample(seq) {
-  const s = await api(`/sessions/${SID}/handeye/samples/${seq}`);
-  const box = $("sample-review");
-  const mm = (m) => (m == null ? "–" : fmtMM(m * 1000, 1));
-  const figs = [];
-  for (const side of ["left", "right"]) {
-    const px = (s.pixels || {})[side];
-    if (!px || !px.measured) continue;
-    figs.push(el("figure", { class: "overlay", dataset: { side } }, pointsSvg(px, s.image_size), el("figcaption", { class: "muted" }, `${side} image`)));
-  }
-  box.replaceChildren(el("h3", {}, `Sample #${seq}`),
-    numbers([["Predicted as built → measured", mm(s.distance_before_m)], ["Predicted updated → measured", mm(s.distance_after_m)],
-      ["Dropped", s.dropped || "no"]]), ...figs);
-  box.dataset.seq = String(seq);
-}
-
-/* Points of the overlay (measured red, before blue, after green, white pairs) as SVG over the
- * image's pixel frame (no image: a review of the numbers). */
-function pointsSvg(px, size) {
-  const NS = "http://www.w3.org/2000/svg";
-  const [w, h] = size || [640, 480];
-  const svg = document.createElementNS(NS, "svg");
-  svg.setAttribute("viewBox", `-0.5 -0.5 ${w} ${h}`);
-  svg.setAttribute("class", "overlay-svg");
-  const add = (tag, attrs) => { const n = document.createElementNS(NS, tag); for (const [k, v] of Object.entries(attrs)) n.setAttribute(k, v); svg.append(n); return n; };
-  add("rect", { x: -0.5, y: -0.5, width: w, height: h, fill: "#222" });
-  const m = px.measured, r = Math.max(4, Math.round(Math.min(w, h) / 80));
-  for (const [key, colour] of [["before", "#3366ff"], ["after", "#00c040"]]) {
-    const p = px[key];
-    if (!p) continue;
-    add("line", { x1: m[0], y1: m[1], x2: p[0], y2: p[1], stroke: "white", "stroke-width": 1.5 });
-    add("circle", { cx: p[0], cy: p[1], r, fill: "none", stroke: colour, "stroke-width": 2.5, "data-kind": key });
-  }
-  add("circle", { cx: m[0], cy: m[1], r, fill: "none", stroke: "red", "stroke-width": 2.5, "data-kind": "measured" });
-  return svg;
 }
 
 /* ---------- captures and coverage ---------- */
@@ -481,13 +398,6 @@ async function startJob(button, action, what) {
   await refresh();
 }
 
-async function startHandeyeJob(button, action, body, what) {
-  const job = await act(button, () => api(`/sessions/${SID}/handeye/${action}`, { method: "POST", json: body }));
-  if (job && job.job_id) followJob({ id: job.job_id });
-  toast(`${what} started.`, "info");
-  await refresh();
-}
-
 /* ---------- results ---------- */
 
 function numberRow(label, value) { return el("tr", {}, el("th", {}, label), el("td", { class: "num" }, value)); }
@@ -583,18 +493,6 @@ async function renderResults(doc) {
           const f = isAngle(p.name) ? (v) => fmtDeg(v, 3) : (v) => fmtMM(v * 1000, 2);
           return el("tr", {}, el("td", {}, p.name), el("td", {}, f(p.nominal)), el("td", {}, f(p.estimate)), el("td", {}, f(p.std)));
         })))));
-    }
-    if (r.train && r.heldout && r.per_configuration) { // hand-eye (seed 001, Experiment 3)
-      nums.prepend(numbers([
-        ["Training configurations: as built → calibrated", `${fmtMM(r.train.mean_before_m * 1000)} → ${fmtMM(r.train.mean_after_m * 1000)} (${r.train.n})`],
-        ["Held-out configurations: as built → calibrated", `${fmtMM(r.heldout.mean_before_m * 1000)} → ${fmtMM(r.heldout.mean_after_m * 1000)} (${r.heldout.n})`],
-      ]));
-      const rows = r.per_configuration;
-      await drawFigure(plotBox(plots, "plot-train-heldout", "Error per configuration after calibration"), await figure("train_vs_heldout", {
-        ids: rows.map((x) => x.id), unit: "mm",
-        train_err: rows.map((x) => (x.set === "train" ? x.after_m * 1000 : null)),
-        heldout_err: rows.map((x) => (x.set === "heldout" ? x.after_m * 1000 : null)),
-      }));
     }
     const err = r.residuals_mm || (r.samples || []).map((s) => s.error * 1000);
     if (err.length) await drawFigure(plotBox(plots, "plot-residuals", "Errors of the marked dots"),
@@ -733,10 +631,7 @@ async function renderPublish() {
 function wire() {
   const on = (id, fn) => { const b = $(id); if (b) b.addEventListener("click", (e) => fn(e.currentTarget)); };
   on("btn-capture", (b) => capture(b));
-  on("btn-run", (b) => (W.spec.capture === "sphere"
-    ? startHandeyeJob(b, "configurations/run", {}, "Driving the configurations")
-    : startJob(b, "run", W.spec.capture === "dots" ? "Driving the arm to the dots" : "The automatic sequence")));
-  on("btn-operator", (b) => startHandeyeJob(b, "operator/run", { n: 20 }, "The scripted operator"));
+  on("btn-run", (b) => startJob(b, "run", W.spec.capture === "dots" ? "Driving the arm to the dots" : "The automatic sequence"));
   on("btn-solve", (b) => startJob(b, "solve", "The solver"));
   on("btn-redo", (b) => {
     if (b.dataset.confirm !== "1") {
@@ -754,11 +649,18 @@ function wire() {
   }));
 }
 
+// Sessions with pages of their own (api/handeye_pages.py): the wizard hands over to them.
+const OWN_PAGES = { "handeye-full": "handeye", "handeye-daily": "handeye", labtest: "labtest" };
+
 async function main() {
   await requireUser();
   W.procedures = await api("/ui/procedures");
   wire();
   await loadSession();
+  if (OWN_PAGES[W.session.kind]) {
+    location.replace(`/sessions/${SID}/${OWN_PAGES[W.session.kind]}`);
+    return;
+  }
   listen();
   await loadStep();
   window.addEventListener("hashchange", () => {

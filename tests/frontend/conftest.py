@@ -58,7 +58,8 @@ def browser(playwright_api):
 
 @pytest.fixture(scope="session")
 def server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator[Server]:
-    """The workbench with four simulated modules, serving on a free port until the session ends."""
+    """The workbench with a simulated harvester of four modules, serving on a free port until
+    the session ends."""
     import uvicorn
     from sqlmodel import Session
 

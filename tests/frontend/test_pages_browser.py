@@ -41,12 +41,14 @@ def test_overview_shows_the_four_modules_with_their_state(context, server, login
     page = context.new_page()
     errors = _watch_errors(page)
     login(page, server, "tech")
-    cards = page.locator(".module-card")
-    assert cards.count() == 4
-    ids = [cards.nth(i).get_attribute("data-module-id") for i in range(4)]
     modules = page.request.get(server.url + "/api/v1/modules").json()
+    cards = page.locator(".module-card")
+    assert cards.count() == len(modules)
+    ids = [cards.nth(i).get_attribute("data-module-id") for i in range(len(modules))]
     assert sorted(ids) == sorted(m["id"] for m in modules)
-    for i in range(4):
+    harvester = page.locator(".harvester").first  # the kiwifruit harvester, its four modules
+    assert harvester.locator(".module-card").count() == 4
+    for i in range(len(modules)):
         card = cards.nth(i)
         assert card.locator("[data-field=version]").inner_text()
         assert card.locator("[data-field=due]").inner_text() in {"due", "not due"} or card.locator(
@@ -61,8 +63,8 @@ def test_a_viewer_sees_everything_and_no_controls(context, server, login, shoot)
     page = context.new_page()
     errors = _watch_errors(page)
     login(page, server, "viewer")
-    assert page.locator(".module-card").count() == 4
-    assert page.locator("button.start-full, button.start-daily").count() == 0
+    assert page.locator(".harvester").first.locator(".module-card").count() == 4
+    assert page.locator("button.start-full, button.start-daily, select.start-other").count() == 0
     assert page.inner_text("#user-role") == "viewer"
     shoot(page, "overview-viewer")
     # The API refuses a viewer whatever the page shows.
