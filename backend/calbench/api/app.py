@@ -110,6 +110,9 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
             page_routes = None  # type: ignore[assignment]
         if page_routes is not None:
             app.include_router(page_routes.router)
+            from calbench.api import handeye_pages  # the hand-eye and lab-test pages
+
+            app.include_router(handeye_pages.router)
     return app
 
 

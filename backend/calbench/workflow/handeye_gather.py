@@ -491,6 +491,7 @@ def overlay_numbers(head: Head, ball: BallMeasurement | None, q: NDArray[np.floa
                 float(np.linalg.norm(np.asarray(p) - measured))
     out["pixels"] = {side: {k: None if v is None else v.tolist() for k, v in d.items()}
                      for side, d in pixels.items()}
+    out["image_size"] = [int(v) for v in head.stereo.camera_r.image_size]
     out["_pixels"] = pixels  # arrays for drawing; the route leaves them out of the JSON
     return out
 

@@ -39,7 +39,8 @@ def lab_positions(module: SimModule, rng: np.random.Generator, n: int,
                   unreachable: int = 0) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Centres (n + unreachable, 3) m in the world and which the true arm reaches: reachable
     ones within 0.3 m of the plate's reference centre, at most 0.05 m below the fruit line,
-    unreachable ones farther out and higher (a joint outside its limits); DegenerateDataError
+    unreachable ones farther out, up to 30 mm above the fruit line (a fruit higher would
+    touch the canopy and be seen in part), a joint outside its limits; DegenerateDataError
     when the rig's view holds too few."""
     centre = module.spec.T_w_ref[:3, 3]
     arm = module.arm.readings_model()
@@ -47,7 +48,7 @@ def lab_positions(module: SimModule, rng: np.random.Generator, n: int,
     out: list[NDArray[np.float64]] = []
     reach: list[bool] = []
     for want, spread, dz, wanted_reach in ((n, 0.3, (-0.05, 0.0), True),
-                                            (unreachable, 0.5, (-0.3, 0.1), False)):
+                                            (unreachable, 0.5, (-0.3, 0.03), False)):
         got = 0
         p = centre + np.column_stack([rng.uniform(-spread, spread, (draws, 2)),
                                       rng.uniform(*dz, draws)])
