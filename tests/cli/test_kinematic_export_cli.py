@@ -22,6 +22,7 @@ def _run(argv: list[str]) -> int:
     return int(exc.value.code or 0)
 
 
+@pytest.mark.usefixtures("shared_data")
 def test_export_urdf_writes_the_calibrated_arm_in_the_measurement_frame(tmp_path: Path,
                                                                          capsys) -> None:
     out = tmp_path / "result.json"
