@@ -37,9 +37,18 @@ Conventions of every command:
 - Lengths are in metres, angles in radians. The files are described in [formats.md](formats.md).
 - `calbench --version` prints `calbench X.Y.Z`.
 
-Boards (`--board`): `chessboard` counts inner corners with `--cols` and `--rows`, with the
-square side `--square` in metres. `dotgrid` is the kiwifruit grid of dots (13 x 17 dots, 50 mm
-apart).
+Boards (`--board`, the same options on every command that takes a board):
+
+- `chessboard`: `--cols` and `--rows` count inner corners; `--square` is the square side (m).
+- `charuco`: `--cols` and `--rows` count squares, as OpenCV's `CharucoBoard` does; `--square`
+  and `--marker` (m); `--dictionary` an OpenCV name such as `DICT_6X6_250`.
+- `circles` and `acircles`: symmetric and asymmetric circle grids; `--cols` and `--rows` count
+  circles; `--square` is the centre spacing (m).
+- `dotgrid`: the kiwifruit grid of dots (17 along x, 13 along y, 50 mm apart:
+  `--cols 17 --rows 13 --square 0.05`). `--dot-radius` (m) corrects the dots' centroids for
+  perspective and lens distortion.
+
+`calbench target print` writes any of these boards at true scale, to print.
 
 `calbench serve` runs the workbench (API, pages, 3D view); `calbench demo` serves four
 simulated modules with demo users. The generator adds every new command to this page.
