@@ -173,7 +173,7 @@ async function mountViser(slot, title = "3D view") {
     slot.append(el("p", { class: "muted" }, "The 3D view is not running on this server."));
     return null;
   }
-  const frame = el("iframe", { class: "viser-frame", src: url, title, loading: "lazy", id: slot.id + "-frame" });
+  const frame = el("iframe", { class: "viser-frame", src: url, title, id: slot.id + "-frame" });
   slot.append(frame, el("p", { class: "muted" }, el("a", { href: url, target: "_blank", rel: "noopener" }, "Open the 3D view on its own")));
   return frame;
 }

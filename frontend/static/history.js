@@ -34,9 +34,16 @@
     const threshold = mmOf(status, "drift_threshold") ?? (checks.length ? checks[checks.length - 1].threshold : null);
     const note = document.getElementById("drift-note");
     if (checks.length && threshold != null) {
-      await drawFigure("drift-plot", await figure("drift_chart", {
+      const fig = await figure("drift_chart", {
         dates: checks.map((c) => c.at), drift: checks.map((c) => c.drift), threshold, unit: "mm",
-      }));
+      });
+      // The threshold across the whole plot too (one check alone spans no time), and a day
+      // either side of the checks.
+      const t = checks.map((c) => Date.parse(c.at)), day = 86400e3;
+      await drawFigure("drift-plot", fig, {
+        shapes: [...(fig.layout.shapes || []), { type: "line", xref: "paper", x0: 0, x1: 1, y0: threshold, y1: threshold, line: { color: "#d62728", dash: "dash", width: 1 } }],
+        xaxis: { ...(fig.layout.xaxis || {}), type: "date", range: [new Date(Math.min(...t) - day).toISOString(), new Date(Math.max(...t) + day).toISOString()] },
+      });
       note.textContent = `${checks.length} published daily checks; above ${fmtMM(threshold, 1)} a full calibration is due.`;
     } else {
       note.textContent = "No daily check has been published for this module yet.";

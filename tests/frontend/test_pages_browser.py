@@ -161,7 +161,7 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     page = context.new_page()
     errors = _watch_errors(page)
     login(page, server, "tech")
-    shoot(page, "overview", readme=True)
+    shoot(page, "overview-before")
     page.locator(".module-card[data-module-id='m1'] button.start-full").click()
     page.wait_for_url(re.compile(r".*/sessions/\d+$"))
     page.wait_for_selector("body[data-loaded='1']")
@@ -220,7 +220,10 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     assert calib.status == 200 and calib.json()["version"] >= 1
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-loaded='1']")
-    page.wait_for_timeout(1500)
+    page.frame_locator("#viser-slot-frame").locator("canvas").first.wait_for(timeout=60_000)
+    page.locator("#viser-slot").scroll_into_view_if_needed()  # viser draws once it is seen
+    page.wait_for_timeout(4000)
+    page.evaluate("window.scrollTo(0, 0)")
     shoot(page, "overview", readme=True)
     assert not errors, errors
 
@@ -295,12 +298,12 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     page.wait_for_selector("#publish-table")
     if page.is_enabled("#btn-publish"):
         _publish(page)
-    shoot(page, "daily-check", readme=True, full_page=False)
+    shoot(page, "daily-wizard", full_page=False)
     page.goto(server.url + "/modules/m1/history")
     page.wait_for_selector("body[data-loaded='1']")
     if page.request.get(server.url + "/api/v1/modules/m1/calibration").json().get("daily"):
         page.wait_for_selector("#drift-plot .main-svg")
-    shoot(page, "history", readme=True)
+    shoot(page, "daily-check", readme=True)  # the module's history: versions and drift
     assert not errors, errors
 
 
