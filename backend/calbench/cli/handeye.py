@@ -12,16 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 
 from calbench.cli import calibrate_app
 from calbench.errors import InvalidInputError
-from calbench.geometry.se3 import invert, to_quat_t
-from calbench.io._document import write_document
-from calbench.io.handeye_run_format import hand_eye_run_to_dict
-from calbench.io.pose_streams_format import read_pose_csv, read_transform_pairs
-from calbench.solve.handeye_run import pair_streams, run_hand_eye
 
 SETUPS = {"eye-in-hand": "eye_in_hand", "eye-to-hand": "eye_to_hand"}
 ROBOT_POSES = ("hand-in-base", "base-in-hand")
@@ -57,6 +51,15 @@ def calibrate_hand_eye_command(
     robust: Annotated[bool, typer.Option(help="drop outlier pairs, with the reason")] = True,
 ) -> None:
     """Hand-eye calibration from recorded robot and camera poses."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    import numpy as np
+
+    from calbench.geometry.se3 import invert, to_quat_t
+    from calbench.io._document import write_document
+    from calbench.io.handeye_run_format import hand_eye_run_to_dict
+    from calbench.io.pose_streams_format import read_pose_csv, read_transform_pairs
+    from calbench.solve.handeye_run import pair_streams, run_hand_eye
+
     _choice(setup, SETUPS, "--setup")
     _choice(robot_poses, ROBOT_POSES, "--robot-poses")
     _choice(camera_poses, CAMERA_POSES, "--camera-poses")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -20,16 +20,15 @@ from calbench.cli._board import (
     board_from_options,
 )
 from calbench.errors import InvalidInputError
-from calbench.io.camera_format import EXPORTS, camera_to_dict, export_camera, write_camera
-from calbench.io.images import read_images
-from calbench.vision.detect import detect_board_images, require_board_found
-from calbench.vision.intrinsics import DIST_NAMES, IntrinsicsResult
-from calbench.vision.stereo import calibrate_camera_views
-from calbench.vision.targets import dot_radius as board_dot_radius
+
+if TYPE_CHECKING:
+    from calbench.vision.intrinsics import IntrinsicsResult
 
 
 def summary(result: IntrinsicsResult, n_images: int, rejected: list[tuple[str, str]]) -> str:
     """The short human summary printed on stdout."""
+    from calbench.vision.intrinsics import DIST_NAMES
+
     cam, std = result.camera, result.std
     pix = "  ".join(
         f"{k} {getattr(cam, k):.2f} ± {std[k]:.2f}" for k in ("fx", "fy", "cx", "cy")
@@ -66,6 +65,13 @@ def calibrate_intrinsics_command(
     ] = "auto",
 ) -> None:
     """Calibrate one camera's intrinsics (Zhang + Levenberg-Marquardt) from images of a board."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io.camera_format import EXPORTS, camera_to_dict, export_camera, write_camera
+    from calbench.io.images import read_images
+    from calbench.vision.detect import detect_board_images, require_board_found
+    from calbench.vision.stereo import calibrate_camera_views
+    from calbench.vision.targets import dot_radius as board_dot_radius
+
     if export is not None and export not in EXPORTS:
         raise InvalidInputError(
             f"unknown export format {export!r}; use one of {', '.join(EXPORTS)}"

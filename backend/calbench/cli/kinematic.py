@@ -9,15 +9,6 @@ import typer
 
 from calbench.cli import calibrate_app, evaluate_app
 from calbench.errors import InvalidInputError
-from calbench.io.kinematic_format import (
-    VARIANTS,
-    read_kinematic_dataset,
-    read_kinematic_result,
-    result_to_dict,
-    write_json,
-)
-from calbench.io.urdf import write_urdf
-from calbench.solve.kinematic import calibrate, evaluate
 
 
 @calibrate_app.command("kinematic")
@@ -29,6 +20,16 @@ def calibrate_kinematic(
         "--export", help="urdf: also write the calibrated arm as URDF, --out with .urdf")] = None,
 ) -> None:
     """Calibrate an arm from joint readings and measured tool points."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io.kinematic_format import (
+        VARIANTS,
+        read_kinematic_dataset,
+        result_to_dict,
+        write_json,
+    )
+    from calbench.io.urdf import write_urdf
+    from calbench.solve.kinematic import calibrate, evaluate
+
     if variant not in VARIANTS:
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
     if export not in (None, "urdf"):
@@ -62,6 +63,9 @@ def evaluate_kinematic(
     verbose: Annotated[bool, typer.Option("--verbose", help="print every sample")] = False,
 ) -> None:
     """Errors of a calibrated arm on a data set (distances in mm)."""
+    from calbench.io.kinematic_format import read_kinematic_dataset, read_kinematic_result
+    from calbench.solve.kinematic import evaluate
+
     res = read_kinematic_result(result)
     data = read_kinematic_dataset(dataset)
     ev = evaluate(res, data)

@@ -15,14 +15,6 @@ import typer
 
 from calbench.cli import app
 from calbench.errors import InvalidInputError
-from calbench.io.configurations_format import (
-    VARIANTS,
-    PredictedError,
-    configuration_set,
-    write_configurations,
-)
-from calbench.io.robot_format import read_robot
-from calbench.solve.design import plan_kinematic
 
 plan_app = typer.Typer(no_args_is_help=True, help="Plan what to measure.")
 app.add_typer(plan_app, name="plan")
@@ -39,6 +31,16 @@ def plan_kinematic_command(
     candidates: Annotated[int, typer.Option(help="candidate configurations drawn")] = 1500,
 ) -> None:
     """Choose N configurations that minimise the predicted held-out error."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io.configurations_format import (
+        VARIANTS,
+        PredictedError,
+        configuration_set,
+        write_configurations,
+    )
+    from calbench.io.robot_format import read_robot
+    from calbench.solve.design import plan_kinematic
+
     if variant not in VARIANTS:
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
     if not sigma > 0:

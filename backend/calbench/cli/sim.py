@@ -13,7 +13,6 @@ import typer
 
 from calbench.cli import sim_app
 from calbench.errors import InvalidInputError
-from calbench.hardware.sim import PRESETS, build_modules, write_dataset
 
 
 @sim_app.command("dataset")
@@ -33,6 +32,9 @@ def sim_dataset_command(
     ] = None,
 ) -> None:
     """Write a synthetic calibration data set (truth, images, kinematic samples) into OUT."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.hardware.sim import PRESETS, build_modules, write_dataset
+
     if preset not in PRESETS or preset == "harvester":
         raise InvalidInputError(f"unknown preset '{preset}'; choose kiwifruit, robonaut or rvm1")
     if views < 3 or stereo_views < 1 or samples < 1:

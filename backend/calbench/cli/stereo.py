@@ -24,9 +24,8 @@ given).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 
 from calbench.cli import calibrate_app
@@ -42,9 +41,9 @@ from calbench.cli._board import (
     board_from_options,
 )
 from calbench.errors import InvalidInputError
-from calbench.io.images import pair_files, read_images
-from calbench.io.stereo_format import export_stereo_opencv_yaml, rig_to_dict, write_stereo
-from calbench.vision.stereo import StereoResult, calibrate_rig
+
+if TYPE_CHECKING:
+    from calbench.vision.stereo import StereoResult
 
 EXPORTS = ("opencv-yaml",)
 
@@ -73,6 +72,8 @@ def split_sides(args: list[str]) -> tuple[list[Path], list[Path]]:
 
 def summary(res: StereoResult, n_pairs: int, rejected: list[tuple[str, str]]) -> str:
     """The short human summary printed on stdout; rejected: (pair name, reason)."""
+    import numpy as np
+
     t = res.T_r_l[:3, 3]
     return "\n".join(
         [
@@ -111,6 +112,11 @@ def calibrate_stereo_command(
     ] = False,
 ) -> None:
     """Calibrate a stereo rig: --left L... --right R... (the files following each flag)."""
+    # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io.images import pair_files, read_images
+    from calbench.io.stereo_format import export_stereo_opencv_yaml, rig_to_dict, write_stereo
+    from calbench.vision.stereo import calibrate_rig
+
     if export is not None and export not in EXPORTS:
         raise InvalidInputError(f"unknown export format {export!r}; use {', '.join(EXPORTS)}")
     target = board_from_options(board, cols, rows, square, marker=marker,

@@ -11,13 +11,14 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from sqlmodel import Session
 
 from calbench.cli import token_app
 from calbench.cli._store import DATA_DIR_HELP, open_store, settings_for
 from calbench.errors import NotFoundError
-from calbench.store.auth import TOKEN_ROLES, check_role
-from calbench.store.users import create_token, list_tokens, revoke_token
+
+# store.auth.TOKEN_ROLES, written out so that `--help` need not import the store (SQLAlchemy,
+# argon2); tests/cli/test_startup.py checks that the two agree
+TOKEN_ROLES = ("scheduler", "technician")
 
 DataDir = Annotated[Path | None, typer.Option("--data-dir", help=DATA_DIR_HELP)]
 
@@ -29,6 +30,11 @@ def token_create(
     label: Annotated[str, typer.Option("--label", help="what the token is for")] = "",
 ) -> None:
     """Create an API token and print it once, as the last line."""
+    from sqlmodel import Session
+
+    from calbench.store.auth import check_role
+    from calbench.store.users import create_token
+
     check_role(role, TOKEN_ROLES, "token")
     with Session(open_store(settings_for(data_dir))) as db:
         plaintext, row = create_token(db, role=role, label=label)
@@ -40,6 +46,10 @@ def token_create(
 @token_app.command("list")
 def token_list(data_dir: DataDir = None) -> None:
     """List the tokens (id, role, label, created, revoked); never the tokens themselves."""
+    from sqlmodel import Session
+
+    from calbench.store.users import list_tokens
+
     with Session(open_store(settings_for(data_dir))) as db:
         rows = list_tokens(db)
     for row in rows:
@@ -55,6 +65,10 @@ def token_revoke(
     data_dir: DataDir = None,
 ) -> None:
     """Revoke a token: from now on it is refused."""
+    from sqlmodel import Session
+
+    from calbench.store.users import revoke_token
+
     with Session(open_store(settings_for(data_dir))) as db:
         row = revoke_token(db, token_id=token_id)
     if row is None:

@@ -12,13 +12,14 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from sqlmodel import Session
 
 from calbench.cli import user_app
 from calbench.cli._store import DATA_DIR_HELP, open_store, settings_for
 from calbench.errors import InvalidInputError
-from calbench.store.auth import USER_ROLES, check_role
-from calbench.store.users import create_user
+
+# store.auth.USER_ROLES, written out so that `--help` need not import the store (SQLAlchemy,
+# argon2); tests/cli/test_startup.py checks that the two agree
+USER_ROLES = ("admin", "technician", "viewer")
 
 
 @user_app.command("create")
@@ -28,6 +29,11 @@ def user_create(
     data_dir: Annotated[Path | None, typer.Option("--data-dir", help=DATA_DIR_HELP)] = None,
 ) -> None:
     """Create a user of the workbench (asks for the password)."""
+    from sqlmodel import Session
+
+    from calbench.store.auth import check_role
+    from calbench.store.users import create_user
+
     check_role(role, USER_ROLES, "user")  # before asking for a password
     password = read_password()
     settings = settings_for(data_dir)
