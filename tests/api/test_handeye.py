@@ -230,3 +230,20 @@ def test_the_live_overlay_shows_the_ball_and_its_predictions_where_the_api_says(
         assert r > 150 and g < 100 and b < 100, (side, b, g, r)
     b, g, r = colour("left", "before")  # the as-built prediction, blue, centimetres away
     assert b > 150 and g < 100 and r < 100, (b, g, r)
+
+
+def test_a_configuration_outside_the_limits_is_refused_and_a_new_plan_is_driven(clients, full):
+    tech = clients["technician"]
+    doc = tech.get(f"/api/v1/sessions/{full['sid']}/handeye/configurations").json()
+    doc["configurations"] = doc["configurations"][:3]
+    doc["configurations"][1]["joints"][0] = 10.0  # rad: beyond any shoulder's limits
+    sid = tech.post("/api/v1/modules/r1/sessions", json={"kind": "handeye-full"}).json()["id"]
+    for _ in range(2):  # the same set twice: the second is a new plan, driven again
+        run = tech.post(f"/api/v1/sessions/{sid}/handeye/configurations/run",
+                        json={"source": "set", "document": doc})
+        assert run.json()["remaining"] == 3
+        assert wait_job(tech, run.json()["job_id"])["state"] == "done"
+    refused = tech.get(f"/api/v1/sessions/{sid}/handeye/refused").json()
+    assert [r["plan_no"] for r in refused] == [1, 2]
+    assert "outside its limits" in refused[0]["reason"] and "nothing moved" in refused[0]["reason"]
+    assert len(tech.get(f"/api/v1/sessions/{sid}/handeye/samples").json()) == 4

@@ -42,9 +42,9 @@ def run_configurations(session_id: int, body: ConfigurationRun, db: DbDep,
     owns the arm); a run after a crash resumes at the next configuration not yet logged."""
     cal, spec, _ = sessions.require_open(db, session_id, gather.GATHER)
     rig = state.rig(cal.module_id)
-    plan = gather.plan_from(db, rig, cal, spec, source=body.source, n=body.n,
-                            document=body.document, from_session=body.session_id)
-    gather.set_plan(db, session_id, plan)
+    plan, new = gather.plan_from(db, rig, cal, spec, source=body.source, n=body.n,
+                                 document=body.document, from_session=body.session_id)
+    gather.set_plan(db, session_id, plan, new)
 
     def work(ctx: jobs.JobContext) -> None:
         with state.db() as job_db:

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sqlmodel import Session
 
-from calbench.errors import ConflictError, DegenerateDataError, InvalidInputError
+from calbench.errors import ConflictError, DegenerateDataError, InvalidInputError, LimitError
 from calbench.geometry.se3 import check_transform, compose, invert, transform_points
 from calbench.hardware.protocols import SphereFixture, SphereView
 from calbench.io.configurations_format import (
@@ -222,31 +222,35 @@ def measure_view(view: SphereView, head: Head, models: Models) -> BallMeasuremen
 # ---- logging samples
 
 
-def _meta(view: SphereView, ball: BallMeasurement, source: str,
-          config_id: str | None) -> dict[str, Any]:
+def _meta(view: SphereView, ball: BallMeasurement, source: str, config_id: str | None,
+          plan_no: int | None) -> dict[str, Any]:
     assert ball.centre_r is not None and ball.std_r is not None
     return {"neck": view.neck_joints.tolist(), "centre_r": ball.centre_r.tolist(),
             "std_r": ball.std_r.tolist(), "rms_m": ball.rms_m, "n_inliers": ball.n_inliers,
-            "source": source, "config_id": config_id}
+            "source": source, "config_id": config_id, "plan_no": plan_no}
 
 
 def log_sample(db: Session, session_id: int, view: SphereView, ball: BallMeasurement,
-               source: str, config_id: str | None = None) -> Capture:
-    """Store a found ball as a capture of the gather step."""
+               source: str, config_id: str | None = None,
+               plan_no: int | None = None) -> Capture:
+    """Store a found ball as a capture of the gather step (config_id and plan_no: the
+    configuration of which plan, for a run of prerecorded configurations)."""
     capture = session_repo.add_capture(
         db, session_id=session_id, step_name=GATHER, joints=view.arm_joints.tolist(),
-        meta=_meta(view, ball, source, config_id), t=view.t)
+        meta=_meta(view, ball, source, config_id, plan_no), t=view.t)
     sessions.mark_capturing(db, session_id, GATHER)
     return capture
 
 
 def refuse(db: Session, session_id: int, view: SphereView, ball: BallMeasurement,
-           source: str, config_id: str | None = None) -> dict[str, Any]:
+           source: str, config_id: str | None = None,
+           plan_no: int | None = None) -> dict[str, Any]:
     """Keep a refused sample's reason (and joints) in the step's data; the entry."""
     step = session_repo.get_step(db, session_id=session_id, name=GATHER)
     assert step is not None
     entry = {"t": view.t, "reason": ball.reason, "source": source, "config_id": config_id,
-             "joints": view.arm_joints.tolist(), "neck": view.neck_joints.tolist()}
+             "plan_no": plan_no, "joints": view.arm_joints.tolist(),
+             "neck": view.neck_joints.tolist()}
     refused = list(step.data.get("refused", []))[-199:] + [entry]  # the last 200 are kept
     session_repo.update_step(db, session_id=session_id, name=GATHER,
                              data={**step.data, "refused": refused})
@@ -329,17 +333,17 @@ def _nearest(db: Session, session_id: int, q: NDArray[np.float64]) -> int | None
 
 def plan_from(db: Session, rig: ModuleRig, cal: CalSession, spec: StepSpec, *,
               source: str | None, n: int | None, document: Mapping[str, Any] | None,
-              from_session: int | None) -> list[dict[str, Any]]:
+              from_session: int | None) -> tuple[list[dict[str, Any]], bool]:
     """The configurations [{"id", "joints"}] a run drives: "fixture" (the head's prerecorded
     random set, n of them), "set" (a calbench/configurations@1 document), "session" (the
     logged configurations of an earlier session); None resumes the step's stored plan, or
     takes the default (a full calibration: the fixture's set; a daily one: the configurations
-    of the full calibration it starts from)."""
+    of the full calibration it starts from). Returns (the plan, whether it is a new one)."""
     assert cal.id is not None
     step = session_repo.get_step(db, session_id=cal.id, name=GATHER)
     assert step is not None
     if source is None and step.data.get("plan"):
-        return list(step.data["plan"])
+        return list(step.data["plan"]), False
     if source is None:
         source = "fixture" if cal.kind == "handeye-full" else "session"
         if cal.kind == "handeye-daily" and from_session is None:
@@ -347,7 +351,7 @@ def plan_from(db: Session, rig: ModuleRig, cal: CalSession, spec: StepSpec, *,
     names = list(rig.robot.joint_names)
     if source == "fixture":
         joints = sphere_fixture(rig).configurations(int(n or spec.views), int(cal.id))
-        return [{"id": f"c{k + 1:03d}", "joints": q.tolist()} for k, q in enumerate(joints)]
+        return [{"id": f"c{k + 1:03d}", "joints": q.tolist()} for k, q in enumerate(joints)], True
     if source == "set":
         if document is None:
             raise InvalidInputError("give the configurations@1 document to drive")
@@ -358,12 +362,12 @@ def plan_from(db: Session, rig: ModuleRig, cal: CalSession, spec: StepSpec, *,
                 f"{cal.module_id}'s arm has {', '.join(names)}")
         rows = [{"id": i, "joints": q.tolist()} for i, q in zip(configs.ids, configs.joints,
                                                                 strict=True)]
-        return rows[: n] if n else rows
+        return (rows[: n] if n else rows), True
     if source == "session":
         if from_session is None:
             raise InvalidInputError("name the session whose configurations to drive")
         rows = session_configurations(db, from_session)
-        return rows[: n] if n else rows
+        return (rows[: n] if n else rows), True
     raise InvalidInputError(f"configurations come from fixture, set or session, not {source!r}")
 
 
@@ -388,20 +392,26 @@ def configurations_document(db: Session, session_id: int, robot_name: str,
         robot_name, joint_names, np.array([r["joints"] for r in rows], dtype=np.float64)))
 
 
-def set_plan(db: Session, session_id: int, plan: list[dict[str, Any]]) -> None:
+def set_plan(db: Session, session_id: int, plan: list[dict[str, Any]], new: bool) -> None:
+    """Keep the plan a run drives in the step; a new plan gets the next plan number, so that
+    its configurations are driven even where an earlier plan used the same ids."""
     step = session_repo.get_step(db, session_id=session_id, name=GATHER)
     assert step is not None
+    plan_no = int(step.data.get("plan_no", 0)) + (1 if new else 0)
     session_repo.update_step(db, session_id=session_id, name=GATHER,
-                             data={**step.data, "plan": plan})
+                             data={**step.data, "plan": plan, "plan_no": plan_no})
 
 
 def done_ids(db: Session, session_id: int) -> set[str]:
-    """The configuration ids already logged or refused (a resumed run skips them)."""
+    """The configuration ids of the current plan already logged or refused (a resumed run
+    skips them)."""
     step = session_repo.get_step(db, session_id=session_id, name=GATHER)
     assert step is not None
+    plan_no = step.data.get("plan_no")
     ids = {c.meta.get("config_id") for c in session_repo.list_captures(
-        db, session_id=session_id, step_name=GATHER)}
-    ids |= {r.get("config_id") for r in step.data.get("refused", [])}
+        db, session_id=session_id, step_name=GATHER) if c.meta.get("plan_no") == plan_no}
+    ids |= {r.get("config_id") for r in step.data.get("refused", [])
+            if r.get("plan_no") == plan_no}
     return {i for i in ids if i}
 
 
@@ -415,7 +425,7 @@ def run_configurations(db: Session, rig: ModuleRig, session_id: int, progress) -
     head, models = head_of(cal.module_id, hardware), as_built(db, cal, hardware)
     step = session_repo.get_step(db, session_id=session_id, name=GATHER)
     assert step is not None
-    plan = list(step.data.get("plan", []))
+    plan, plan_no = list(step.data.get("plan", [])), step.data.get("plan_no")
     skip = done_ids(db, session_id)
     todo = [p for p in plan if p["id"] not in skip]
     logged, errors = 0, []
@@ -425,14 +435,22 @@ def run_configurations(db: Session, rig: ModuleRig, session_id: int, progress) -
             progress((len(plan) - len(todo) + k) / max(len(plan), 1),
                      f"configuration {config['id']} ({len(plan) - len(todo) + k + 1} of "
                      f"{len(plan)}){mean}")
-            rig.move_to(config["joints"])
+            try:
+                rig.move_to(config["joints"])
+            except LimitError as exc:  # a set made for another arm's limits: not driven to
+                q = np.asarray(config["joints"], dtype=np.float64)
+                refuse(db, session_id, SphereView(q, fixture.neck.read_joints(), np.zeros((0, 0)),
+                                                  time.time()),
+                       BallMeasurement(None, None, 0.0, 0, str(exc)), "configuration",
+                       config["id"], plan_no)
+                continue
             fixture.point_head()
             view = fixture.look()
             ball = measure_view(view, head, models)
             if not ball.ok:
-                refuse(db, session_id, view, ball, "configuration", config["id"])
+                refuse(db, session_id, view, ball, "configuration", config["id"], plan_no)
                 continue
-            log_sample(db, session_id, view, ball, "configuration", config["id"])
+            log_sample(db, session_id, view, ball, "configuration", config["id"], plan_no)
             assert ball.centre_r is not None
             errors.append(float(np.linalg.norm(
                 models.predict_r(view.arm_joints, view.neck_joints)[0] - ball.centre_r)))
