@@ -296,6 +296,8 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     _wait_step_state(page, offsets, ("ready", "capturing", "stale"))
     _do_step(page, offsets)
     page.wait_for_selector("#publish-table")
+    # The guide's picture: the drift against its limit, better or not, the offsets that change.
+    shoot(page, "daily-check", readme=True, element=page.locator("#publish-card"))
     if page.is_enabled("#btn-publish"):
         _publish(page)
     shoot(page, "daily-wizard", full_page=False)
@@ -303,7 +305,7 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     page.wait_for_selector("body[data-loaded='1']")
     if page.request.get(server.url + "/api/v1/modules/m1/calibration").json().get("daily"):
         page.wait_for_selector("#drift-plot .main-svg")
-    shoot(page, "daily-check", readme=True)  # the module's history: versions and drift
+    shoot(page, "history")
     assert not errors, errors
 
 

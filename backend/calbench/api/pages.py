@@ -7,6 +7,9 @@ know (`/api/v1/auth/me` answers 401) is sent to `/login?next=...` by the script.
 controls are built only for a technician or an admin; a viewer's page has no such buttons
 (and the API refuses the calls anyway).
 
+Every page shell is open (the script asks the API who is there); the /ui/ routes need a
+logged-in reader, as the API's read routes do.
+
     GET  /login                       the log-in form
     GET  /                            the harvester overview
     GET  /sessions/{sid}              the session wizard
@@ -22,14 +25,17 @@ controls are built only for a technician or an admin; a viewer's page has no suc
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 import plotly
-from fastapi import APIRouter, Body, Request
+from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 from fastapi.templating import Jinja2Templates
 
+from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
 from calbench.viz import figures
 from calbench.workflow.procedures import PROCEDURES
@@ -104,13 +110,31 @@ def static_file(path: str) -> FileResponse:
     return FileResponse(target, headers={"Cache-Control": "no-cache"})
 
 
-@router.post("/ui/figures/{name}")
-def figure(name: str, body: dict[str, Any] = Body(...)) -> dict[str, Any]:  # noqa: B008
+MAX_FIGURE_BODY = 4 * 1024 * 1024  # bytes: a figure's data is a few thousand points
+
+
+@router.post("/ui/figures/{name}", **role("read"))
+async def figure(request: Request, name: str) -> dict[str, Any]:
     """viz.figures.<name>(**body) as a plotly figure dict (coverage_map and tilt_spread give
     their figure with the missing cells or directions and the hint)."""
     fn = FIGURES.get(name)
     if fn is None:
         raise NotFoundError(f"no figure {name!r}; figures are {', '.join(sorted(FIGURES))}")
+    data = b""
+    async for chunk in request.stream():
+        data += chunk
+        if len(data) > MAX_FIGURE_BODY:
+            raise InvalidInputError(f"a figure's data is at most {MAX_FIGURE_BODY} bytes")
+    try:
+        body = json.loads(data)
+    except ValueError as exc:
+        raise InvalidInputError(f"figure {name}: the body is not JSON ({exc})") from exc
+    if not isinstance(body, dict):
+        raise InvalidInputError(f"figure {name}: the body must be an object of its arguments")
+    return await run_in_threadpool(_build, name, fn, body)
+
+
+def _build(name: str, fn: Any, body: dict[str, Any]) -> dict[str, Any]:
     try:
         out = fn(**body)
     except TypeError as exc:  # a missing or unknown argument
@@ -118,7 +142,7 @@ def figure(name: str, body: dict[str, Any] = Body(...)) -> dict[str, Any]:  # no
     return out.to_dict() if hasattr(out, "to_dict") else out
 
 
-@router.get("/ui/procedures")
+@router.get("/ui/procedures", **role("read"))
 def procedures() -> dict[str, Any]:
     """Each session kind's title and steps as the workflow defines them (name, title, needs,
     capture, target, solver), so the pages know the kinds and which steps have a solver

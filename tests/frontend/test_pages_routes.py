@@ -1,0 +1,115 @@
+"""api/pages.py through HTTP, without a browser: the shells, the static files and plotly.js,
+nothing outside frontend/static, and the /ui/ routes (figures from viz.figures, the
+procedures) for logged-in readers only."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlmodel import Session
+
+from calbench.api.app import create_app
+from calbench.settings import Settings
+from calbench.store.users import create_user
+from calbench.workflow.procedures import PROCEDURES
+
+PASSWORD = "orchard-2026"
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
+    settings = Settings(data_dir=tmp_path_factory.mktemp("pages"), sim=0, viser_port=-1,
+                        embedded_workers=0, login_attempts_per_minute=1000)
+    application = create_app(settings)
+    with TestClient(application):
+        with Session(application.state.calbench.engine) as db:
+            create_user(db, name="viewer", password=PASSWORD, role="viewer")
+        yield application
+
+
+@pytest.fixture()
+def anonymous(app) -> TestClient:
+    return TestClient(app)
+
+
+@pytest.fixture(scope="module")
+def viewer(app) -> TestClient:
+    client = TestClient(app)
+    assert client.post("/api/v1/auth/login",
+                       json={"name": "viewer", "password": PASSWORD}).status_code == 200
+    return client
+
+
+@pytest.mark.parametrize("path, marker", [
+    ("/login", 'id="login-form"'), ("/", 'id="harvesters"'),
+    ("/sessions/3", 'data-session-id="3"'), ("/modules/m1/history", 'data-module-id="m1"'),
+])
+def test_the_shells_render_without_data(anonymous, path: str, marker: str) -> None:
+    page = anonymous.get(path)
+    assert page.status_code == 200
+    assert page.headers["content-type"].startswith("text/html")
+    assert marker in page.text
+    assert '<script src="/static/common.js"></script>' in page.text
+
+
+def test_static_files_and_plotly_from_the_wheel(anonymous) -> None:
+    css = anonymous.get("/static/app.css")
+    assert css.status_code == 200 and "text/css" in css.headers["content-type"]
+    js = anonymous.get("/static/vendor/plotly.min.js")
+    assert js.status_code == 200 and "javascript" in js.headers["content-type"]
+    assert len(js.content) > 1_000_000  # the real bundle, not a stub
+
+
+@pytest.mark.parametrize("path", ["/static/../templates/base.html", "/static/%2e%2e/base.html",
+                                  "/static/nothing.js"])
+def test_nothing_outside_the_static_folder(anonymous, path: str) -> None:
+    assert anonymous.get(path).status_code == 404
+
+
+def test_figures_need_a_logged_in_reader(anonymous, viewer) -> None:
+    body = {"dates": ["2026-12-01", "2026-12-02"], "drift": [0.2, 0.5], "threshold": 0.4}
+    assert anonymous.post("/ui/figures/drift_chart", json=body).status_code == 401
+    fig = viewer.post("/ui/figures/drift_chart", json=body)
+    assert fig.status_code == 200, fig.text
+    assert [t["name"] for t in fig.json()["data"]] == ["drift", "threshold"]
+    assert fig.json()["layout"]["meta"]["over_threshold"] == [1]
+
+
+def test_coverage_figures_carry_their_hint(viewer) -> None:
+    out = viewer.post("/ui/figures/coverage_map", json={
+        "image_size": [640, 480], "corners_px_list": [[[10, 10], [600, 400]]]}).json()
+    assert set(out) == {"figure", "counts", "empty_cells", "hint"}
+    assert "No corners yet" in out["hint"]
+
+
+@pytest.mark.parametrize("name, body, status, words", [
+    ("no_such_plot", {}, 404, "no figure 'no_such_plot'"),
+    ("drift_chart", {"dates": ["2026-12-01"]}, 422, "figure drift_chart"),
+    ("drift_chart", {"dates": ["a"], "drift": [1.0, 2.0], "threshold": 1}, 422, "shape"),
+    ("drift_chart", [1, 2], 422, "an object of its arguments"),
+])
+def test_figure_mistakes_are_named(viewer, name, body, status, words) -> None:
+    answer = viewer.post(f"/ui/figures/{name}", json=body)
+    assert answer.status_code == status, answer.text
+    assert words in answer.json()["detail"]
+
+
+def test_a_figure_body_has_a_size_limit(viewer) -> None:
+    from calbench.api.pages import MAX_FIGURE_BODY
+
+    answer = viewer.post("/ui/figures/drift_chart", content=b"[" + b"0," * MAX_FIGURE_BODY + b"0]",
+                         headers={"content-type": "application/json"})
+    assert answer.status_code == 422
+    assert "at most" in answer.json()["detail"]
+
+
+def test_the_procedures_are_the_workflows(viewer, anonymous) -> None:
+    assert anonymous.get("/ui/procedures").status_code == 401
+    procs = viewer.get("/ui/procedures").json()
+    assert set(procs) == set(PROCEDURES)
+    for kind, proc in PROCEDURES.items():
+        assert procs[kind]["title"] == proc.title
+        assert [(s["name"], s["solver"]) for s in procs[kind]["steps"]] == [
+            (s.name, s.solver) for s in proc.steps]
