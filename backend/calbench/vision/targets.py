@@ -248,6 +248,12 @@ class CircleGrid:
         return self.spacing * (np.sqrt(2.0) if self.asymmetric else 1.0)
 
     @property
+    def half_turn(self) -> bool:
+        """Whether a half turn about the centre maps the grid onto itself (always for the
+        symmetric grid; for the asymmetric one when it has an even number of rows)."""
+        return not self.asymmetric or self.rows % 2 == 0
+
+    @property
     def radius(self) -> float:
         """The circles' radius in metres (`dot_radius` or its default)."""
         return self.dot_radius if self.dot_radius is not None else self.neighbour / 4.0

@@ -10,10 +10,12 @@
    centroid of the imaged disc, which perspective and distortion move off the image of the
    circle's centre: the calibration removes that by `vision.intrinsics.corrected_centroids`
    (`vision.stereo.calibrate_camera_views` with the board's dot radius).
-3. Order: OpenCV returns a symmetric grid in any of its symmetric orderings, and the
-   asymmetric grid (symmetric under a half turn) in either of two. The result is re-ordered
-   the way `chessboard.canonical_order` does (right-handed in the image as
-   `CircleGrid.object_points()` is, point 0 nearest the image's top-left pixel), but when one
+3. Order: OpenCV returns a symmetric grid in any of its symmetric orderings; an asymmetric
+   grid with an odd number of rows has one ordering, one with an even number (symmetric under a
+   half turn) comes in either of two, and OpenCV may also start it at the wrong row of a pair
+   (`_asymmetric_order` keeps the labellings a homography to the board points confirms).
+   A symmetric grid is re-ordered the way `chessboard.canonical_order` does (right-handed in
+   the image as `CircleGrid.object_points()` is, point 0 nearest the top-left pixel), but when one
    corner dot of a symmetric grid is marked, at least ORIGIN_AREA_RATIO times the area of each
    other corner's (over the squared local spacing, for perspective; ROS-Industrial's "modified
    circle grid"), the arrangement with that dot as point 0 is taken, so the board frame is the
@@ -25,6 +27,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from calbench.vision.detect.detection import BoardDetection
 from calbench.vision.detect.dotgrid import ORIGIN_AREA_RATIO, dot_mask, weighted_centre
@@ -39,6 +42,10 @@ def _blob_detector() -> cv2.SimpleBlobDetector:
     return cv2.SimpleBlobDetector_create(p)  # type: ignore[attr-defined]
 
 
+LABEL_MISFIT = 0.3
+"""A labelling of an asymmetric grid is accepted when no point lies farther than this many dot
+spacings from the homography fitted to it (a wrong labelling misplaces points by a spacing)."""
+
 SUBGRID_MATCH = 0.3
 """A dot within this many local spacings of a grid line's continuation counts as one more dot."""
 
@@ -51,15 +58,44 @@ def _refine(gray: NDArray[np.uint8], centres: NDArray[np.float64]):
     _, labels, stats, blobs = cv2.connectedComponentsWithStats(mask, connectivity=8)
     h, w = gray.shape
     out, areas = centres.copy(), np.full(len(centres), np.nan)
-    for k, (u, v) in enumerate(centres):
-        lab = labels[min(max(int(round(v)), 0), h - 1), min(max(int(round(u)), 0), w - 1)]
-        if lab == 0:
+    under = [
+        int(labels[min(max(int(round(v)), 0), h - 1), min(max(int(round(u)), 0), w - 1)])
+        for u, v in centres
+    ]
+    shared = {lab for lab in under if under.count(lab) > 1}  # dots merged in the mask
+    for k, lab in enumerate(under):
+        if lab == 0 or lab in shared:
             continue
         x, y, bw, bh, area = (int(s) for s in stats[lab])
         c = weighted_centre(gray, (x, y, bw, bh), True)
         if np.hypot(*(c - centres[k])) < 0.5 * max(bw, bh):
             out[k], areas[k] = c, float(area)
     return out, areas, blobs[1:]
+
+
+def _local_areas(gray: NDArray[np.uint8], centres: NDArray[np.float64]):
+    """Areas (N,) px of the dots at `centres`, each measured in a window of its own (0.6 of
+    the distance to its nearest neighbour each side, thresholded by Otsu there, so that uneven
+    light or a dark background beside the paper do not merge it with its surroundings); NaN
+    where no isolated dark component lies under a centre."""
+    h, w = gray.shape
+    nn = cKDTree(centres).query(centres, k=2)[0][:, 1]
+    areas = np.full(len(centres), np.nan)
+    for k, (u, v) in enumerate(centres):
+        r = max(int(np.ceil(0.6 * nn[k])), 3)
+        x0, y0 = max(int(round(u)) - r, 0), max(int(round(v)) - r, 0)
+        x1, y1 = min(int(round(u)) + r + 1, w), min(int(round(v)) + r + 1, h)
+        win = gray[y0:y1, x0:x1]
+        _, mask = cv2.threshold(win, 0, 255, cv2.THRESH_BINARY_INV | cv2.THRESH_OTSU)
+        _, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if len(stats) < 2:
+            continue
+        lab = 1 + int(np.argmin(np.linalg.norm(cents[1:] - (u - x0, v - y0), axis=1)))
+        x, y, bw, bh, area = (int(q) for q in stats[lab])
+        if x == 0 or y == 0 or x + bw >= win.shape[1] or y + bh >= win.shape[0]:
+            continue  # touches the window's edge: not an isolated dot
+        areas[k] = float(area)
+    return areas
 
 
 def _continues(grid: NDArray[np.float64], blobs: NDArray[np.float64]) -> bool:
@@ -77,24 +113,23 @@ def _continues(grid: NDArray[np.float64], blobs: NDArray[np.float64]) -> bool:
     return False
 
 
-def _arrangements(grid: NDArray[np.float64], square: bool, asymmetric: bool):
-    """The orderings (rows, cols, 2) of a grid that are right-handed in the image."""
-    cands = [grid, grid[::-1, ::-1]]
-    if not asymmetric:
-        cands += [grid[:, ::-1], grid[::-1, :]]
-        if square:
-            cands += [g.transpose(1, 0, 2) for g in cands]
+def _arrangements(grid: NDArray[np.float64], square: bool):
+    """The orderings (rows, cols, ...) of a symmetric grid that are right-handed in the image."""
+    cands = [grid, grid[::-1, ::-1], grid[:, ::-1], grid[::-1, :]]
+    if square:
+        cands += [g.transpose(1, 0, 2) for g in cands]
     keep = []
     for k, g in enumerate(cands):
         quad = np.array([g[0, 0], g[0, -1], g[-1, -1], g[-1, 0]])
         x, y = quad[:, 0], quad[:, 1]
-        if asymmetric or 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0:
+        if 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0:
             keep.append((k, g))
     return keep, len(cands)
 
 
 def _marked_corner(grid: NDArray[np.float64], areas: NDArray[np.float64]) -> int | None:
-    """Flat index (into the (rows, cols) grid) of a marked corner dot, or None."""
+    """Flat index (into the (rows, cols) grid) of a marked corner dot, or None (three of the
+    four corner dots must have been measured)."""
     rows, cols = grid.shape[:2]
     a = areas.reshape(rows, cols)
     size = {}
@@ -102,28 +137,62 @@ def _marked_corner(grid: NDArray[np.float64], areas: NDArray[np.float64]) -> int
         nb = [grid[r, c + (1 if c == 0 else -1)], grid[r + (1 if r == 0 else -1), c]]
         step = np.mean([np.linalg.norm(q - grid[r, c]) for q in nb])
         size[r * cols + c] = a[r, c] / step**2
-    if any(np.isnan(s) for s in size.values()):
+    seen = {k: v for k, v in size.items() if not np.isnan(v)}
+    if len(seen) < 3:  # a corner dot too faint for the mask may be missing; not two
         return None
-    big = max(size, key=lambda k: size[k])
-    others = [s for k, s in size.items() if k != big]
+    big = max(seen, key=lambda k: seen[k])
+    others = [v for k, v in seen.items() if k != big]
     return big if size[big] >= ORIGIN_AREA_RATIO * max(others) else None
+
+
+def _homography_misfit(obj: NDArray[np.float64], uv: NDArray[np.float64]) -> float:
+    """Largest distance (px) of a point from a homography fitted to all (obj (N, 2) board
+    metres to uv (N, 2) px)."""
+    H, _ = cv2.findHomography(obj, uv, 0)
+    if H is None:
+        return np.inf
+    proj = cv2.perspectiveTransform(obj.reshape(-1, 1, 2), H).reshape(-1, 2)
+    return float(np.max(np.linalg.norm(proj - uv, axis=1)))
+
+
+def _asymmetric_order(points: NDArray[np.float64], board: CircleGrid):
+    """Order of an asymmetric grid's points, or None: OpenCV's labelling of a grid of an even
+    number of rows may start at either row of a pair, or run backwards, so each candidate
+    labelling is tested by a homography to the board points (no point farther from it than
+    LABEL_MISFIT of the dot spacing); of those that pass, the one whose point 0 is nearest the
+    image's top-left pixel."""
+    n, cols = board.n_points, board.cols
+    ident = np.arange(n)
+    cands = [ident, ident[::-1]]
+    if board.rows % 2 == 0:
+        pairs = ident.reshape(board.rows // 2, 2, cols)[:, ::-1].reshape(-1)
+        cands += [pairs, pairs[::-1]]
+    obj = board.object_points()[:, :2]
+    spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
+    ok = [c for c in cands if _homography_misfit(obj, points[c]) < LABEL_MISFIT * spacing]
+    if not ok:
+        return None
+    return min(ok, key=lambda c: float(np.hypot(*points[c[0]])))
 
 
 def _order(points: NDArray[np.float64], areas: NDArray[np.float64], board: CircleGrid):
     """Re-order OpenCV's points (N, 2) (and areas) to the module docstring's arrangement."""
+    if board.asymmetric:
+        return _asymmetric_order(points, board)
     rows, cols = board.rows, board.cols
     grid = points.reshape(rows, cols, 2)
     idx = np.arange(rows * cols).reshape(rows, cols, 1).astype(np.float64)
-    keep, _ = _arrangements(np.concatenate([grid, idx], axis=2), rows == cols, board.asymmetric)
-    marked = None if board.asymmetric else _marked_corner(grid, areas)
+    keep, _ = _arrangements(np.concatenate([grid, idx], axis=2), rows == cols)
+    marked = _marked_corner(grid, areas)
     best, best_d = None, np.inf
     for _, g in keep:
         if g.shape[:2] != (rows, cols):
             continue
         order = g[..., 2].astype(int).ravel()
-        d = 0.0 if marked is not None and order[0] == marked else float(np.hypot(*g[0, 0, :2]))
-        if marked is not None and order[0] != marked:
-            d = np.inf
+        if marked is not None:
+            d = 0.0 if order[0] == marked else np.inf
+        else:
+            d = float(np.hypot(*g[0, 0, :2]))
         if d < best_d:
             best, best_d = order, d
     return best
@@ -184,6 +253,8 @@ def detect_circlegrid(image: NDArray[np.uint8], board: CircleGrid) -> BoardDetec
     if centres is None:
         return BoardDetection.missing(_why_not_found(gray, board))
     points, areas, blobs = _refine(gray, centres.reshape(-1, 2).astype(np.float64))
+    if not board.asymmetric and np.isnan(areas).any():  # for the origin mark: fill in locally
+        areas = np.where(np.isnan(areas), _local_areas(gray, points), areas)
     if not board.asymmetric and _continues(points.reshape(board.rows, board.cols, 2), blobs):
         return BoardDetection.missing(
             f"board not found: wrong grid size? the dots continue beyond the {board.cols}x"
@@ -191,5 +262,8 @@ def detect_circlegrid(image: NDArray[np.uint8], board: CircleGrid) -> BoardDetec
         )
     order = _order(points, areas, board)
     if order is None:
-        return BoardDetection.missing("board not found: the circle grid is mirrored in the image")
+        return BoardDetection.missing(
+            "board not found: the circles found do not form the grid (mirrored, or OpenCV's "
+            "labelling of them is inconsistent)"
+        )
     return BoardDetection.of(board, np.arange(board.n_points), points[order])

@@ -91,12 +91,12 @@ def align_right_labels(
 
 def board_symmetries(target: Board) -> tuple[float, ...]:
     """Rotations (rad) about the target's z axis under which its detections may be relabelled:
-    none for a ChArUco board (every corner has its id), a half turn for an asymmetric circle
-    grid, else `target_symmetries`."""
+    none for a ChArUco board (every corner has its id) or an asymmetric circle grid of an odd
+    number of rows, a half turn for one of an even number, else `target_symmetries`."""
     if isinstance(target, CharucoTarget):
         return (0.0,)
     if isinstance(target, CircleGrid) and target.asymmetric:
-        return (0.0, np.pi)
+        return (0.0, np.pi) if target.half_turn else (0.0,)
     return target_symmetries(target.cols, target.rows)
 
 
