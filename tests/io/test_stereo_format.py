@@ -83,7 +83,7 @@ def test_other_documents_are_refused_with_the_reason(tmp_path: Path) -> None:
         stereo_from_dict({k: v for k, v in good.items() if k != "right"})
     bad = np.array(good["T_r_l"])
     bad[0, 0] = 2.0
-    with pytest.raises(InvalidInputError, match="not a rotation"):
+    with pytest.raises(InvalidInputError, match="T_r_l is not a rigid transform: its rotation"):
         stereo_from_dict({**good, "T_r_l": bad.tolist()})
     with pytest.raises(InvalidInputError, match="left camera"):
         stereo_from_dict({**good, "left": {"format": "calbench/camera@9"}})

@@ -58,7 +58,7 @@ def numeric_array(
         arr = np.asarray(d[key], dtype=np.float64)
     except KeyError as exc:
         raise InvalidInputError(f"{kind} document has no {key!r}") from exc
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidInputError(f"{kind} document: {key!r} is not numeric") from exc
     if shape and arr.shape != shape:
         raise InvalidInputError(

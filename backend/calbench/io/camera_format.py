@@ -30,6 +30,8 @@ from calbench.vision.camera import CameraModel
 from calbench.vision.intrinsics import IntrinsicsResult
 
 CAMERA_FORMAT = "calbench/camera@1"
+# no camera calibrated here has a side of 100 000 pixels (the image limit is 50 MP)
+MAX_IMAGE_SIDE = 100_000
 EXPORTS = ("opencv-yaml", "ros-camera-info")
 
 
@@ -70,12 +72,37 @@ def camera_to_dict(
     return doc
 
 
+def check_camera_matrix(K: np.ndarray, size: np.ndarray) -> None:
+    """InvalidInputError unless the image size is two whole numbers of pixels in 1..100 000
+    and K a pinhole matrix: focal lengths positive, last row 0 0 1, the principal point finite
+    (already checked) and the skew row's lower entries 0."""
+    for i, side in enumerate(("width", "height")):
+        if not (size[i].is_integer() and 1 <= size[i] <= MAX_IMAGE_SIDE):
+            raise InvalidInputError(
+                f"camera document: image_size[{i}] ({side}) must be a whole number of pixels "
+                f"in 1..{MAX_IMAGE_SIDE}, got {size[i]:g}"
+            )
+    for i, name in ((0, "fx"), (1, "fy")):
+        if not K[i, i] > 0:
+            raise InvalidInputError(
+                f"camera document: K[{i}][{i}] ({name}) must be a positive focal length in "
+                f"pixels, got {K[i, i]:g}"
+            )
+    if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0:
+        raise InvalidInputError(
+            "camera document: K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]], got "
+            f"rows [{K[1, 0]:g}, ...] and {' '.join(f'{v:g}' for v in K[2])}"
+        )
+
+
 def camera_from_dict(d: Mapping[str, Any]) -> CameraModel:
-    """A CameraModel from a calbench/camera@1 document; InvalidInputError for anything else."""
+    """A CameraModel from a calbench/camera@1 document; InvalidInputError for anything else,
+    an implausible camera included (`check_camera_matrix`); the keys in document order."""
     check_format(d, CAMERA_FORMAT, "camera")
-    K = numeric_array(d, "K", (3, 3), "camera")
-    dist = numeric_array(d, "dist", (), "camera").ravel()
     size = numeric_array(d, "image_size", (2,), "camera")
+    K = numeric_array(d, "K", (3, 3), "camera")
+    check_camera_matrix(K, size)
+    dist = numeric_array(d, "dist", (), "camera").ravel()
     return CameraModel(K, dist, (int(size[0]), int(size[1])))
 
 

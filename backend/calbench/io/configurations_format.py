@@ -5,7 +5,9 @@ exactly FORMATS.md's keys: "format", "robot" (the arm's name), "joint_names", "c
 (a list of {"id", "joints"}, joints in rad in the order of joint_names) and, optionally,
 "predicted" ({"heldout_rms" m, "sigma" m per axis, "variant"}): the held-out RMS distance to
 truth that the set's information predicts (solve/design.py). Readers ignore unknown keys and
-refuse a wrong joint count, a non-finite value or a duplicate id, naming the configuration.
+refuse a wrong joint count, a non-finite value, a joint value beyond three turns (the set names
+its arm but carries no limits: those are checked where the arm is known) or a duplicate id,
+naming the configuration.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from numpy.typing import NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.io._document import check_format, read_document, write_document
+from calbench.io.checks import check_angle, check_positive
 
 FORMAT = "calbench/configurations@1"
 VARIANTS = ("full", "offsets")
@@ -107,7 +110,9 @@ def configurations_from_dict(d: Any) -> ConfigurationSet:
                 f"configuration {cid!r}: 'joints' must have {len(names)} values "
                 f"({', '.join(names)})"
             )
-        joints.append([_finite(v, f"configuration {cid!r} joints") for v in q])
+        values = [_finite(v, f"configuration {cid!r} joints") for v in q]
+        joints.append([check_angle(v, f"configurations[{k}].joints[{i}] ({cid!r})")
+                       for i, v in enumerate(values)])
         ids.append(cid)
     predicted = None
     if d.get("predicted") is not None:
@@ -115,8 +120,11 @@ def configurations_from_dict(d: Any) -> ConfigurationSet:
         if not isinstance(p, Mapping) or p.get("variant") not in VARIANTS:
             raise InvalidInputError("configurations 'predicted' must be an object with "
                                     "'heldout_rms', 'sigma' and 'variant' ('full' or 'offsets')")
-        predicted = PredictedError(_finite(p.get("heldout_rms"), "predicted.heldout_rms"),
-                                   _finite(p.get("sigma"), "predicted.sigma"), p["variant"])
+        predicted = PredictedError(
+            check_positive(_finite(p.get("heldout_rms"), "predicted.heldout_rms"),
+                           "predicted.heldout_rms", "m", zero=True),
+            check_positive(_finite(p.get("sigma"), "predicted.sigma"), "predicted.sigma", "m"),
+            p["variant"])
     return ConfigurationSet(robot, tuple(names), tuple(ids), np.array(joints), predicted)
 
 

@@ -1,7 +1,11 @@
 """calbench/kinematic-dataset@1 and kinematic-result@1 (docs/formats.md) <-> dataclasses.
 
 Readers refuse an unknown format or version, NaN or missing numbers and wrong joint counts
-with an InvalidInputError naming the sample id; unknown extra keys are ignored. The result
+with an InvalidInputError naming the sample id; unknown extra keys are ignored. What is
+physically implausible is refused too, in one pass in the order of the keys (io/checks.py): a
+joint reading outside the robot's limits (or beyond three turns for a joint without limits), a
+point beyond 100 m, a T_measurement_base that is not rigid, a weight that is not positive, a
+sample id seen before. The result
 document carries, beyond FORMATS.md's keys, "solve_seconds", "method", "loss", "camera_chain"
 (closed loop), "down_weighted" and "samples" (id, residual xyz in m, error in m).
 """
@@ -9,14 +13,22 @@ document carries, beyond FORMATS.md's keys, "solve_seconds", "method", "loss", "
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from calbench.errors import InvalidInputError
 from calbench.io._document import check_format, read_document, write_document
+from calbench.io.checks import (
+    check_finite,
+    check_joints,
+    check_new_id,
+    check_point,
+    check_positive,
+    check_rigid,
+)
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.solve.kinematic import (
     Evaluation,
@@ -26,6 +38,7 @@ from calbench.solve.kinematic import (
     ParameterEstimate,
 )
 
+R = TypeVar("R")
 DATASET_FORMAT = "calbench/kinematic-dataset@1"
 RESULT_FORMAT = "calbench/kinematic-result@1"
 VARIANTS = ("full", "offsets")
@@ -46,35 +59,45 @@ def _numbers(value: Any, n: int, what: str, sample: str) -> list[float]:
     return out
 
 
-def _matrix(value: Any, what: str) -> np.ndarray:
+def _in_sample(sid: str, check: Callable[[], R]) -> R:
+    """check(), its InvalidInputError ending with the sample's id (the path names its index)."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{what} must be a 4x4 matrix (list of rows)") from exc
-    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
-        raise InvalidInputError(f"{what} must be a 4x4 matrix of finite numbers")
-    return arr
+        return check()
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{exc} (sample {sid!r})") from exc
 
 
 def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDataset:
-    """Read a calbench/kinematic-dataset@1 document (a dict parsed from JSON)."""
+    """Read a calbench/kinematic-dataset@1 document (a dict parsed from JSON); one pass of
+    checks in the order of the keys (module docstring), the first failure reported."""
     check_format(d, DATASET_FORMAT, "kinematic dataset", source)
     if "robot" not in d or "samples" not in d:
         raise InvalidInputError(f"{source}: needs 'robot' and 'samples'")
     robot = robot_from_dict(d["robot"])
+    T = d.get("T_measurement_base")
+    T_measurement_base = np.eye(4) if T is None else check_rigid(T, "T_measurement_base")
     chain = robot_from_dict(d["camera_chain"]) if d.get("camera_chain") is not None else None
     samples = d["samples"]
     if not isinstance(samples, list) or not samples:
         raise InvalidInputError(f"{source}: 'samples' must be a non-empty list")
     n_joints = len(robot.joint_names)
-    ids, joints, points, weights, camera_joints = [], [], [], [], []
+    ids: list[str] = []
+    seen: set[str] = set()
+    joints, points, weights, camera_joints = [], [], [], []
     for k, s in enumerate(samples):
         sid = str(s.get("id", f"#{k}")) if isinstance(s, Mapping) else f"#{k}"
         if not isinstance(s, Mapping):
             raise InvalidInputError(f"sample {sid!r}: expected an object")
+        if sid in seen:
+            raise InvalidInputError(
+                f"{source}: samples[{k}]: sample id {sid!r} appears more than once")
+        seen.add(sid)
         ids.append(sid)
-        joints.append(_numbers(s.get("joints"), n_joints, "joints", sid))
-        points.append(_numbers(s.get("point"), 3, "point", sid))
+        q = _numbers(s.get("joints"), n_joints, "joints", sid)
+        joints.append(_in_sample(sid, lambda q=q, k=k: check_joints(
+            q, f"samples[{k}].joints", robot.lower, robot.upper)))
+        p = _numbers(s.get("point"), 3, "point", sid)
+        points.append(_in_sample(sid, lambda p=p, k=k: check_point(p, f"samples[{k}].point")))
         weight = _numbers([s.get("weight", 1.0)], 1, "weight", sid)[0]
         if weight <= 0:
             raise InvalidInputError(f"sample {sid!r}: weight must be positive, got {weight}")
@@ -85,17 +108,14 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
                 "(the robot@1 model of the camera's own chain)"
             )
         if chain is not None:
-            camera_joints.append(_numbers(s.get("camera_joints"), len(chain.joint_names),
-                                          "camera_joints", sid))
-    if len(set(ids)) != len(ids):
-        dup = next(i for i in ids if ids.count(i) > 1)
-        raise InvalidInputError(f"{source}: sample id {dup!r} appears more than once")
-    T = d.get("T_measurement_base")
+            cq = _numbers(s.get("camera_joints"), len(chain.joint_names), "camera_joints", sid)
+            camera_joints.append(_in_sample(sid, lambda cq=cq, k=k, c=chain: check_joints(
+                cq, f"samples[{k}].camera_joints", c.lower, c.upper)))
     return KinematicDataset(
         robot=robot,
         joints=np.array(joints),
         points=np.array(points),
-        T_measurement_base=np.eye(4) if T is None else _matrix(T, "T_measurement_base"),
+        T_measurement_base=T_measurement_base,
         weights=np.array(weights),
         ids=tuple(ids),
         camera_chain=chain,
@@ -152,8 +172,63 @@ def result_to_dict(result: KinematicResult) -> dict[str, Any]:
     return out
 
 
+def _result_samples(samples: Any) -> Evaluation:
+    """The per-sample residuals of a result: unique ids, finite residuals, errors >= 0 (the
+    fit is filled in by the caller)."""
+    if not isinstance(samples, list):
+        raise InvalidInputError("'samples' must be a list")
+    ids: list[str] = []
+    seen: set[str] = set()
+    residuals, errors = [], []
+    for k, s in enumerate(samples):
+        where = f"samples[{k}]"
+        if not isinstance(s, Mapping) or not {"id", "residual", "error"} <= s.keys():
+            raise InvalidInputError(f"{where} must be an object with 'id', 'residual', 'error'")
+        check_new_id(seen, str(s["id"]), where)
+        ids.append(str(s["id"]))
+        residuals.append(check_point(s["residual"], f"{where}.residual"))
+        errors.append(check_positive(s["error"], f"{where}.error", "m", zero=True))
+    empty = FitSummary(0.0, 0.0, 0.0, 0)
+    return Evaluation(tuple(ids), np.array(residuals, dtype=np.float64).reshape(-1, 3),
+                      np.array(errors, dtype=np.float64), empty)
+
+
+def _fit(fit: Any) -> FitSummary:
+    if not isinstance(fit, Mapping):
+        raise InvalidInputError("'fit' must be an object with 'rms', 'mean', 'max' and 'n'")
+    rms, mean, top = (check_positive(fit.get(k), f"fit.{k}", "m", zero=True)
+                      for k in ("rms", "mean", "max"))
+    n = fit.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise InvalidInputError(f"fit.n must be a count of samples, got {n!r}")
+    return FitSummary(rms, mean, top, n)
+
+
+def _parameters(parameters: Any) -> tuple[ParameterEstimate, ...]:
+    if not isinstance(parameters, list):
+        raise InvalidInputError("'parameters' must be a list")
+    out = []
+    for k, p in enumerate(parameters):
+        where = f"parameters[{k}]"
+        if not isinstance(p, Mapping) or not isinstance(p.get("name"), str):
+            raise InvalidInputError(f"{where} must be an object with a string 'name'")
+        out.append(ParameterEstimate(
+            p["name"], check_finite(p.get("nominal"), f"{where}.nominal"),
+            check_finite(p.get("estimate"), f"{where}.estimate"),
+            check_positive(p.get("std"), f"{where}.std", zero=True)))
+    return tuple(out)
+
+
+def _names(value: Any, key: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise InvalidInputError(f"{key!r} must be a list of names")
+    return tuple(value)
+
+
 def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResult:
-    """Read a calbench/kinematic-result@1 document."""
+    """Read a calbench/kinematic-result@1 document; one pass of checks in the order of the
+    keys (the robot, a rigid T_measurement_base, non-negative fit statistics, finite
+    parameters, unique sample ids), the first failure reported."""
     check_format(d, RESULT_FORMAT, "kinematic result", source)
     missing = [k for k in ("variant", "robot", "T_measurement_base", "fit") if k not in d]
     if missing:
@@ -162,34 +237,32 @@ def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResul
         raise InvalidInputError(
             f"{source}: unknown variant {d['variant']!r} (known: {', '.join(VARIANTS)})"
         )
-    try:
-        fit = FitSummary(float(d["fit"]["rms"]), float(d["fit"]["mean"]),
-                         float(d["fit"]["max"]), int(d["fit"]["n"]))
-        parameters = tuple(ParameterEstimate(str(p["name"]), float(p["nominal"]),
-                                             float(p["estimate"]), float(p["std"]))
-                           for p in d.get("parameters", []))
-        samples = d.get("samples", [])
-        residuals = np.array([s["residual"] for s in samples], dtype=np.float64).reshape(-1, 3)
-        errors = np.array([s["error"] for s in samples], dtype=np.float64)
-        evaluation = Evaluation(tuple(str(s["id"]) for s in samples), residuals, errors, fit)
-        return KinematicResult(
-            variant=str(d["variant"]),
-            robot=robot_from_dict(d["robot"]),
-            T_measurement_base=_matrix(d["T_measurement_base"], "T_measurement_base"),
-            fit=fit,
-            parameters=parameters,
-            unidentifiable=tuple(str(n) for n in d.get("unidentifiable", [])),
-            solve_seconds=float(d.get("solve_seconds", 0.0)),
-            evaluation=evaluation,
-            camera_chain=robot_from_dict(d["camera_chain"]) if d.get("camera_chain") else None,
-            down_weighted=tuple(str(n) for n in d.get("down_weighted", [])),
-            method=str(d.get("method", "lm")),
-            loss=str(d.get("loss", "linear")),
-        )
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, InvalidInputError):
-            raise
-        raise InvalidInputError(f"{source}: malformed result document ({exc})") from exc
+    robot = robot_from_dict(d["robot"])
+    T = check_rigid(d["T_measurement_base"], "T_measurement_base")
+    fit = _fit(d["fit"])
+    parameters = _parameters(d.get("parameters", []))
+    unidentifiable = _names(d.get("unidentifiable", []), "unidentifiable")
+    solve_seconds = check_positive(d.get("solve_seconds", 0.0), "solve_seconds", "s", zero=True)
+    method, loss = d.get("method", "lm"), d.get("loss", "linear")
+    if not isinstance(method, str) or not isinstance(loss, str):
+        raise InvalidInputError("'method' and 'loss' must be names")
+    down_weighted = _names(d.get("down_weighted", []), "down_weighted")
+    chain = robot_from_dict(d["camera_chain"]) if d.get("camera_chain") else None
+    ev = _result_samples(d.get("samples", []))
+    return KinematicResult(
+        variant=str(d["variant"]),
+        robot=robot,
+        T_measurement_base=T,
+        fit=fit,
+        parameters=parameters,
+        unidentifiable=unidentifiable,
+        solve_seconds=solve_seconds,
+        evaluation=Evaluation(ev.ids, ev.residuals, ev.errors, fit),
+        camera_chain=chain,
+        down_weighted=down_weighted,
+        method=method,
+        loss=loss,
+    )
 
 
 def read_kinematic_dataset(path: str | Path) -> KinematicDataset:

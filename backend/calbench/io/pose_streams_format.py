@@ -31,6 +31,7 @@ from scipy.spatial.transform import Rotation
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_R_t
+from calbench.io.checks import MAX_LENGTH_M, check_rigid
 
 __all__ = ["PoseStream", "read_pose_csv", "read_transform_pairs"]
 
@@ -80,8 +81,8 @@ def _rows(path: Path) -> tuple[list[list[float]], list[int]]:
 
 def read_pose_csv(path: str | Path) -> PoseStream:
     """A timestamped pose stream from a CSV of rows t, x, y, z, qx, qy, qz, qw (module
-    docstring). Refuses non-finite values, quaternions not of unit length and times that
-    do not increase, naming the line."""
+    docstring). Refuses non-finite values, quaternions not of unit length, positions beyond
+    100 m and times that do not increase, naming the line."""
     p = Path(path)
     rows, lines = _rows(p)
     if len(rows) < 3:
@@ -96,6 +97,11 @@ def read_pose_csv(path: str | Path) -> PoseStream:
         raise InvalidInputError(
             f"{p}, line {lines[bad[0]]}: quaternion of length {norm[bad[0]]:.4f}, not a "
             "rotation (expected qx, qy, qz, qw of unit length)")
+    far = np.flatnonzero(np.any(np.abs(a[:, 1:4]) > MAX_LENGTH_M, axis=1))
+    if far.size:
+        raise InvalidInputError(
+            f"{p}, line {lines[far[0]]}: position {' '.join(f'{v:g}' for v in a[far[0], 1:4])} m "
+            f"is beyond the {MAX_LENGTH_M:g} m any bench spans")
     back = np.flatnonzero(np.diff(a[:, 0]) <= 0)
     if back.size:
         raise InvalidInputError(
@@ -111,15 +117,16 @@ def _matrix(fs: cv2.FileStorage, key: str, p: Path) -> NDArray[np.float64]:
     M = None if node.empty() else node.mat()
     if M is None or M.shape != (4, 4):
         raise InvalidInputError(f"{p}: {key} is missing or not a 4x4 matrix")
-    M = np.asarray(M, dtype=np.float64)
-    if not np.all(np.isfinite(M)) or not np.allclose(M[3], [0, 0, 0, 1]):
-        raise InvalidInputError(f"{p}: {key} is not a rigid transform (last row 0 0 0 1)")
-    return M
+    try:
+        return check_rigid(M, key)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{p}: {exc}") from exc
 
 
 def read_transform_pairs(path: str | Path) -> tuple[PoseStream, PoseStream]:
     """(robot stream T1_i, camera stream T2_i), untimed and paired, from an OpenCV
-    FileStorage YAML with frameCount (module docstring)."""
+    FileStorage YAML with frameCount (module docstring); every T1_i, T2_i must be rigid
+    (`io.checks.check_rigid`), the first that is not is named."""
     p = Path(path)
     if not p.is_file():
         raise InvalidInputError(f"cannot read transform pairs file {p}: no such file")

@@ -5,6 +5,8 @@ named-parameter types "kiwifruit-fourbar" (KiwifruitArm) and "rvm1" (RVM1Arm), w
 "parameters": {name: value} (names in calbench.robot.kiwifruit / calbench.robot.rvm1) and
 "joints" with names and limits only. SI units (m, rad). Absent limits (or null) mean unlimited
 and infinite limits are written as absent. A document without "type" is read as "dh".
+Readers refuse the implausible too (io/checks.py): a length beyond 100 m, an angle or a limit
+beyond three turns, two joints of one name.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from calbench.errors import InvalidInputError
 from calbench.io._document import check_format, read_document, write_document
+from calbench.io.checks import check_angle, check_length
 from calbench.robot import kiwifruit, rvm1
 from calbench.robot.dh import DHChain, DHJoint
 from calbench.robot.kiwifruit import KiwifruitArm
@@ -100,25 +103,40 @@ def _limits_to_dict(lower: float, upper: float) -> dict[str, float]:
 def _number(value: Any, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InvalidInputError(f"{where} must be a number, got {value!r}")
+    if isinstance(value, int) and abs(value) > 1e300:  # float() of it would overflow
+        raise InvalidInputError(f"{where} must be finite, got a number of {len(str(value))} digits")
     if not math.isfinite(value):
         raise InvalidInputError(f"{where} must be finite, got {value!r}")
     return float(value)
 
 
+def _length(value: Any, where: str) -> float:
+    return check_length(_number(value, where), where)
+
+
+def _angle(value: Any, where: str) -> float:
+    return check_angle(_number(value, where), where)
+
+
 def _limits(joint: Mapping[str, Any], where: str) -> tuple[float, float]:
     lower = joint.get("lower")
     upper = joint.get("upper")
-    lo = -math.inf if lower is None else _number(lower, f"{where}.lower")
-    hi = math.inf if upper is None else _number(upper, f"{where}.upper")
+    lo = -math.inf if lower is None else _angle(lower, f"{where}.lower")
+    hi = math.inf if upper is None else _angle(upper, f"{where}.upper")
     if lo > hi:
         raise InvalidInputError(f"{where}: lower limit {lo} rad is above upper limit {hi} rad")
     return lo, hi
 
 
-def _joint_name(joint: Mapping[str, Any], i: int, where: str) -> str:
+def _joint_name(joint: Mapping[str, Any], i: int, where: str, seen: set[str]) -> str:
+    """The joint's name (joint1, joint2, ... by default), refused when an earlier joint has
+    it: readings and limits are matched to joints by name."""
     name = joint.get("name", f"joint{i + 1}")
     if not isinstance(name, str):
         raise InvalidInputError(f"{where}.name must be a string")
+    if name in seen:
+        raise InvalidInputError(f"{where}.name: joint name {name!r} appears more than once")
+    seen.add(name)
     return name
 
 
@@ -129,17 +147,20 @@ def _dh_from_dict(name: str, doc: Mapping[str, Any], joints: list) -> DHChain:
             f"robot '{name}': 'convention' must be 'standard' or 'modified', got {convention!r}"
         )
     rows = []
+    seen: set[str] = set()
     for i, joint in enumerate(joints):
         where = f"robot '{name}' joints[{i}]"
+        joint_name = _joint_name(joint, i, where, seen)
         missing = [k for k in ("theta_offset", "d", "a", "alpha") if k not in joint]
         if missing:
             raise InvalidInputError(f"{where} lacks {', '.join(missing)}")
-        values = [_number(joint[k], f"{where}.{k}") for k in ("theta_offset", "d", "a", "alpha")]
-        rows.append(DHJoint(_joint_name(joint, i, where), *values, *_limits(joint, where)))
+        values = [(_angle if k in ("theta_offset", "alpha") else _length)(joint[k], f"{where}.{k}")
+                  for k in ("theta_offset", "d", "a", "alpha")]
+        rows.append(DHJoint(joint_name, *values, *_limits(joint, where)))
     tool = doc.get("tool", [0.0, 0.0, 0.0])
     if not isinstance(tool, list) or len(tool) != 3:
         raise InvalidInputError(f"robot '{name}': 'tool' must be 3 numbers (m), got {tool!r}")
-    tool_xyz = np.array([_number(v, f"robot '{name}' tool[{k}]") for k, v in enumerate(tool)])
+    tool_xyz = np.array([_length(v, f"robot '{name}' tool[{k}]") for k, v in enumerate(tool)])
     return DHChain(name, tuple(rows), convention, tool_xyz)
 
 
@@ -155,10 +176,13 @@ def _named_from_dict(name: str, kind: str, doc: Mapping[str, Any], joints: list)
     missing = [n for n in names if n not in params]
     if missing:
         raise InvalidInputError(f"robot '{name}': 'parameters' lacks {', '.join(missing)}")
-    values = np.array([_number(params[n], f"robot '{name}' parameters.{n}") for n in names])
+    # the named types' parameters are lengths (m) but for the encoder zeros, *_offset (rad)
+    values = np.array([(_angle if n.endswith("_offset") else _length)(
+        params[n], f"robot '{name}' parameters.{n}") for n in names])
     where = [f"robot '{name}' joints[{i}]" for i in range(n_joints)]
-    limits = np.array([_limits(j, w) for j, w in zip(joints, where, strict=True)])
+    seen: set[str] = set()
     joint_names = tuple(
-        _joint_name(j, i, w) for i, (j, w) in enumerate(zip(joints, where, strict=True))
+        _joint_name(j, i, w, seen) for i, (j, w) in enumerate(zip(joints, where, strict=True))
     )
+    limits = np.array([_limits(j, w) for j, w in zip(joints, where, strict=True)])
     return cls(name, values, limits[:, 0], limits[:, 1], joint_names)

@@ -32,11 +32,11 @@ from calbench.errors import InvalidInputError
 from calbench.io._document import (
     atomic_path,
     check_format,
-    numeric_array,
     read_document,
     write_document,
 )
 from calbench.io.camera_format import camera_from_dict, camera_to_dict
+from calbench.io.checks import check_positive, check_rigid
 from calbench.vision.camera import CameraModel
 from calbench.vision.stereo import (
     CameraCalibration,
@@ -138,17 +138,18 @@ def rig_to_dict(
 
 
 def _optional_float(d: Mapping[str, Any], key: str) -> float | None:
+    """d[key], an RMS in pixels: absent or null, else a finite number >= 0."""
     value = d.get(key)
     if value is None:
         return None
-    try:
-        return float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"stereo document: {key!r} is not a number") from exc
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InvalidInputError(f"stereo document: {key!r} is not a number")
+    return check_positive(value, f"stereo document: {key}", "px", zero=True)
 
 
 def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
-    """A StereoRig from a calbench/stereo@1 document; InvalidInputError for anything else."""
+    """A StereoRig from a calbench/stereo@1 document; InvalidInputError for anything else, a
+    T_r_l that is not rigid (or moves more than 100 m) and a negative RMS included."""
     check_format(d, STEREO_FORMAT, "stereo")
     cams = []
     for side in ("left", "right"):
@@ -158,10 +159,9 @@ def stereo_from_dict(d: Mapping[str, Any]) -> StereoRig:
             cams.append(camera_from_dict(d[side]))
         except InvalidInputError as exc:
             raise InvalidInputError(f"stereo document, {side} camera: {exc}") from exc
-    T = numeric_array(d, "T_r_l", (4, 4), "stereo")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise InvalidInputError("stereo document: the rotation of 'T_r_l' is not a rotation")
+    if "T_r_l" not in d:
+        raise InvalidInputError("stereo document has no 'T_r_l'")
+    T = check_rigid(d["T_r_l"], "stereo document: T_r_l")
     return StereoRig(
         cams[0],
         cams[1],

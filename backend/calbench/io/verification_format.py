@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from calbench.errors import InvalidInputError
+from calbench.io.checks import check_finite, check_positive
 from calbench.solve.verify import BeforeAfter, ErrorSummary, PolarErrorTable, VerificationReport
 
 _ROWS = ("r_mm", "theta_deg", "z_mm")
@@ -69,7 +70,9 @@ def _statistic(row: Mapping[str, Any], key: str, where: str) -> float:
         return float("nan")
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InvalidInputError(f"{where}.{key} must be a number or null, got {value!r}")
-    return float(value)
+    # an error statistic is a size: NaN travels as null, a mean may be signed, a range not
+    return check_positive(value, f"{where}.{key}", zero=True) if key == "range" else (
+        check_finite(value, f"{where}.{key}"))
 
 
 def polar_table_from_dict(d: Any, *, n: int = 0) -> PolarErrorTable:
