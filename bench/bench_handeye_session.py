@@ -15,13 +15,15 @@
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_handeye_session.py
 
-Measured here (2 shared cores, 2026-12-16): 1. 3.4 frames/s: depth 99 ms (the simulator's ray
-caster), ball 155 ms (coarse 0.3 m search, then fine), predictions 1 ms, drawing 16 ms,
-encoding 2 ms: below the target; the ball finder's coarse pass and the depth map are the
-stages to cut (tracking the ball from the last frame would skip the coarse pass). 2. 0.17 s
-of compute per configuration (ball 113-152 ms, the offsets fit 50-190 ms for all 65) against
-seed 001's 9.2 s; held-out RMS 27.7 -> 0.32 mm. 3. localisation 0.6 ms per fruit (one 640x400
-pair shared by six fruit) against seed 002's 50-56 ms; planning 6.5 ms per fruit.
+Measured here (2 shared cores, loaded by other runs, 2026-12-16): 1. 6.8 frames/s (3.4 when
+every frame took the coarse pass): depth 66-109 ms (the simulator's ray caster), ball 54-60 ms
+(the fine pass about the solved models' prediction), predictions 1 ms, drawing 12-16 ms,
+encoding 2-6 ms: below the 10 frames/s target; the depth map is the stage to cut (on a real
+head it is the stereo matcher's). 2. 0.13-0.19 s of compute per configuration (the ball 113-179
+ms: the day's encoder shifts put the ball centimetres from its prediction, so the coarse pass
+runs; the offsets fit 46-190 ms for all 65) against seed 001's 9.2 s; held-out RMS 27.7 ->
+0.32-0.36 mm. 3. localisation 0.6-1.9 ms per fruit (one 640x400 pair shared by six fruit)
+against seed 002's 50-56 ms; planning 6.5-8 ms per fruit.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def live_loop(frames: int = 40) -> None:
         t0 = time.perf_counter()
         view = fixture.look()
         t1 = time.perf_counter()
-        ball = measure_view(view, head, before)
+        ball = measure_view(view, head, after)  # a solved session seeds with its models
         t2 = time.perf_counter()
         out = overlay_numbers(head, ball, view.arm_joints, view.neck_joints, before, after)
         t3 = time.perf_counter()

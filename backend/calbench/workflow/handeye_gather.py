@@ -186,17 +186,23 @@ class BallMeasurement:
 def find_ball(depth: NDArray[np.float64], head: Head,
               seed_r: NDArray[np.float64]) -> BallMeasurement:
     """The ball in a depth map (H, W) m of the right camera, sought about seed_r (3,) m (module
-    docstring); refused when not found or when its centre std exceeds MAX_CENTRE_STD_M."""
+    docstring); refused when not found or when its centre std exceeds MAX_CENTRE_STD_M.
+
+    The fine pass is tried about the seed itself first: a calibrated model predicts the ball
+    within millimetres, and when the centre found is within R / 2 of the seed, the whole
+    visible surface lay inside the fine search (1.5 R), so the coarse pass can add nothing."""
     camera, radius = head.stereo.camera_r, head.radius
-    k = max(1, round(camera.image_size[0] / COARSE_PIXELS_PER_STRIDE))
-    coarse = np.full_like(depth, np.nan)
-    coarse[::k, ::k] = depth[::k, ::k]
-    first = find_sphere_in_depth(coarse, camera, seed_r, radius, search_radius=COARSE_SEARCH_M,
-                                 voxel=radius / 3, n_directions=120, max_voters=400)
-    if not first.found:
-        return _refused(first, "the ball was not found near its prediction")
-    det = find_sphere_in_depth(depth, camera, first.centre, radius, search_radius=1.5 * radius,
-                               n_directions=200, max_voters=1000)
+    det = _fine(depth, head, seed_r)
+    if not (det.found and np.linalg.norm(np.asarray(det.centre) - seed_r) < 0.5 * radius):
+        k = max(1, round(camera.image_size[0] / COARSE_PIXELS_PER_STRIDE))
+        coarse = np.full_like(depth, np.nan)
+        coarse[::k, ::k] = depth[::k, ::k]
+        first = find_sphere_in_depth(coarse, camera, seed_r, radius,
+                                     search_radius=COARSE_SEARCH_M, voxel=radius / 3,
+                                     n_directions=120, max_voters=400)
+        if not first.found:
+            return _refused(first, "the ball was not found near its prediction")
+        det = _fine(depth, head, np.asarray(first.centre))
     if not det.found:
         return _refused(det, "the ball's surface did not fit a sphere")
     assert det.centre is not None and det.std is not None
@@ -207,6 +213,12 @@ def find_ball(depth: NDArray[np.float64], head: Head,
                                f"{MAX_CENTRE_STD_M * 1e3:.1f} mm) over {det.n_inliers} points; "
                                "move the ball fully into view")
     return BallMeasurement(det.centre, det.std, det.rms, det.n_inliers, None)
+
+
+def _fine(depth: NDArray[np.float64], head: Head, seed_r: NDArray[np.float64]) -> SphereDetection:
+    return find_sphere_in_depth(depth, head.stereo.camera_r, seed_r, head.radius,
+                                search_radius=1.5 * head.radius, n_directions=200,
+                                max_voters=1000)
 
 
 def _refused(det: SphereDetection, what: str) -> BallMeasurement:
@@ -529,7 +541,7 @@ def live_overlay(db: Session, rig: ModuleRig, session_id: int) -> tuple[SphereVi
     t1 = time.perf_counter()
     view = fixture.look()
     t2 = time.perf_counter()
-    ball = measure_view(view, head, before)
+    ball = measure_view(view, head, before if after is None else after)  # the nearer seed
     t3 = time.perf_counter()
     out = overlay_numbers(head, ball, view.arm_joints, view.neck_joints, before, after)
     out.update({"found": ball.ok, "reason": ball.reason, "t": view.t,
