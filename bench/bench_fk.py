@@ -56,8 +56,8 @@ def main() -> None:
     jac = median_us(chain.tool_jacobian_parameters, q)
     print(f"7-DOF FK, batches of {BATCH}, median of {REPEATS} (max |difference| {err:.1e})")
     print(f"  naive batched 4x4 chain         {naive:6.3f} us/config   (baseline)")
-    print(f"  DHChain.link_transforms (T_b_n) {pose:6.3f} us/config   {naive / pose:4.1f}x faster")
-    print(f"  DHChain.tool_points             {point:6.3f} us/config   {naive / point:4.1f}x faster")
+    for label, t in (("DHChain.link_transforms (T_b_n)", pose), ("DHChain.tool_points", point)):
+        print(f"  {label:<31} {t:6.3f} us/config   {naive / t:4.1f}x faster")
     print(f"  tool_jacobian_parameters        {jac:6.3f} us/config   (N, 3, 31)")
 
 
