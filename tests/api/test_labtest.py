@@ -32,6 +32,11 @@ def report(clients) -> dict:
     assert run.status_code == 202, run.text
     job = wait_job(tech, run.json()["job_id"])
     assert job["state"] == "done", job
+    step = tech.get(f"/api/v1/sessions/{sid}/steps/pick").json()
+    driven = next(c for c in step["captures"] if c["meta"]["driven"])
+    entered = tech.put(f"/api/v1/sessions/{sid}/steps/pick/measurements",  # a technician's ruler
+                       json=[{"key": f"c{driven['seq']:03d}", "dx": 0.003, "dy": -0.004}])
+    assert entered.status_code == 200, entered.text
     assert tech.post(f"/api/v1/sessions/{sid}/steps/pick/solve").status_code == 202
     solve = tech.post(f"/api/v1/sessions/{sid}/steps/report/solve")
     assert solve.status_code == 202, solve.text
@@ -78,3 +83,10 @@ def test_the_overview_shows_the_lab_test(clients, report) -> None:
     status = clients["viewer"].get("/api/v1/modules/m1/status").json()
     assert status["lab_test"]["session_id"] == report["sid"]
     assert status["lab_test"]["passed"] is True
+
+
+def test_a_technicians_measured_offset_goes_with_its_attempt(report) -> None:
+    measured = [a for a in report["doc"]["per_attempt"] if a["measured_mm"] is not None]
+    assert len(measured) == 1
+    assert measured[0]["measured_mm"] == pytest.approx(5.0)  # hypot(3, 4) mm
+    assert measured[0]["error_mm"] != pytest.approx(5.0)  # the simulator's truth stays

@@ -35,6 +35,7 @@ from calbench.store import sessions as session_repo
 from calbench.vision.detect.blobs import HSVBox
 from calbench.vision.locate import locate_fruit
 from calbench.workflow import sessions
+from calbench.workflow.capture import dot_key
 from calbench.workflow.labtest import PICK, REPORT
 from calbench.workflow.rig import ModuleRig
 from calbench.workflow.solvers import Context
@@ -140,10 +141,20 @@ def solver_inputs(db: Session, session_id: int, name: str,
                   hardware: Mapping[str, Any]) -> dict[str, Any]:
     """The pick step's check ({} once there are attempts) or the report's inputs: the kept
     attempts, the site's threshold and the published calibration's own accuracy (its
-    kinematic fit RMS `noise_m`)."""
+    kinematic fit RMS `noise_m`). The gripper's offset from its fruit that a technician
+    measured and entered (the step's readings, keyed by the attempt's `c001`..., dx and dy m
+    across the fruit) goes with its attempt as "measured_m"; where the attempt has no truth
+    (real hardware) it is the attempt's error."""
     cal, _, _ = sessions.get_step(db, session_id, name)
-    attempts = [dict(c.meta, seq=c.seq) for c in session_repo.list_captures(
-        db, session_id=session_id, step_name=PICK, include_dropped=False)]
+    readings = {m.key: float(np.hypot(m.dx, m.dy)) for m in session_repo.list_measurements(
+        db, session_id=session_id, step_name=PICK)}
+    attempts = []
+    for c in session_repo.list_captures(db, session_id=session_id, step_name=PICK,
+                                        include_dropped=False):
+        a = dict(c.meta, seq=c.seq, measured_m=readings.get(dot_key(c.seq)))
+        if a.get("error_m") is None and a["measured_m"] is not None and a["driven"]:
+            a["error_m"] = a["measured_m"]
+        attempts.append(a)
     if not attempts:
         raise InvalidInputError("the lab test has no attempts yet: run it first")
     if name == PICK:
@@ -187,6 +198,8 @@ def solve_labtest(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
                       "rms": float(1e3 * np.sqrt(np.mean(errors**2)))},
         "per_attempt": [{"seq": a["seq"], "run": a["run"], "fruit": a.get("fruit"),
                          "error_mm": None if a.get("error_m") is None else 1e3 * a["error_m"],
+                         "measured_mm": None if a.get("measured_m") is None
+                         else 1e3 * a["measured_m"],
                          "located_error_mm": None if a.get("located_error_m") is None
                          else 1e3 * a["located_error_m"],
                          "true_w": a.get("true_w"), "reachable": a["reachable"],
