@@ -145,6 +145,13 @@ def publish_session(db: Session, session_id: int, user: str) -> Publication:
             f"({doc['daily']['heldout_after_m'] * 1e3:.2f} mm against "
             f"{doc['daily']['heldout_before_m'] * 1e3:.2f} mm): not published"
         )
+    if cal.kind == "handeye-daily" and not doc["handeye"]["better"]:
+        held = doc["handeye"]["heldout"]
+        raise ConflictError(
+            "the new offsets are no better than the last hand-eye calibration on the held-out "
+            f"configurations ({held['rms_after_m'] * 1e3:.2f} mm against "
+            f"{held['rms_before_m'] * 1e3:.2f} mm): not published"
+        )
     publication = module_repo.publish(db, module_id=cal.module_id, document=doc,
                                       published_by=user, session_id=session_id)
     session_repo.set_session_state(db, session_id=session_id, state="published")
