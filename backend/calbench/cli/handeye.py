@@ -55,7 +55,7 @@ def calibrate_hand_eye_command(
     import numpy as np
 
     from calbench.geometry.se3 import invert, to_quat_t
-    from calbench.io._document import write_document
+    from calbench.io._document import check_output_path, write_document
     from calbench.io.handeye_run_format import hand_eye_run_to_dict
     from calbench.io.pose_streams_format import read_pose_csv, read_transform_pairs
     from calbench.solve.handeye_run import pair_streams, run_hand_eye
@@ -66,6 +66,7 @@ def calibrate_hand_eye_command(
     if (pairs is None) == (robot is None or camera is None) or (pairs and (robot or camera)):
         raise InvalidInputError("give either --robot and --camera (two pose streams) or "
                                 "--pairs (one file of transform pairs)")
+    check_output_path(out)
     if pairs is not None:
         r, c = read_transform_pairs(pairs)
     else:

@@ -66,6 +66,7 @@ def calibrate_intrinsics_command(
 ) -> None:
     """Calibrate one camera's intrinsics (Zhang + Levenberg-Marquardt) from images of a board."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io._document import check_output_path
     from calbench.io.camera_format import EXPORTS, camera_to_dict, export_camera, write_camera
     from calbench.io.images import read_images
     from calbench.vision.detect import detect_board_images, require_board_found
@@ -76,6 +77,7 @@ def calibrate_intrinsics_command(
         raise InvalidInputError(
             f"unknown export format {export!r}; use one of {', '.join(EXPORTS)}"
         )
+    check_output_path(out, out.with_suffix(".yaml") if export else None)
     target = board_from_options(board, cols, rows, square, marker=marker,
                                 dictionary=dictionary, dot_radius=dot_radius)  # fmt: skip
     detected = detect_board_images(

@@ -21,6 +21,7 @@ def calibrate_kinematic(
 ) -> None:
     """Calibrate an arm from joint readings and measured tool points."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io._document import check_output_path
     from calbench.io.kinematic_format import (
         VARIANTS,
         read_kinematic_dataset,
@@ -34,6 +35,7 @@ def calibrate_kinematic(
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
     if export not in (None, "urdf"):
         raise InvalidInputError(f"--export must be 'urdf', got {export!r}")
+    check_output_path(out, out.with_suffix(".urdf") if export else None)
     data = read_kinematic_dataset(dataset)
     before = evaluate(data.robot, data)
     result = calibrate(data, variant)

@@ -32,6 +32,7 @@ def plan_kinematic_command(
 ) -> None:
     """Choose N configurations that minimise the predicted held-out error."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io._document import check_output_path
     from calbench.io.configurations_format import (
         VARIANTS,
         PredictedError,
@@ -47,6 +48,7 @@ def plan_kinematic_command(
         raise InvalidInputError(f"--sigma must be a positive distance in metres, got {sigma}")
     if candidates < 2 * n:
         raise InvalidInputError(f"--candidates must be at least 2 N = {2 * n}, got {candidates}")
+    check_output_path(out)
     model = read_robot(robot)
     plan = plan_kinematic(model, n, variant=variant, sigma=sigma, seed=seed,
                           n_candidates=candidates)

@@ -34,11 +34,13 @@ def sim_dataset_command(
     """Write a synthetic calibration data set (truth, images, kinematic samples) into OUT."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
     from calbench.hardware.sim import PRESETS, build_modules, write_dataset
+    from calbench.io._document import check_output_path
 
     if preset not in PRESETS or preset == "harvester":
         raise InvalidInputError(f"unknown preset '{preset}'; choose kiwifruit, robonaut or rvm1")
     if views < 3 or stereo_views < 1 or samples < 1:
         raise InvalidInputError("--views must be >= 3, --stereo-views and --samples >= 1")
+    check_output_path(out, directory=True)
     module = build_modules(preset, seed, speed_factor=1e6, camera_scale=camera_scale)["m1"]
     doc = write_dataset(module, out, views=views, stereo_views=stereo_views, samples=samples,
                         seed=seed)

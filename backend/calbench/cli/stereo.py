@@ -113,12 +113,14 @@ def calibrate_stereo_command(
 ) -> None:
     """Calibrate a stereo rig: --left L... --right R... (the files following each flag)."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io._document import check_output_path
     from calbench.io.images import pair_files, read_images
     from calbench.io.stereo_format import export_stereo_opencv_yaml, rig_to_dict, write_stereo
     from calbench.vision.stereo import calibrate_rig
 
     if export is not None and export not in EXPORTS:
         raise InvalidInputError(f"unknown export format {export!r}; use {', '.join(EXPORTS)}")
+    check_output_path(out, out.with_suffix(".yaml") if export else None)
     target = board_from_options(board, cols, rows, square, marker=marker,
                                 dictionary=dictionary, dot_radius=dot_radius)  # fmt: skip
     pairs = pair_files(*split_sides(list(ctx.args)))

@@ -44,8 +44,10 @@ def print_target_command(
 ) -> None:
     """Write a board as a vector PDF or SVG at true scale, with a 100 mm scale bar."""
     # here, not at the top: `calbench --help` must not load the numerical libraries
+    from calbench.io._document import check_output_path
     from calbench.io.target_print import board_options, page_size_mm, write_target
 
+    check_output_path(out)
     target = board_from_options(
         board, cols, rows, square, marker=marker, dictionary=dictionary, dot_radius=dot_radius
     )

@@ -82,6 +82,50 @@ def write_error(path: Path, exc: OSError) -> StorageError | InvalidInputError:
     return InvalidInputError(message)
 
 
+def _writable_dir(directory: Path, path: Path, option: str) -> None:
+    if not directory.is_dir():
+        raise InvalidInputError(f"cannot write {path} ({option}): {directory} is not a directory")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise InvalidInputError(
+            f"cannot write {path} ({option}): no permission to write in {directory}")
+
+
+def check_output_path(
+    *paths: str | Path | None, directory: bool = False, option: str = "--out"
+) -> None:
+    """InvalidInputError naming `option` and the path unless each of `paths` (None: skipped,
+    an export not asked for) can be written, checked before any work starts: so that a
+    command refuses a bad --out at once (exit 2) instead of after minutes of computing, and
+    nothing is half-written. A file: not an existing directory, its parent an existing
+    directory we may write in. A directory (`directory`): not an existing file, and the
+    nearest existing ancestor a directory we may write in (missing levels are made when
+    written)."""
+    for path in paths:
+        if path is not None:
+            _check_output(Path(path), directory, option)
+
+
+def _check_output(p: Path, directory: bool, option: str) -> None:
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise InvalidInputError(
+                f"cannot write {p} ({option}): it is an existing file, not a directory; give a "
+                "directory (new or existing) to write into")
+        ancestor = p
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        _writable_dir(ancestor, p, option)
+        return
+    if p.is_dir():
+        raise InvalidInputError(
+            f"cannot write {p} ({option}): it is a directory; give the file to write")
+    parent = p.parent
+    if not parent.exists():
+        raise InvalidInputError(
+            f"cannot write {p} ({option}): the directory {parent} does not exist")
+    _writable_dir(parent, p, option)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path beside `path` (same directory, same suffix) to write to; on a clean
