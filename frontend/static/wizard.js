@@ -135,7 +135,8 @@ function setButtons(doc, spec) {
     // A step without a solver (the daily drive) is checked and accepted by the same call.
     solve.dataset.solver = spec.solver;
     solve.classList.toggle("hidden", !spec.solver && (!spec.capture || doc.state === "done"));
-    solve.disabled = !(capturing || (doc.state === "done" && spec.solver));
+    const lacking = (doc.missing || []).length > 0; // the step says what it still needs
+    solve.disabled = lacking || !(capturing || (doc.state === "done" && spec.solver));
     solve.textContent = !spec.solver ? "Accept the readings" : doc.state === "done" ? "Solve again" : "Solve";
   }
   if (redo) redo.disabled = !(doc.state === "done" || doc.state === "failed" || doc.state === "stale");

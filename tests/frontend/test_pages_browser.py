@@ -218,14 +218,21 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     _publish(page)
     calib = page.request.get(f"{server.url}/api/v1/modules/m1/calibration")
     assert calib.status == 200 and calib.json()["version"] >= 1
+    _overview_shot(page, server, shoot, "overview-published", readme=False)
+    assert not errors, errors
+
+
+def _overview_shot(page, server, shoot, name: str, *, readme: bool) -> None:
+    """The whole overview with the 3D view drawn: a viewport as tall as the page (a full-page
+    capture resizes the view, and the WebGL canvas comes out blank)."""
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-loaded='1']")
     page.frame_locator("#viser-slot-frame").locator("canvas").first.wait_for(timeout=60_000)
-    page.locator("#viser-slot").scroll_into_view_if_needed()  # viser draws once it is seen
-    page.wait_for_timeout(4000)
-    page.evaluate("window.scrollTo(0, 0)")
-    shoot(page, "overview", readme=True)
-    assert not errors, errors
+    height = page.evaluate("document.documentElement.scrollHeight")
+    page.set_viewport_size({"width": 1280, "height": height})
+    page.wait_for_timeout(5000)  # viser's first frames
+    shoot(page, name, readme=readme, full_page=False)
+    page.set_viewport_size({"width": 1280, "height": 900})
 
 
 def test_a_viewer_sees_the_wizard_without_controls(browser, server, login, shoot) -> None:
@@ -306,6 +313,7 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     if page.request.get(server.url + "/api/v1/modules/m1/calibration").json().get("daily"):
         page.wait_for_selector("#drift-plot .main-svg")
     shoot(page, "history")
+    _overview_shot(page, server, shoot, "overview", readme=True)  # with the drift found
     assert not errors, errors
 
 
