@@ -127,7 +127,7 @@ def test_publish_then_a_daily_session_by_observation_recovers_the_new_offsets(cl
     pub = tech.post(f"/api/v1/sessions/{full['sid']}/publish")
     assert pub.status_code == 201, pub.text
     doc = clients["scheduler"].get("/api/v1/modules/r1/calibration").json()
-    assert doc["kind"] == "handeye-full" and "camera_chain" in doc and "T_e_r" in doc
+    assert doc["kind"] == "handeye-full" and {"camera_chain", "T_e_r", "T_w_r"} <= set(doc)
     before = tech.get("/api/v1/sim/modules/r1/truth").json()
     tech.post("/api/v1/sim/modules/r1/power-cycle")
     after = tech.get("/api/v1/sim/modules/r1/truth").json()

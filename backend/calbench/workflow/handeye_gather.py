@@ -595,11 +595,19 @@ def solver_inputs(db: Session, session_id: int, name: str,
                          "std_r": c.meta["std_r"]} for c in caps]}
 
 
+def _neck_at_zero(chain: Mapping[str, Any]) -> NDArray[np.float64]:
+    """T_b_e (4, 4) of a neck (robot@1) at zero joint readings."""
+    neck: ArmModel = robot_from_dict(chain)
+    return neck.link_transforms(np.zeros((1, len(neck.joint_names))))[0]
+
+
 def publication_document(db: Session, session_id: int) -> dict[str, Any]:
     """The calibration document a hand-eye session publishes: robot (the arm), camera_chain
     (the neck), T_e_r, the head's stereo rig, T_b_w = I (the world is the chest, the arm's
-    root, as in seed 001) and the train / held-out errors; a daily one carries the rest of the
-    full calibration it started from."""
+    root, as in seed 001), T_w_r the right camera with the neck at zero readings (FORMATS.md's
+    clients expect one; the neck moves it: camera_chain and T_e_r give it at any neck reading)
+    and the train / held-out errors; a daily one carries the rest of the full calibration it
+    started from."""
     cal, _ = sessions.get_session(db, session_id)
     result = sessions.step_results(db, session_id).get(SOLVE)
     if result is None:
@@ -615,6 +623,8 @@ def publication_document(db: Session, session_id: int) -> dict[str, Any]:
     doc.update({
         "kind": cal.kind, "robot": result["robot"], "camera_chain": result["camera_chain"],
         "T_e_r": result["T_e_r"], "stereo": head.stereo_doc, "T_b_w": np.eye(4).tolist(),
+        "T_w_r": compose(_neck_at_zero(result["camera_chain"]),
+                         np.asarray(result["T_e_r"], np.float64)).tolist(),
         "noise_m": result["heldout"]["rms_after_m"],
         "handeye": {"train": result["train"], "heldout": result["heldout"],
                     "variant": result["variant"], "unidentifiable": result["unidentifiable"],
