@@ -85,3 +85,14 @@ def run_and_solve(client: TestClient, sid: int, name: str) -> dict:
         job = wait_job(client, solve.json()["job_id"])
         assert job["state"] == "done", job
     return client.get(f"/api/v1/sessions/{sid}/steps/{name}").json()
+
+
+def solve_session(client: TestClient, module_id: str, kind: str, steps: tuple[str, ...]) -> int:
+    """A new session of `kind` on the module with `steps` run and solved, in order; its id."""
+    session = client.post(f"/api/v1/modules/{module_id}/sessions", json={"kind": kind})
+    assert session.status_code == 201, session.text
+    sid = session.json()["id"]
+    for name in steps:
+        step = run_and_solve(client, sid, name)
+        assert step["state"] == "done", step
+    return sid

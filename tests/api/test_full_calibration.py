@@ -19,7 +19,7 @@ from calbench.geometry.se3 import invert
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.schemas import validate
 
-from .conftest import run_and_solve
+from .conftest import run_and_solve, solve_session
 
 FULL_STEPS = ("intrinsics", "stereo", "camera-to-world", "kinematic", "integration",
               "verification")
@@ -40,12 +40,7 @@ def _configurations(doc: dict, n: int = 300) -> np.ndarray:
 @pytest.fixture(scope="module")
 def published(clients) -> dict:
     tech = clients["technician"]
-    session = tech.post("/api/v1/modules/m1/sessions", json={"kind": "full"})
-    assert session.status_code == 201, session.text
-    sid = session.json()["id"]
-    for name in FULL_STEPS:
-        step = run_and_solve(tech, sid, name)
-        assert step["state"] == "done", step
+    sid = solve_session(tech, "m1", "full", FULL_STEPS)
     preview = tech.get(f"/api/v1/sessions/{sid}/publish").json()
     assert preview["difference"] == {"first_version": True}
     pub = tech.post(f"/api/v1/sessions/{sid}/publish")

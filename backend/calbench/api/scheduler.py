@@ -18,6 +18,7 @@ from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.schemas import schema_for
+from calbench.io.uncertainty_format import arm_uncertainty_from_dict
 from calbench.solve.uncertainty import transform_points_with_std
 from calbench.store import modules as module_repo
 
@@ -77,11 +78,20 @@ def transform(module_id: str, body: TransformRequest, state: StateDep) -> list[d
         raise InvalidInputError("points_world must be a list of [x, y, z] in metres")
     arm = robot_from_dict(doc["robot"])
     cov = np.asarray(doc.get("T_b_w_cov") or np.zeros((6, 6)), dtype=np.float64)
-    placed = transform_points_with_std(points, np.asarray(doc["T_b_w"]), cov)
-    ik = arm.inverse_kinematics(placed.points_b)
+    # the arm's term where the publication carries its parameters' covariance (a daily check's
+    # keeps the full calibration's: its new offsets barely move the Jacobian)
+    unc = (arm_uncertainty_from_dict(doc["arm_uncertainty"], arm)
+           if doc.get("arm_uncertainty") else None)
+    placed = transform_points_with_std(points, np.asarray(doc["T_b_w"]), cov, arm=unc)
+    if unc is None:
+        ik = arm.inverse_kinematics(placed.points_b)
+        q_all, ok_all, why_all = ik.q, ik.success, ik.reasons
+    else:  # transform_points_with_std ran the inverse kinematics
+        assert placed.joints is not None and placed.reachable is not None
+        q_all, ok_all, why_all = placed.joints, placed.reachable, placed.reasons or ()
     return [
         {"point_base": p.tolist(), "point_base_std": s.tolist(),
          "joints": q.tolist() if ok else None, "reachable": bool(ok), "reason": why or ""}
-        for p, s, q, ok, why in zip(placed.points_b, placed.std_b, ik.q, ik.success,
-                                    ik.reasons, strict=True)
+        for p, s, q, ok, why in zip(placed.points_b, placed.std_b, q_all, ok_all, why_all,
+                                    strict=True)
     ]

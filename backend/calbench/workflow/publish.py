@@ -44,6 +44,8 @@ def _full_document(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         "T_b_w_std": results["integration"]["std"],
         "T_b_w_cov": results["integration"]["cov"],
     }
+    if "arm_uncertainty" in kin:  # a kinematic step solved before it was kept has none
+        doc["arm_uncertainty"] = kin["arm_uncertainty"]
     for side in ("left", "right"):
         doc["stereo"][side] = {k: v for k, v in doc["stereo"][side].items()
                                if k not in ("per_view", "corners_px")}
