@@ -20,6 +20,15 @@ from calbench.api.autocal import calibrate_module
 from .conftest import wait_job
 
 
+def test_a_lab_test_before_any_published_calibration_is_refused_at_once(clients) -> None:
+    # first in the file: the report fixture below calibrates m1
+    tech = clients["technician"]
+    assert clients["scheduler"].get("/api/v1/modules/m1/calibration").status_code == 404
+    sid = tech.post("/api/v1/modules/m1/sessions", json={"kind": "labtest"}).json()["id"]
+    got = tech.post(f"/api/v1/sessions/{sid}/labtest/run", json={"fruit": 2})
+    assert got.status_code == 409 and "publish a full calibration" in got.json()["detail"]
+
+
 @pytest.fixture(scope="module")
 def report(clients) -> dict:
     tech = clients["technician"]
@@ -90,3 +99,4 @@ def test_a_technicians_measured_offset_goes_with_its_attempt(report) -> None:
     assert len(measured) == 1
     assert measured[0]["measured_mm"] == pytest.approx(5.0)  # hypot(3, 4) mm
     assert measured[0]["error_mm"] != pytest.approx(5.0)  # the simulator's truth stays
+

@@ -30,6 +30,7 @@ def run(session_id: int, body: LabTestRun, db: DbDep, state: StateDep) -> dict[s
     cal, _, _ = sessions.require_open(db, session_id, PICK)
     rig = state.rig(cal.module_id)
     labtest_run.fruit_fixture(rig)
+    labtest_run.published_calibration(db, cal.module_id)  # refused now, not in the job
 
     def work(ctx: jobs.JobContext) -> None:
         with state.db() as job_db:

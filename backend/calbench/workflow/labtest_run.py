@@ -51,7 +51,9 @@ close around a fruit about 65 mm wide from 10 mm off its centre (seed 000 §6 co
 dropped and unpicked fruit)."""
 
 
-def _published(db: Session, module_id: str) -> dict[str, Any]:
+def published_calibration(db: Session, module_id: str) -> dict[str, Any]:
+    """The module's current calibration document with its version; ConflictError when it has
+    none with a rig and an arm."""
     pub = module_repo.current_publication(db, module_id=module_id)
     if pub is None or not {"stereo", "T_w_r", "robot", "T_b_w"} <= set(pub.document):
         raise ConflictError(
@@ -74,7 +76,7 @@ def run_labtest(db: Session, rig: ModuleRig, session_id: int, *, fruit: int, unr
     """Place the fruit, then `runs` runs of locate, plan and drive (module docstring); the
     attempts recorded. Each attempt is committed as it is made."""
     cal, _, _ = sessions.require_open(db, session_id, PICK)
-    doc = _published(db, cal.module_id)
+    doc = published_calibration(db, cal.module_id)
     fixture = fruit_fixture(rig)
     stereo = stereo_from_dict(doc["stereo"])
     T_w_r, T_b_w = np.asarray(doc["T_w_r"], np.float64), np.asarray(doc["T_b_w"], np.float64)
@@ -159,7 +161,7 @@ def solver_inputs(db: Session, session_id: int, name: str,
         raise InvalidInputError("the lab test has no attempts yet: run it first")
     if name == PICK:
         return {}
-    doc = _published(db, cal.module_id)
+    doc = published_calibration(db, cal.module_id)
     threshold = float(hardware.get("labtest", {}).get("threshold_m", THRESHOLD_M))
     return {"attempts": attempts, "threshold_m": threshold,
             "noise_m": float(doc.get("noise_m") or 0.0), "calibration": doc["version"]}
