@@ -14,6 +14,7 @@ import numpy as np
 import viser
 
 from calbench.api.state import AppState
+from calbench.api.viewer_extras import draw_extras
 from calbench.geometry.se3 import invert, transform_points
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.stereo_format import stereo_from_dict
@@ -119,6 +120,7 @@ class Viewer:
                         self.arms[module_id] = draw_arm(self.server.scene,
                                                         f"/modules/{module_id}/arm", points)
                         self._drawn_q[module_id] = q
+                draw_extras(self)  # the hand-eye head and ball, the lab test's fruit
 
     def stop(self) -> None:
         self._stop.set()
