@@ -18,7 +18,9 @@ function moduleCard(mod, status, index) {
   const version = status.version ?? status.calibration_version ?? mod.calibration_version;
   const { drift, threshold } = driftFacts(status);
   const due = !!status.full_due;
-  const dueReason = version == null ? "no calibration published" : drift != null && threshold != null && drift > threshold ? "the drift is above its limit" : "";
+  // The API decides what is due; the reason is only said when it is.
+  const dueReason = !due ? "" : version == null ? "no calibration published"
+    : drift != null && threshold != null && drift > threshold ? "the drift is above its limit" : "";
   const active = status.open_session ?? null;
 
   let driftText = "no daily check yet", driftKind = "";

@@ -50,7 +50,7 @@ async function loadSession() {
   $("session-title").textContent = `${s.kind === "daily" ? "Daily check" : s.kind === "full" ? "Full calibration" : s.title || s.kind} of ${s.module_id}`;
   $("session-sub").replaceChildren(
     `Session ${s.id} · ${s.state} · started ${fmtTime(s.created_at)}${s.created_by ? " by " + s.created_by : ""}` +
-    (s.base_version != null ? ` · from version ${s.base_version}` : " · no version published before") + " · ",
+    (s.base_version != null ? ` · from version ${s.base_version}` : " · before any published version") + " · ",
     el("a", { href: `/modules/${encodeURIComponent(s.module_id)}/history` }, "module history"));
   if (!W.current || !s.steps.some((x) => x.name === W.current)) W.current = pickStep(s);
   renderSteps();
@@ -600,6 +600,12 @@ function differenceRows(d) {
 
 async function renderPublish() {
   const box = $("publish-diff"), button = $("btn-publish");
+  if (W.session.state !== "open") { // published (or closed): nothing more to publish
+    box.replaceChildren(el("p", {}, `This session is ${W.session.state}; `,
+      el("a", { href: `/modules/${encodeURIComponent(W.session.module_id)}/history` }, "the module's versions"), "."));
+    if (button) button.disabled = true;
+    return;
+  }
   let pub;
   try { pub = await api(`/sessions/${SID}/publish`); } catch (e) {
     box.textContent = e.status === 409 || e.status === 422 ? e.message : "Finish the steps to see what would be published.";

@@ -222,6 +222,14 @@ def test_full_calibration_through_the_wizard(context, server, login, shoot) -> N
     assert not errors, errors
 
 
+def _close_webgl_notice(frame, page) -> None:
+    """Close viser's notice that WebGL runs in software (as it does in headless chromium)."""
+    close = frame.locator("[class*='Notification-close'], [class*='notification'] button")
+    if close.count():
+        close.first.click()
+        page.wait_for_timeout(500)
+
+
 def _overview_shot(page, server, shoot, name: str, *, readme: bool) -> None:
     """The whole overview with the 3D view drawn: a viewport as tall as the page (a full-page
     capture resizes the view, and the WebGL canvas comes out blank)."""
@@ -231,6 +239,7 @@ def _overview_shot(page, server, shoot, name: str, *, readme: bool) -> None:
     height = page.evaluate("document.documentElement.scrollHeight")
     page.set_viewport_size({"width": 1280, "height": height})
     page.wait_for_timeout(5000)  # viser's first frames
+    _close_webgl_notice(page.frame_locator("#viser-slot-frame"), page)
     shoot(page, name, readme=readme, full_page=False)
     page.set_viewport_size({"width": 1280, "height": 900})
 
@@ -325,8 +334,5 @@ def test_the_3d_view_loads_in_its_iframe(context, server, login, shoot) -> None:
     frame.locator("canvas").first.wait_for(timeout=60_000)
     page.locator("#viser-slot").scroll_into_view_if_needed()
     page.wait_for_timeout(4000)  # viser's first frames
-    close = frame.locator("[class*='Notification-close'], [class*='notification'] button")
-    if close.count():  # the notice that WebGL runs in software, as it does here
-        close.first.click()
-        page.wait_for_timeout(500)
+    _close_webgl_notice(frame, page)
     shoot(page, "viser", readme=True, element=page.locator("#viser-slot-frame"))
