@@ -119,6 +119,8 @@ def difference(current: dict[str, Any] | None, new: dict[str, Any]) -> dict[str,
                                        - np.asarray(current["stereo"][side]["K"])[0, 0])
                            for side in ("left", "right")}
     out["robot"] = _robot_difference(current.get("robot", {}), new.get("robot", {}))
+    if "camera_chain" in current and "camera_chain" in new:  # a hand-eye calibration's neck
+        out["camera_chain"] = _robot_difference(current["camera_chain"], new["camera_chain"])
     return out
 
 
