@@ -151,6 +151,9 @@ def test_publish_then_a_daily_session_by_observation_recovers_the_new_offsets(cl
     true_rms = float(np.sqrt(np.mean([true[i] ** 2 for i in held])))
     assert result["heldout"]["rms_after_m"] < 1.25 * true_rms
     assert result["heldout"]["rms_before_m"] > 3 * result["heldout"]["rms_after_m"]
+    diff = tech.get(f"/api/v1/sessions/{sid}/publish").json()["difference"]
+    assert any(k.endswith("theta_offset") for k in diff["robot"])
+    assert any(k.endswith("theta_offset") for k in diff["camera_chain"])
     pub = tech.post(f"/api/v1/sessions/{sid}/publish")
     assert pub.status_code == 201, pub.text
     assert clients["scheduler"].get("/api/v1/modules/r1/calibration").json()["kind"] == \
