@@ -133,7 +133,8 @@ def check_rigid(value: Any, where: str) -> NDArray[np.float64]:
     if arr.shape != (4, 4):
         raise InvalidInputError(f"{where} must be a 4x4 matrix (list of rows), got shape "
                                 f"{arr.shape}")
-    T = check_transform(arr, where)
+    with np.errstate(over="ignore", invalid="ignore"):  # 1e300 entries: refused, not warned
+        T = check_transform(arr, where)
     for i in range(3):
         check_length(float(T[i, 3]), f"{where}[{i}][3]")
     return T

@@ -20,11 +20,10 @@ s or None (an untimed, paired stream) and poses (N, 4, 4).
 
 from __future__ import annotations
 
-import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
@@ -112,13 +111,63 @@ def read_pose_csv(path: str | Path) -> PoseStream:
     return PoseStream(a[:, 0], poses, str(p))
 
 
-def _matrix(fs: cv2.FileStorage, key: str, p: Path) -> NDArray[np.float64]:
-    node = fs.getNode(key)
-    M = None if node.empty() else node.mat()
-    if M is None or M.shape != (4, 4):
+_TOP_KEY = re.compile(r"^([A-Za-z_][\w]*)\s*:\s*(.*?)\s*$")
+_MATRIX_FIELD = re.compile(r"\b(rows|cols|dt)\s*:\s*([\w.+-]+)")
+
+
+def _filestorage_entries(p: Path) -> dict[str, str]:
+    """The top-level `key: value` entries of an OpenCV FileStorage YAML file, a matrix's
+    indented lines joined to its `!!opencv-matrix` value.
+
+    Read here rather than by cv2.FileStorage: OpenCV's parser aborts or crashes the process on
+    some malformed files (found by tests/io/test_fuzz_readers.py), and a bad input file must
+    give an error line, not a core dump. The layout is the one OpenCV writes (and CamOdoCal's
+    files have): `%YAML:1.0`, optionally `---`, then one key per unindented line."""
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InvalidInputError(f"cannot read transform pairs file {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML (not text): {exc}") from exc
+    lines = text.splitlines()
+    if not lines or not lines[0].startswith("%YAML"):
+        raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML (no %YAML header)")
+    entries: dict[str, str] = {}
+    key = None
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip() or line.strip() == "---" or line.lstrip().startswith("#"):
+            continue
+        if line[0].isspace():
+            if key is None:
+                raise InvalidInputError(f"{p}, line {number}: an indented line before any key")
+            entries[key] += " " + line.strip()
+            continue
+        match = _TOP_KEY.match(line)
+        if match is None:
+            raise InvalidInputError(f"{p}, line {number}: not a 'key: value' line")
+        key = match.group(1)
+        entries[key] = match.group(2)
+    return entries
+
+
+def _matrix(entries: dict[str, str], key: str, p: Path) -> NDArray[np.float64]:
+    """The 4x4 `!!opencv-matrix` entry `key`, refused unless rigid (`io.checks.check_rigid`)."""
+    value = entries.get(key, "")
+    fields = dict(_MATRIX_FIELD.findall(value))
+    data = re.search(r"\bdata\s*:\s*\[(.*?)\]", value)
+    if not value.startswith("!!opencv-matrix") or data is None:
+        raise InvalidInputError(f"{p}: {key} is missing or not a 4x4 matrix")
+    if fields.get("rows") != "4" or fields.get("cols") != "4":
         raise InvalidInputError(f"{p}: {key} is missing or not a 4x4 matrix")
     try:
-        return check_rigid(M, key)
+        values = [float(v) for v in data.group(1).replace(",", " ").split()]
+    except ValueError as exc:
+        raise InvalidInputError(f"{p}: {key} holds a value that is not a number ({exc})") from exc
+    if len(values) != 16:
+        raise InvalidInputError(f"{p}: {key} is missing or not a 4x4 matrix ({len(values)} "
+                                "values)")
+    try:
+        return check_rigid(np.reshape(values, (4, 4)).tolist(), key)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{p}: {exc}") from exc
 
@@ -130,18 +179,11 @@ def read_transform_pairs(path: str | Path) -> tuple[PoseStream, PoseStream]:
     p = Path(path)
     if not p.is_file():
         raise InvalidInputError(f"cannot read transform pairs file {p}: no such file")
-    try:
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML: {exc.msg}") from exc
-    try:
-        count = fs.getNode("frameCount")
-        n = count.real() if not count.empty() else math.nan
-        if not (n >= 1 and float(n).is_integer()):
-            raise InvalidInputError(f"{p}: no frameCount (the number of T1_i, T2_i pairs)")
-        n = int(n)
-        robot = np.array([_matrix(fs, f"T1_{i}", p) for i in range(n)])
-        camera = np.array([_matrix(fs, f"T2_{i}", p) for i in range(n)])
-    finally:
-        fs.release()
+    entries = _filestorage_entries(p)
+    count = entries.get("frameCount", "")
+    if not (count.isdigit() and 1 <= int(count) <= len(entries)):
+        raise InvalidInputError(f"{p}: no frameCount (the number of T1_i, T2_i pairs)")
+    n = int(count)
+    robot = np.array([_matrix(entries, f"T1_{i}", p) for i in range(n)])
+    camera = np.array([_matrix(entries, f"T2_{i}", p) for i in range(n)])
     return PoseStream(None, robot, f"{p} T1"), PoseStream(None, camera, f"{p} T2")

@@ -67,6 +67,8 @@ def robot_from_dict(doc: Mapping[str, Any]) -> ArmModel:
     if not isinstance(name, str):
         raise InvalidInputError("robot 'name' must be a string")
     kind = doc.get("type", "dh")
+    if not isinstance(kind, str):
+        raise InvalidInputError(f"robot '{name}': 'type' must be a name, got {kind!r}")
     joints = doc.get("joints")
     if not isinstance(joints, list) or not joints:
         raise InvalidInputError(f"robot '{name}': 'joints' must be a non-empty list")
