@@ -50,13 +50,19 @@ class PoseStream:
         return int(len(self.poses))
 
 
-def _rows(path: Path) -> tuple[list[list[float]], list[int]]:
+def _text(path: Path, kind: str) -> str:
+    """The UTF-8 text of a `kind` file ("pose", "transform pairs"); InvalidInputError naming
+    it when it cannot be read or is not text."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise InvalidInputError(f"cannot read pose file {path}: {exc.strerror}") from exc
+        raise InvalidInputError(f"cannot read {kind} file {path}: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
-        raise InvalidInputError(f"pose file {path} is not text: {exc}") from exc
+        raise InvalidInputError(f"{kind} file {path} is not text: {exc}") from exc
+
+
+def _rows(path: Path) -> tuple[list[list[float]], list[int]]:
+    text = _text(path, "pose")
     rows, line_numbers = [], []
     for number, line in enumerate(text.splitlines(), start=1):
         fields = line.replace(",", " ").split()
@@ -123,13 +129,7 @@ def _filestorage_entries(p: Path) -> dict[str, str]:
     some malformed files (found by tests/io/test_fuzz_readers.py), and a bad input file must
     give an error line, not a core dump. The layout is the one OpenCV writes (and CamOdoCal's
     files have): `%YAML:1.0`, optionally `---`, then one key per unindented line."""
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InvalidInputError(f"cannot read transform pairs file {p}: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML (not text): {exc}") from exc
-    lines = text.splitlines()
+    lines = _text(p, "transform pairs").splitlines()
     if not lines or not lines[0].startswith("%YAML"):
         raise InvalidInputError(f"{p} is not OpenCV FileStorage YAML (no %YAML header)")
     entries: dict[str, str] = {}
