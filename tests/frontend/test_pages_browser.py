@@ -283,8 +283,16 @@ def test_daily_check_and_the_drift_chart(context, server, login, shoot) -> None:
     assert session["kind"] == "daily"
     drive, offsets = (s["name"] for s in session["steps"])
     _open_step(page, drive)
-    run = page.locator("#btn-run")
-    _click_and_wait_job(page, run)
+    # A reload while the arm drives: the page picks the running job's progress up again.
+    page.click("#btn-run")
+    page.wait_for_function("() => document.getElementById('progress').dataset.job")
+    job_id = page.get_attribute("#progress", "data-job")
+    page.reload()
+    page.wait_for_selector(f"#wizard-root[data-step='{drive}']")
+    page.wait_for_function(
+        "(id) => { const p = document.getElementById('progress');"
+        " return p.dataset.job === id && p.dataset.state === 'done'; }",
+        arg=job_id, timeout=JOB_TIMEOUT_MS)
     # The deviations table: export as CSV, import it back (the same readings, source csv).
     page.wait_for_selector("#measurements tbody tr[data-key]")
     with page.expect_download() as got:
