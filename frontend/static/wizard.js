@@ -117,7 +117,6 @@ async function loadStep() {
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
   if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
   showResults(doc);
-  renderOverlay(doc);
   pickJob(doc).catch(() => {});
   renderPublish().catch(() => {});
   root.dataset.step = name; // the panel shows this step (the browser tests wait for it)
@@ -540,47 +539,6 @@ async function renderResults(doc) {
   }
   for (const [k, fig] of Object.entries(doc.figures || {})) await drawFigure(plotBox(plots, `plot-${k}`, fig.title || k), fig.figure || fig);
   plots.dataset.step = name;
-}
-
-/* ---------- the predicted-vs-measured overlay ---------- */
-
-function renderOverlay(doc) {
-  const card = $("overlay-card"), box = $("overlay");
-  const ov = doc.overlay;
-  card.classList.toggle("hidden", !ov);
-  box.replaceChildren();
-  if (!ov) return;
-  for (const side of ["left", "right"]) {
-    const o = ov[side];
-    if (!o) continue;
-    const src = o.image_url || `/api/v1${stepPath(W.current)}/captures/${o.seq ?? ov.seq}/${side}.png`;
-    box.append(el("figure", { class: "overlay", dataset: { side } }, overlaySvg(src, o),
-      el("figcaption", { class: "muted" }, `${side}: RMS before ${fmtPx(o.rms_before_px)}, after ${fmtPx(o.rms_after_px)}`)));
-  }
-}
-
-/* The capture's image with the points drawn over it as SVG, in the image's pixel coordinates
- * (viz.overlay.overlay_points): measured red, before blue, after green, pairs joined in white. */
-function overlaySvg(src, o) {
-  const NS = "http://www.w3.org/2000/svg";
-  const [w, h] = o.image_size || [1920, 1200];
-  const svg = document.createElementNS(NS, "svg");
-  svg.setAttribute("viewBox", `-0.5 -0.5 ${w} ${h}`);
-  svg.setAttribute("class", "overlay-svg");
-  svg.style.width = "100%";
-  const add = (tag, attrs) => { const n = document.createElementNS(NS, tag); for (const [k, v] of Object.entries(attrs)) n.setAttribute(k, v); svg.append(n); return n; };
-  add("image", { href: src, x: -0.5, y: -0.5, width: w, height: h });
-  const r = Math.max(3, Math.round(Math.min(w, h) / 100));
-  const m = o.measured || [];
-  for (const [key, colour] of [["before", "#3050ff"], ["after", "#00c040"]]) {
-    (o[key] || []).forEach((p, i) => {
-      if (!p || !m[i]) return;
-      add("line", { x1: m[i][0], y1: m[i][1], x2: p[0], y2: p[1], stroke: "white", "stroke-width": 1 });
-      add("circle", { cx: p[0], cy: p[1], r, fill: "none", stroke: colour, "stroke-width": 2, "data-kind": key, "data-i": i });
-    });
-  }
-  m.forEach((p, i) => { if (p) add("circle", { cx: p[0], cy: p[1], r, fill: "none", stroke: "red", "stroke-width": 2, "data-kind": "measured", "data-i": i }); });
-  return svg;
 }
 
 /* ---------- publish ---------- */
