@@ -181,3 +181,12 @@ def test_fresh_heartbeat_keeps_a_running_job(stack: Stack) -> None:
     assert utcnow() - stack.job(job_id).heartbeat_at < timedelta(seconds=1)  # type: ignore[operator]
     cancel(stack.engine, job_id)
     assert stack.wait(job_id).state == "cancelled"
+
+
+def test_the_queue_takes_its_name_from_the_settings(tmp_path) -> None:
+    from calbench.jobs import make_huey
+    from calbench.settings import Settings
+
+    a = make_huey(Settings(data_dir=tmp_path, queue_name="site-a"))
+    b = make_huey(Settings(data_dir=tmp_path, queue_name="site-b"))
+    assert (a.name, b.name) == ("site-a", "site-b")

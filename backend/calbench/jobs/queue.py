@@ -60,7 +60,9 @@ class _Runtime:
             return self.engine
 
 
-def make_huey(settings: Settings, *, engine: Engine | None = None, name: str = "calbench") -> Huey:
+def make_huey(
+    settings: Settings, *, engine: Engine | None = None, name: str | None = None
+) -> Huey:
     """The job queue: huey's SQLite storage in `<data_dir>/queue.db`, or Redis when
     `settings.queue_url` is `redis://...`; the job task registered on it. `engine` is the
     store the task writes to (default: opened from `settings.db_url` when first needed);
