@@ -89,12 +89,19 @@ def render_board(
             # texel j's centre lies at x0 + (j + 0.5) / s: remap's coordinate j is that centre
             mu = np.where(hit, (X - x0) * texels_per_m - 0.5, -10.0).astype(np.float32)
             mv = np.where(hit, (Y - y0) * texels_per_m - 0.5, -10.0).astype(np.float32)
-            on = cv2.remap(np.ones_like(tex), mu, mv, cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)  # fmt: skip
+            on = cv2.remap(
+                np.ones_like(tex),
+                mu,
+                mv,
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=0.0,
+            )
             paper += on
             if front:
-                ink += cv2.remap(tex, mu, mv, cv2.INTER_LINEAR,
-                                 borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)  # fmt: skip
+                ink += cv2.remap(
+                    tex, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0.0
+                )
     n = float(s * s)
     img = (
         light.background
@@ -108,3 +115,40 @@ def render_board(
         img += gen.normal(0.0, noise_std, img.shape).astype(np.float32)
     grey = np.clip(img + 0.5, 0, 255).astype(np.uint8)
     return cv2.cvtColor(grey, cv2.COLOR_GRAY2BGR)
+
+
+def partial_view(T_c_g: ArrayLike, board: Board, fraction: float, direction: float):
+    """A pose (4, 4) like T_c_g with the board slid in its own plane by `fraction` of its width
+    (height) along the in-plane direction `direction` (rad from the board's x axis), so that
+    part of it leaves the image (a view that reaches the image's edge with its corners)."""
+    T = np.array(T_c_g, dtype=np.float64)
+    w, h = board_layout(board).size
+    shift = fraction * np.array([w * np.cos(direction), h * np.sin(direction), 0.0])
+    T[:3, 3] += T[:3, :3] @ shift
+    return T
+
+
+def render_views(
+    camera: CameraModel,
+    board: Board,
+    poses: list[NDArray[np.float64]],
+    *,
+    noise_std: float = 1.0,
+    blur_sigma_px: float = 0.5,
+    supersample: int = 3,
+    seed: int = 0,
+) -> list[NDArray[np.uint8]]:
+    """`render_board` of each pose, with seeded noise (one generator for the set)."""
+    rng = np.random.default_rng(seed)
+    return [
+        render_board(
+            camera,
+            board,
+            T,
+            supersample=supersample,
+            blur_sigma_px=blur_sigma_px,
+            noise_std=noise_std,
+            rng=rng,
+        )
+        for T in poses
+    ]

@@ -60,6 +60,10 @@ from calbench.vision.detect.images import (
     image_names,
     require_found,
 )
+from calbench.vision.detect.opencv_reference import (
+    opencv_calibrate,
+    opencv_detect,
+)
 
 __all__ = [
     "Blob",
@@ -92,6 +96,8 @@ __all__ = [
     "extends_beyond",
     "hsv_mask",
     "image_names",
+    "opencv_calibrate",
+    "opencv_detect",
     "refine_corners",
     "require_board_found",
     "require_found",

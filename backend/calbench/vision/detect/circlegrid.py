@@ -1,8 +1,8 @@
 """Circle-grid detection, symmetric and asymmetric, through OpenCV's `cv2.findCirclesGrid`.
 
-1. OpenCV finds and orders the grid (its blob detector, with the area limits opened up so that
-   large dots of a 2-megapixel image are kept; then its default detector and the clustering
-   search where that fails).
+1. OpenCV finds and orders the grid (its default blob detector; where that fails, one with the
+   area limits opened up so that large dots of a 2-megapixel image are kept, then the
+   clustering search, then a reduced copy).
 2. Each centre is then re-measured as the intensity-weighted centroid of its dot
    (`dotgrid.weighted_centre`: grey levels scaled between the paper around the dot and its ink,
    in the box of the dot's Otsu component), which is sub-pixel and insensitive to a threshold,
@@ -42,6 +42,10 @@ def _blob_detector() -> cv2.SimpleBlobDetector:
     return cv2.SimpleBlobDetector_create(p)  # type: ignore[attr-defined]
 
 
+PARTIAL_DOT = 0.75
+"""A dot whose mask component has less than this fraction of the grid's median area is only
+partly in the mask; its intensity-weighted centre would be cut, so OpenCV's centre is kept."""
+
 LABEL_MISFIT = 0.3
 """A labelling of an asymmetric grid is accepted when no point lies farther than this many dot
 spacings from the homography fitted to it (a wrong labelling misplaces points by a spacing)."""
@@ -55,7 +59,11 @@ def _refine(gray: NDArray[np.uint8], centres: NDArray[np.float64]):
     centre kept, area NaN, where no dark component lies under it), and the centroids (M, 2) px
     of every dark component of the image."""
     mask = dot_mask(gray)
-    _, labels, stats, blobs = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    _, _, _, blobs = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    # grown by a pixel, so that a dot's window (its box, plus 2 px in weighted_centre) holds
+    # all of its blurred edge even where the threshold cut into it
+    grown = cv2.dilate(mask, np.ones((3, 3), np.uint8))
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
     h, w = gray.shape
     out, areas = centres.copy(), np.full(len(centres), np.nan)
     under = [
@@ -70,6 +78,10 @@ def _refine(gray: NDArray[np.uint8], centres: NDArray[np.float64]):
         c = weighted_centre(gray, (x, y, bw, bh), True)
         if np.hypot(*(c - centres[k])) < 0.5 * max(bw, bh):
             out[k], areas[k] = c, float(area)
+    # a dot the mask caught only part of (a threshold near its grey level) has a cut window:
+    # OpenCV's multi-threshold centre is kept for it
+    partial = areas < PARTIAL_DOT * np.nanmedian(areas) if np.isfinite(areas).any() else areas > 0
+    out[partial] = centres[partial]
     return out, areas, blobs[1:]
 
 
@@ -217,8 +229,9 @@ def _why_not_found(gray: NDArray[np.uint8], board: CircleGrid) -> str:
 
 def _find(gray: NDArray[np.uint8], board: CircleGrid, flags: int):
     """OpenCV's grid (N, 1, 2) or None. Its search is brittle (one grey level can flip it):
-    its default blob detector and the clustering search are tried when the first fails."""
-    for extra, detector in ((0, _blob_detector()), (0, None), (cv2.CALIB_CB_CLUSTERING, None)):
+    its default blob detector first (its limits keep clutter out), then one that keeps any
+    dot size and the clustering search, each when the one before fails."""
+    for extra, detector in ((0, None), (0, _blob_detector()), (cv2.CALIB_CB_CLUSTERING, None)):
         kwargs = {} if detector is None else {"blobDetector": detector}
         ok, found = cv2.findCirclesGrid(  # type: ignore[call-overload]
             gray, (board.cols, board.rows), flags=flags | extra, **kwargs
