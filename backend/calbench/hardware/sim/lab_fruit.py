@@ -18,6 +18,9 @@ from calbench.hardware.sim.module import SimModule
 from calbench.vision.camera import project_points
 
 SPACING_M = 0.10  # centres at least this far apart: two kiwifruit (~65 mm wide) never touch
+APART_PX = 3.0
+"""... and their images at least this many of a fruit's image radii apart in both cameras: a
+fruit nearer the rig must not hide one behind it."""
 MARGIN_PX = 30  # a fruit's centre at least this far inside both images
 CANOPY_UP_M = 0.12  # the canopy plane above the plate's reference centre (fruit_scene's)
 
@@ -33,6 +36,19 @@ def _in_view(module: SimModule, p_w: NDArray[np.float64]) -> NDArray[np.bool_]:
         ok &= (uv[:, 0] > MARGIN_PX) & (uv[:, 0] < w - MARGIN_PX) & (uv[:, 1] > MARGIN_PX) & (
             uv[:, 1] < h - MARGIN_PX)
     return ok
+
+
+def _apart(module: SimModule, a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
+    """Whether fruit at a and b (3,) m, world, image APART_PX radii apart in both cameras."""
+    rig = module.spec.rig
+    T_r_w = invert(module.rig.T_w_r())
+    for camera, T in ((rig.right, T_r_w), (rig.left, invert(rig.T_r_l) @ T_r_w)):
+        uv = project_points(camera, np.array([a, b]), T)
+        z = transform_points(T, np.array([a, b]))[:, 2]
+        radius_px = camera.fx * 0.035 / float(np.min(z))  # the larger of the two images
+        if np.linalg.norm(uv[0] - uv[1]) < APART_PX * radius_px:
+            return False
+    return True
 
 
 def lab_positions(module: SimModule, rng: np.random.Generator, n: int,
@@ -58,7 +74,7 @@ def lab_positions(module: SimModule, rng: np.random.Generator, n: int,
         for q in p[ok]:
             if got == want:
                 break
-            if all(np.linalg.norm(q - o) >= SPACING_M for o in out):
+            if all(np.linalg.norm(q - o) >= SPACING_M and _apart(module, q, o) for o in out):
                 out.append(q)
                 reach.append(wanted_reach)
                 got += 1
