@@ -5,7 +5,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from tests.shared_data import SHARED_DATA
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import from_rotvec_t
@@ -13,6 +12,7 @@ from calbench.hardware.sim.render_boards import render_board
 from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.detect import MIN_CORNERS, detect_board, detect_charuco
 from calbench.vision.targets import CharucoTarget
+from shared_data import SHARED_DATA
 
 DATA = SHARED_DATA / "opencv-charuco-5x7"
 BOARD = CharucoTarget(5, 7, 0.04, 0.02, "DICT_6X6_250")

@@ -6,7 +6,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from tests.shared_data import SHARED_DATA
 
 from calbench.geometry.se3 import from_rotvec_t
 from calbench.hardware.sim.render_boards import render_board
@@ -14,6 +13,7 @@ from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.detect import detect_board, detect_circlegrid
 from calbench.vision.intrinsics import centroid_offsets
 from calbench.vision.targets import CircleGrid
+from shared_data import SHARED_DATA
 
 ROSI = SHARED_DATA / "rosi-circlegrid-10x10-eye-in-hand" / "images"
 ROSI_GRID = CircleGrid(10, 10, 0.025, asymmetric=False)

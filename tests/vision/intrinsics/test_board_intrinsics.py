@@ -7,7 +7,6 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from tests.shared_data import SHARED_DATA
 
 from calbench.errors import DegenerateDataError
 from calbench.hardware.sim.render_boards import partial_view, render_views
@@ -17,6 +16,7 @@ from calbench.vision.detect import detect_board, opencv_calibrate, opencv_detect
 from calbench.vision.intrinsics import calibrate_intrinsics
 from calbench.vision.stereo import calibrate_camera_views
 from calbench.vision.targets import CharucoTarget, CircleGrid, dot_radius
+from shared_data import SHARED_DATA
 
 CHARUCO = SHARED_DATA / "opencv-charuco-5x7"
 ROSI = SHARED_DATA / "rosi-circlegrid-10x10-eye-in-hand" / "images"
