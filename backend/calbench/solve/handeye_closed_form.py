@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from calbench.errors import InvalidInputError
+from calbench.errors import DegenerateDataError, InvalidInputError
 from calbench.geometry import so3
 from calbench.geometry.se3 import from_R_t, invert
 
@@ -55,7 +55,14 @@ def park_martin(A: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.fl
     S = R_a.sum(axis=0)
     d = t_a - t_b @ R.T
     lhs = 2 * len(R_a) * np.eye(3) - S - S.T
-    t = np.linalg.solve(lhs, d.sum(axis=0) - R_a.reshape(-1, 3).T @ d.ravel())
+    try:
+        t = np.linalg.solve(lhs, d.sum(axis=0) - R_a.reshape(-1, 3).T @ d.ravel())
+    except np.linalg.LinAlgError as exc:  # found by tests/cli/test_fuzz_cli.py
+        raise DegenerateDataError(
+            "the robot's motions rotate about one axis only (or not at all): the hand-eye "
+            "translation along that axis is not determined; record poses rotating about two "
+            "different axes"
+        ) from exc
     return from_R_t(R, t)
 
 
