@@ -195,3 +195,31 @@ def test_found_malformed_transform_pairs_that_crashed_opencvs_parser(
     path.write_text(junk + path.read_text())
     with pytest.raises(InvalidInputError, match="pairs.yml"):
         read_transform_pairs(path)
+
+
+def _encoded(suffix: str) -> bytes:
+    image = np.zeros((48, 64, 3), np.uint8)
+    image[::8, ::8] = 255
+    ok, data = cv2.imencode(suffix, image)
+    assert ok
+    return data.tobytes()
+
+
+ENCODED = {".png": _encoded(".png"), ".jpg": _encoded(".jpg"), ".bmp": _encoded(".bmp")}
+
+
+@settings(FUZZ, max_examples=120)
+@given(suffix=st.sampled_from(sorted(ENCODED)), data=st.data())
+def test_corrupted_image_bytes_decode_or_give_an_input_error(
+    suffix: str, data: st.DataObject
+) -> None:
+    """Bytes overwritten (the IHDR/SOF/BMP sizes among them), cut short, or doubled: decoded
+    within the limit, or refused naming the upload; never a cv2.error or a huge allocation."""
+    from calbench.io.images import decode_image
+
+    raw = ENCODED[suffix]
+    at = data.draw(st.integers(0, len(raw) - 1), label="at")
+    value = data.draw(st.binary(min_size=1, max_size=6), label="value")
+    cut = data.draw(st.integers(1, 2 * len(raw)), label="cut")
+    broken = ((raw[:at] + value + raw[at + len(value):]) * 2)[:cut]
+    only_input_errors(lambda: decode_image(broken, f"upload{suffix}", max_pixels=10_000))
