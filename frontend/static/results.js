@@ -1,0 +1,137 @@
+/* A solved step's results as numbers and plots, by the shape of its result document
+ * (workflow/solvers.py): intrinsics, stereo, cameras to world, kinematic and daily offsets,
+ * world to base, verification. Figures come from viz.figures (POST /ui/figures). Screen units:
+ * mm, degrees, pixels. */
+"use strict";
+
+function numberRow(label, value) { return el("tr", {}, el("th", {}, label), el("td", { class: "num" }, value)); }
+function numbers(rows) { return el("table", { class: "data" }, el("tbody", {}, rows.map(([l, v]) => numberRow(l, v)))); }
+
+function norm(v) { return Math.sqrt(v.reduce((s, x) => s + x * x, 0)); }
+function rotAngleDeg(R) {
+  const c = (R[0][0] + R[1][1] + R[2][2] - 1) / 2;
+  return Math.acos(Math.max(-1, Math.min(1, c))) * 180 / Math.PI;
+}
+function translationMM(T) { return T ? norm([T[0][3], T[1][3], T[2][3]]) * 1000 : null; }
+function rejectedNames(cam) { return (cam.views_rejected || []).map((r) => r.image); }
+
+async function cameraPlots(parent, doc, side) {
+  const per = doc.per_view || [];
+  if (!per.length) return;
+  const names = per.map((p) => p.view), rms = per.map((p) => p.rms_px);
+  const rejected = rejectedNames(doc).filter((n) => !names.includes(n));
+  const all = [...names, ...rejected];
+  const fig = await figure("reprojection_bars", {
+    per_view_rms_px: [...rms, ...rejected.map(() => 0)], names: all,
+    rejected: all.map((n) => rejected.includes(n)),
+  });
+  await drawFigure(plotBox(parent, `plot-bars-${side}`, `Reprojection error per view, ${side} camera`), fig);
+}
+
+async function renderResults(doc) {
+  const card = document.getElementById("results-card"),
+    nums = document.getElementById("results-numbers"), plots = document.getElementById("results-plots");
+  const r = doc.result && (doc.result.document || doc.result);
+  nums.replaceChildren(); plots.replaceChildren();
+  card.classList.toggle("hidden", !r);
+  if (!r) return;
+  const name = doc.name;
+  if (r.left && r.right && r.left.K) { // intrinsics
+    nums.append(numbers(["left", "right"].flatMap((side) => {
+      const c = r[side], K = c.K;
+      return [[`${side}: focal length fx, fy`, `${K[0][0].toFixed(1)}, ${K[1][1].toFixed(1)} px`],
+        [`${side}: principal point cx, cy`, `${K[0][2].toFixed(1)}, ${K[1][2].toFixed(1)} px`],
+        [`${side}: RMS reprojection error`, fmtPx(c.rms_px, 3)],
+        [`${side}: views used / rejected`, `${c.views_used ?? "–"} / ${(c.views_rejected || []).length}`]];
+    })));
+    for (const side of ["left", "right"]) await cameraPlots(plots, r[side], side);
+    const corners = r.left.corners_px;
+    if (corners && corners.length) {
+      const pts = corners.flat(), size = r.left.image_size;
+      const fig = await figure("coverage_map", { image_size: size, corners_px_list: corners });
+      await drawFigure(plotBox(plots, "plot-coverage-result", "Corners used, left camera"), fig.figure);
+      if (pts.length) { /* residual vectors need predictions the document does not carry */ }
+    }
+  } else if (r.T_r_l || r.T_l_r || (r.format && String(r.format).includes("stereo"))) { // stereo
+    const T = r.T_r_l || r.T_l_r;
+    nums.append(numbers([
+      ["Baseline", fmtMM(translationMM(T), 1)],
+      ["Rotation between the cameras", T ? `${rotAngleDeg(T).toFixed(2)}°` : "–"],
+      ["RMS reprojection error", fmtPx(r.rms_px, 3)],
+      ["Views used", String((r.per_view || []).length)],
+    ]));
+    await cameraPlots(plots, r, "stereo");
+  } else if (r.T_w_r) { // cameras to world
+    nums.append(numbers([
+      ["Right camera from the world origin", fmtMM(translationMM(r.T_w_r), 1)],
+      ["Tilt of the camera's axis from vertical", `${(Math.acos(Math.min(1, Math.abs(r.T_w_r[2][2]))) * 180 / Math.PI).toFixed(2)}°`],
+      ["RMS of the rigid fit", fmtMM(r.fit_rms_m * 1000, 2)],
+      ["Dots", String(r.n_points)],
+    ]));
+  } else if (r.fit && r.parameters) { // kinematic (full or offsets)
+    const rows = [
+      ["RMS error of the marked dots", fmtMM(r.fit.rms * 1000)],
+      ["Mean / maximum error", `${fmtMM(r.fit.mean * 1000)} / ${fmtMM(r.fit.max * 1000)}`],
+      ["Dots", String(r.fit.n)],
+    ];
+    if (r.heldout) rows.push(
+      ["Held-out dots, current calibration", fmtMM(r.heldout.before_rms_m * 1000)],
+      ["Held-out dots, new offsets", fmtMM(r.heldout.after_rms_m * 1000)]);
+    if (r.offset_change_rad) rows.push(["Offset changes", r.offset_change_rad.map((x) => fmtDeg(x, 3)).join(", ")]);
+    nums.append(numbers(rows));
+    const params = (r.parameters || []).filter((p) => p.estimate !== p.nominal);
+    if (params.length) {
+      const isAngle = (n) => /theta|alpha|offset|rot|angle|_q|joint/i.test(n);
+      nums.append(el("h3", {}, "Parameters"), el("div", { class: "scroll" }, el("table", { class: "data" },
+        el("thead", {}, el("tr", {}, el("th", {}, "parameter"), el("th", {}, "nominal"), el("th", {}, "estimate"), el("th", {}, "± std"))),
+        el("tbody", {}, params.map((p) => {
+          const f = isAngle(p.name) ? (v) => fmtDeg(v, 3) : (v) => fmtMM(v * 1000, 2);
+          return el("tr", {}, el("td", {}, p.name), el("td", {}, f(p.nominal)), el("td", {}, f(p.estimate)), el("td", {}, f(p.std)));
+        })))));
+    }
+    const err = r.residuals_mm || (r.samples || []).map((s) => s.error * 1000);
+    if (err.length) await drawFigure(plotBox(plots, "plot-residuals", "Errors of the marked dots"),
+      await figure("residual_histogram", { residuals: err, unit: "mm", title: "Marked dot errors" }));
+    if (r.heldout) {
+      const ids = ["current calibration", "new offsets"];
+      await drawFigure(plotBox(plots, "plot-heldout", "Training versus held-out error"), await figure("train_vs_heldout", {
+        ids, train_err: [null, r.fit.rms * 1000], heldout_err: [r.heldout.before_rms_m * 1000, r.heldout.after_rms_m * 1000], unit: "mm",
+      }));
+    }
+  } else if (r.T_b_w) { // integration
+    nums.append(numbers([
+      ["Robot base from the world origin", fmtMM(translationMM(r.T_b_w), 1)],
+      ["RMS of the fit", fmtMM(r.rms_m * 1000)],
+      ["Position std (x, y, z)", r.std ? r.std.t_m.map((v) => (v * 1000).toFixed(2)).join(", ") + " mm" : "–"],
+      ["Rotation std", r.std ? r.std.rotvec_rad.map((v) => fmtDeg(v, 3)).join(", ") : "–"],
+      ["Dots", String(r.n)],
+    ]));
+    if (r.residuals_mm && r.residuals_mm.length) {
+      const res = r.residuals_mm.map((v) => (Array.isArray(v) ? norm(v) : v));
+      await drawFigure(plotBox(plots, "plot-residuals", "Residuals of the fit"),
+        await figure("residual_histogram", { residuals: res, unit: "mm", title: "World to base residuals" }));
+    }
+  } else if (r.before && r.after && r.before.table) { // verification
+    const arrows = (which) => figure("verification_arrows", {
+      target_xy_mm: r[which].target_mm.map((p) => [p[0], p[1]]),
+      measured_xy_mm: r[which].measured_mm.map((p) => [p[0], p[1]]),
+      z_err_mm: r[which].dz_mm, centre_xy_mm: doc.centre_xy_mm || [0, 0],
+      title: which === "before" ? "Before calibration (nominal arm)" : "After calibration",
+    });
+    const [table, before, after] = await Promise.all([
+      figure("verification_table", { before: r.before.table, after: r.after.table }),
+      arrows("before"), arrows("after")]);
+    nums.append(numbers([
+      ["Dots marked, nominal arm / calibrated arm", `${r.before.n} / ${r.after.n}`],
+      ["Average r error, before → after", `${fmtMM(r.before.table.r_mm.mean)} → ${fmtMM(r.after.table.r_mm.mean)}`],
+      ["Average z error, before → after", `${fmtMM(r.before.table.z_mm.mean)} → ${fmtMM(r.after.table.z_mm.mean)}`],
+    ]));
+    await drawFigure(plotBox(plots, "plot-table", "Errors before and after calibration (seed 000 Tables 4-5)", "plot table"), table, { height: 190 });
+    await drawFigure(plotBox(plots, "plot-arrows-after", "Error arrows after calibration (Figs. 10-11)", "plot tall"), after, { height: 560 });
+    await drawFigure(plotBox(plots, "plot-arrows-before", "Error arrows before calibration", "plot tall"), before, { height: 560 });
+  } else {
+    nums.append(el("pre", {}, JSON.stringify(r, null, 1).slice(0, 2000)));
+  }
+  for (const [k, fig] of Object.entries(doc.figures || {})) await drawFigure(plotBox(plots, `plot-${k}`, fig.title || k), fig.figure || fig);
+  plots.dataset.step = name;
+}
