@@ -103,3 +103,19 @@ def test_a_power_cycle_then_a_daily_check_recovers_the_new_offsets(clients, publ
     status = clients["viewer"].get("/api/v1/modules/m1/status").json()
     assert status["calibration_version"] == published["version"] + 1
     assert status["drift_m"] > status["drift_threshold_m"] > 0
+
+
+def test_the_overlay_puts_both_calibrations_predictions_beside_the_measured_points(
+    clients, published
+) -> None:
+    viewer = clients["viewer"]
+    step = viewer.get(f"/api/v1/sessions/{published['sid']}/steps/intrinsics").json()
+    seq = step["captures"][0]["seq"]
+    base = f"/api/v1/sessions/{published['sid']}/steps/intrinsics/captures/{seq}/right"
+    points = viewer.get(f"{base}/overlay.json").json()
+    assert len(points["measured"]) == 54 and points["colors"]["measured"] == "red"
+    assert points["rms_after_px"] < 0.5 and points["rms_before_px"] < 0.5
+    image = viewer.get(f"{base}/overlay.jpg")
+    assert image.status_code == 200 and image.content[:2] == b"\xff\xd8"
+    tilts = step["coverage"]["right"]["tilts_deg"]
+    assert len(tilts) == len(step["captures"]) and max(abs(t[0]) for t in tilts) > 15

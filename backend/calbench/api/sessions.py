@@ -9,6 +9,7 @@ import io
 import threading
 from typing import Annotated, Any, Literal
 
+import cv2
 from fastapi import APIRouter, File, Query, Response, UploadFile
 from pydantic import BaseModel, Field
 
@@ -22,7 +23,8 @@ from calbench.store import modules as module_repo
 from calbench.store import results as result_repo
 from calbench.store import sessions as session_repo
 from calbench.store.blobs import check_sha
-from calbench.workflow import capture, inputs, publish, sessions
+from calbench.viz.overlay import draw_overlay
+from calbench.workflow import capture, inputs, overlay, publish, sessions
 from calbench.workflow.checks import check_views, coverage_cells
 
 router = APIRouter(prefix="/api/v1", tags=["sessions"])
@@ -116,8 +118,11 @@ def _coverage(caps) -> dict[str, Any]:
             if d.get("found"):
                 points += d["points"]
                 size = c.meta.get("image_size")
+        tilts = [c.meta["detections"][side].get("tilt_deg") for c in caps
+                 if c.meta.get("detections", {}).get(side, {}).get("found")]
         out[side] = {"cells": coverage_cells(points, size).tolist() if size else None,
-                     "image_size": size, "points": points[:5000]}
+                     "image_size": size, "points": points[:5000],
+                     "tilts_deg": [t for t in tilts if t is not None]}
     return out
 
 
@@ -158,6 +163,28 @@ def capture_image(session_id: SessionId, name: str, seq: RowId, side: Literal["l
         if c.seq == seq and side in c.images:
             return Response(state.blobs.get(check_sha(c.images[side])), media_type="image/png")
     raise NotFoundError(f"step {name} of session {session_id} has no {side} image {seq}")
+
+
+@router.get("/sessions/{session_id}/steps/{name}/captures/{seq}/{side}/overlay.json",
+            **role("read"))
+def capture_overlay_points(session_id: SessionId, name: str, seq: RowId,
+                           side: Literal["left", "right"], db: DbDep,
+                           state: StateDep) -> dict[str, Any]:
+    """The predicted-vs-measured overlay's points on a capture: measured (red), with the
+    published calibration (blue), with the step's new one (green), errors in pixels."""
+    return overlay.capture_overlay(db, state.blobs, session_id, name, seq, side)[1]
+
+
+@router.get("/sessions/{session_id}/steps/{name}/captures/{seq}/{side}/overlay.jpg",
+            **role("read"), response_class=Response)
+def capture_overlay_image(session_id: SessionId, name: str, seq: RowId,
+                          side: Literal["left", "right"], db: DbDep, state: StateDep) -> Response:
+    """The capture with the overlay drawn (JPEG)."""
+    image, points = overlay.capture_overlay(db, state.blobs, session_id, name, seq, side)
+    drawn = draw_overlay(image, points["measured"], points["before"], points["after"])
+    ok, data = cv2.imencode(".jpg", drawn, [cv2.IMWRITE_JPEG_QUALITY, 85])
+    assert ok
+    return Response(data.tobytes(), media_type="image/jpeg")
 
 
 @router.delete("/sessions/{session_id}/steps/{name}/captures/{seq}", **role("technician"))
