@@ -147,3 +147,16 @@ def test_a_new_directory_for_a_data_set_may_be_nested(tmp_path: Path) -> None:
     """Valid input keeps its behaviour: missing levels of an output directory are made."""
     check_output_path(tmp_path / "new" / "deeper", directory=True)
     check_output_path(tmp_path / "existing.json", tmp_path / "existing.yaml", None)
+
+
+@pytest.mark.parametrize(("square", "message"), [
+    ("1e9", "--square: 1e+09 m is beyond the 100 m any bench spans"),
+    ("-0.02", "--square: -0.02 m must be positive"),
+])
+def test_a_board_square_must_be_a_plausible_length(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], square: str, message: str
+) -> None:
+    """Not an output path, but the same rule at the same door: refused before any work."""
+    line = _fails(["target", "print", "--square", square, "--out", str(tmp_path / "t.svg")],
+                  capsys)
+    assert message in line

@@ -64,10 +64,12 @@ def board_from_options(
 ) -> Board:
     """The board the options name (metres); InvalidInputError for an unknown or disallowed
     board, a missing --marker, or a dot radius out of range."""
+    from calbench.io.checks import check_length
     from calbench.vision.targets import CharucoTarget, Checkerboard, CircleGrid, DotGrid
 
     if board not in allowed:
         raise InvalidInputError(f"unsupported board {board!r}; use {', '.join(allowed)}")
+    check_length(square, "--square", signed=False)  # a positive size, and no 1e9 m board
     if board == "chessboard":
         return Checkerboard(cols, rows, square)
     if board == "charuco":
