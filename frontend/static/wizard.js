@@ -253,7 +253,12 @@ function renderCaptures(doc) {
   box.replaceChildren(...shown.map((c) => {
     const thumb = el("figure", { class: "capture-thumb" + (c.dropped ? " dropped" : ""), dataset: { seq: c.seq } },
       el("img", { loading: "lazy", alt: `capture ${c.seq}`, src: `/api/v1${stepPath(W.current)}/captures/${c.seq}/left.png` }),
-      el("figcaption", { class: "seq" }, `view ${c.seq}` + (c.dropped ? ` · dropped: ${c.dropped}` : seenText(c))));
+      el("figcaption", { class: "seq" }, `view ${c.seq}` + (c.dropped ? ` · dropped: ${c.dropped}` : seenText(c))),
+      // GenVisCalData's overlay: measured red, published calibration blue, this step's green
+      c.images.includes("right") && !c.dropped ? el("a", {
+        class: "small", target: "_blank", title: "measured (red), published (blue), new (green)",
+        href: `/api/v1${stepPath(W.current)}/captures/${c.seq}/right/overlay.jpg`,
+      }, "overlay") : "");
     if (canWrite() && !c.dropped && CAPTURING.includes(doc.state)) {
       thumb.append(el("button", {
         type: "button", class: "small danger", title: "Drop this view",
@@ -273,7 +278,8 @@ const COMPACT = { title: { text: "" }, margin: { l: 50, r: 10, t: 10, b: 40 }, h
 async function renderCoverage(doc) {
   const cov = doc.coverage || {};
   const sides = [["left", "coverage-plot", "coverage-hint"], ["right", "tilt-plot", "tilt-hint"]];
-  let tilts = cov.tilts_deg || null;
+  // the right camera's tilts: the stereo frame's, which the technician's view follows
+  let tilts = cov.tilts_deg || (cov.right && cov.right.tilts_deg) || null;
   if (tilts && tilts.length) sides[1] = null;
   for (const entry of sides) {
     if (!entry) continue;
