@@ -6,4 +6,9 @@ files. Every writer takes the path first, then the document or the object writte
 `export_stereo_opencv_yaml(path, rig)`. The result documents the command line writes and the
 API serves live here too (`handeye_format`, `integration_format`, `verification_format`), so
 that both give the same keys.
+
+What enters is checked here, at the boundary: every reader runs the plausibility checks of
+`checks` (joint limits, lengths, rigid transforms, positive weights, unique ids) in one pass,
+the first failure reported; `images` refuses an image above the pixel limit by its header;
+`_document.check_output_path` is what every command with --out calls before any work.
 """
