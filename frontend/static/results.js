@@ -50,7 +50,11 @@ async function renderResults(doc) {
       const pts = corners.flat(), size = r.left.image_size;
       const fig = await figure("coverage_map", { image_size: size, corners_px_list: corners });
       await drawFigure(plotBox(plots, "plot-coverage-result", "Corners used, left camera"), fig.figure);
-      if (pts.length) { /* residual vectors need predictions the document does not carry */ }
+      const rv = r.left.residual_vectors;
+      if (pts.length && rv && rv.points.length) {
+        await drawFigure(plotBox(plots, "plot-residual-vectors", "Reprojection residuals, left camera"),
+          await figure("residual_vectors", { image_size: size, points_px: rv.points, residuals_px: rv.residuals }));
+      }
     }
   } else if (r.T_r_l || r.T_l_r || (r.format && String(r.format).includes("stereo"))) { // stereo
     const T = r.T_r_l || r.T_l_r;

@@ -117,5 +117,9 @@ def test_the_overlay_puts_both_calibrations_predictions_beside_the_measured_poin
     assert points["rms_after_px"] < 0.5 and points["rms_before_px"] < 0.5
     image = viewer.get(f"{base}/overlay.jpg")
     assert image.status_code == 200 and image.content[:2] == b"\xff\xd8"
+    rv = step["result"]["right"]["residual_vectors"]
+    assert len(rv["points"]) == len(rv["residuals"]) > 500
+    rms = np.sqrt(np.mean(np.sum(np.square(rv["residuals"]), axis=1)))
+    assert abs(rms - step["result"]["right"]["rms_px"]) < 1e-3
     tilts = step["coverage"]["right"]["tilts_deg"]
     assert len(tilts) == len(step["captures"]) and max(abs(t[0]) for t in tilts) > 15

@@ -48,7 +48,7 @@ def _full_document(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
         doc["arm_uncertainty"] = kin["arm_uncertainty"]
     for side in ("left", "right"):
         doc["stereo"][side] = {k: v for k, v in doc["stereo"][side].items()
-                               if k not in ("per_view", "corners_px")}
+                               if k not in ("per_view", "corners_px", "residual_vectors")}
     if "verification" in results:
         ver = results["verification"]
         doc["verification"] = {"hand_eye": ver["after"]["table"],

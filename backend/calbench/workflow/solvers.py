@@ -95,6 +95,12 @@ def _camera_doc(side: str, size, found, seqs: list[int]) -> dict[str, Any]:
         for j, rms in zip(result.used, result.per_view_rms, strict=True)
     ]
     doc["corners_px"] = [np.round(found[i][1], 2).tolist() for i in ok]
+    # measured minus predicted (the result's residuals are predicted minus measured)
+    used = [found[ok[j]][1] for j in result.used]
+    doc["residual_vectors"] = {
+        "points": np.round(np.vstack(used), 2).tolist(),
+        "residuals": np.round(-np.vstack(result.residuals), 4).tolist(),
+    }
     return doc
 
 
