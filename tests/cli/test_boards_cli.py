@@ -58,10 +58,13 @@ def test_intrinsics_from_the_rosi_circle_grid(tmp_path: Path, capsys) -> None:
 
 
 @pytest.mark.usefixtures("shared_data")
-def test_the_four_charuco_photos_leave_the_focal_length_undetermined(tmp_path: Path, capsys):
+def test_intrinsics_from_the_four_charuco_photos(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cam.json"
-    assert run(["calibrate", "intrinsics", *CHARUCO_ARGS, "--out", str(out), *CHARUCO]) == 2
-    assert "focal length is not determined by these views" in _one_error_line(capsys)
+    assert run(["calibrate", "intrinsics", *CHARUCO_ARGS, "--out", str(out), *CHARUCO]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["views_used"] == 4 and doc["rms_px"] < 0.25
+    # the authors' published calibration, loosely (README: f is poorly determined by 4 views)
+    assert abs(doc["K"][0][0] / 452.511 - 1) < 0.025 and abs(doc["K"][1][1] / 456.767 - 1) < 0.025
 
 
 def _write_views(tmp_path: Path, board, poses, camera=CAMERA, prefix="v") -> list[str]:

@@ -8,7 +8,6 @@ import cv2
 import numpy as np
 import pytest
 
-from calbench.errors import DegenerateDataError
 from calbench.hardware.sim.render_boards import partial_view, render_views
 from calbench.hardware.sim.views import board_views
 from calbench.vision.camera import CameraModel
@@ -48,13 +47,14 @@ def test_the_real_charuco_photos_reproject_as_well_as_the_published_intrinsics()
     dets = [detect_board(im, board) for im in _images(sorted(CHARUCO.glob("img_0*.jpg")))]
     obj, uv = [d.object_points for d in dets], [d.image_points for d in dets]
     # Four views leave f and the principal point poorly determined (README): from Zhang's
-    # closed form the bundle slides into a valley (cy < 0) that the observability check refuses
-    with pytest.raises(DegenerateDataError, match="not determined by these views"):
-        calibrate_intrinsics(obj, uv, (640, 480))
-    # from a nominal camera (f = 500, centred) it finds OpenCV's minimum
+    # closed form the bundle slides into a valley (cy < 0) that the observability check
+    # refuses; calibrate_intrinsics then starts again from a centred camera and finds OpenCV's
+    # minimum, as it does from any nominal camera
+    res = calibrate_intrinsics(obj, uv, (640, 480))
     nominal = CameraModel(np.array([[500.0, 0, 319.5], [0, 500, 239.5], [0, 0, 1]]), np.zeros(5),
                           (640, 480))  # fmt: skip
-    res = calibrate_intrinsics(obj, uv, (640, 480), initial=nominal)
+    again = calibrate_intrinsics(obj, uv, (640, 480), initial=nominal)
+    np.testing.assert_allclose(res.camera.K, again.camera.K, atol=0.05)
     assert res.rms_px < 0.25
     assert abs(res.camera.fx / 452.511 - 1) < 0.025 and abs(res.camera.fy / 456.767 - 1) < 0.025
     assert abs(res.camera.cx - 317.703) < 5 and abs(res.camera.cy - 277.752) < 5

@@ -26,7 +26,10 @@ free) and every view's pose T_c_g.
    sigma^2 S^-1 with sigma^2 = sum r^2 / (2N - n_parameters) (the Cramér-Rao form; it agrees
    with `calibrateCameraExtended`'s std).
    DegenerateDataError for fewer than 3 usable views, and when the covariance shows f or the
-   principal point undetermined (all views facing the camera squarely).
+   principal point undetermined (all views facing the camera squarely), after one restart from
+   OpenCV's `initCameraMatrix2D` (principal point at the centre): with few views the bundle
+   started from the closed form can slide down a valley to a principal point far off the
+   image, where the restart finds the determined minimum.
 """
 
 from __future__ import annotations
@@ -327,7 +330,39 @@ def calibrate_intrinsics(
         del keep[bad[0]]
         st = chosen.state.copy()
         del st.rvecs[bad[0]], st.tvecs[bad[0]]
-    return _result(chosen, table, keep, rejected, (w, h))
+    try:
+        return _result(chosen, table, keep, rejected, (w, h))
+    except DegenerateDataError:
+        if initial is not None:
+            raise
+        # Few views can leave a valley in which the bundle, started from Zhang's closed form,
+        # slides to a principal point far off the image (OpenCV's four ChArUco tutorial
+        # photos: cy = -104 px). Started again from OpenCV's initCameraMatrix2D (principal
+        # point at the centre) it may find a determined minimum; if not, the first refusal
+        # stands.
+        start = _centred_start(objs, imgs, (w, h), keep)
+        if start is None:
+            raise
+        try:
+            return calibrate_intrinsics(
+                object_points, image_points, image_size, distortion=distortion, initial=start,
+                reject_outliers=reject_outliers, outlier_factor=outlier_factor,
+                max_iterations=max_iterations,
+            )  # fmt: skip
+        except DegenerateDataError:
+            pass
+        raise
+
+
+def _centred_start(objs, imgs, size: tuple[int, int], keep) -> CameraModel | None:
+    """OpenCV's initCameraMatrix2D camera (principal point at the centre, no distortion) from
+    the kept views, or None when it has no finite focal length."""
+    obj32 = [objs[j].astype(np.float32) for j in keep]
+    img32 = [imgs[j].astype(np.float32) for j in keep]
+    K = np.asarray(cv2.initCameraMatrix2D(obj32, img32, size), dtype=np.float64)
+    if not (np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0):
+        return None
+    return CameraModel(K, np.zeros(5), size)
 
 
 def _poses_for(objs, imgs, K, dist):
