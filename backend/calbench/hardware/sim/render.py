@@ -14,6 +14,12 @@ thus rendered with its exact pixel coverage, so corners and dot centres agree wi
 `project_points` (see tests/vision/test_render.py). Then the lighting gain, a Gaussian blur and
 seeded noise. Only the target's bounding box (from a coarse grid of rays) is evaluated.
 
+`point_samples` n > 0 renders aliased edges instead, as a sensor without an optical low-pass
+filter behind a sharp lens sees them: each pixel is the mean of n x n point samples of the
+sharp pattern (the pixel centres of the same camera at n times the resolution), so an edge's
+grey level takes only n^2 + 1 values and moves in steps along the edge; then the same lighting,
+blur and noise.
+
 Decisions: the checkerboard's top-left square is dark, the board carries a white margin of one
 square; dot targets are dark dots on white paper of the target's `extent`; outside the paper,
 and for rays that miss the plane or fall outside the invertible part of the distortion, the
@@ -388,6 +394,7 @@ def render_target(
     noise_std: float = 0.0,
     lighting: Lighting | None = None,
     rng: np.random.Generator | None = None,
+    point_samples: int = 0,
 ) -> NDArray[np.uint8]:
     """Render `target` posed at T_c_g (4, 4; target frame to camera, metres) as seen by `camera`.
 
@@ -396,11 +403,15 @@ def render_target(
     `blur_sigma_px` is the std in pixels of a Gaussian blur (defocus), `noise_std` the std in
     grey levels of additive Gaussian pixel noise drawn from `rng` (default: seeded with 0), and
     `lighting` the grey levels and gain field (default `Lighting()`, even lighting).
+    point_samples n > 0: aliased, each pixel the mean of n x n point samples (module docstring;
+    `supersample` is then unused).
     """
     _check_options(supersample, blur_sigma_px, noise_std)
+    if point_samples < 0:
+        raise InvalidInputError(f"point_samples must be >= 0, got {point_samples}")
     seed = _noise_seed(noise_std, rng if rng is not None else np.random.default_rng(0))
     return _render(camera, target, T_c_g, int(supersample), blur_sigma_px, noise_std,
-                   lighting or Lighting(), seed)  # fmt: skip
+                   lighting or Lighting(), seed, int(point_samples))  # fmt: skip
 
 
 def render_stereo_pair(
@@ -443,9 +454,31 @@ def _noise_seed(noise_std: float, rng: np.random.Generator) -> int | None:
     return int(rng.integers(2**31 - 1)) if noise_std > 0 else None
 
 
+def _point_sampled_levels(camera: CameraModel, target: PlanarTarget, T_c_g, n: int,
+                          lighting: Lighting) -> NDArray[np.float32]:  # fmt: skip
+    """Grey levels (H, W) float32: each pixel the mean of n x n point samples of the sharp
+    pattern, at the pixel centres of the camera n times finer (u' = n (u + 0.5) - 0.5)."""
+    w, h = camera.image_size
+    S = np.array([[n, 0, (n - 1) / 2], [0, n, (n - 1) / 2], [0, 0, 1]], dtype=np.float64)
+    rays = ray_grid(CameraModel(S @ camera.K, camera.dist, (n * w, n * h)))
+    Hinv, front = _pose_homography(T_c_g)
+    if Hinv is None:
+        return np.full((h, w), lighting.background, dtype=np.float32)
+    labels = _point_labels(target, rays.xy32, Hinv, front)
+    labels[~_to_target(Hinv, rays.xy[..., 0], rays.xy[..., 1])[3] | ~rays.valid] = _BACKGROUND
+    levels = np.array([lighting.background, lighting.paper, lighting.ink], dtype=np.float32)
+    fine = levels[np.minimum(labels, _INK)]  # a checkerboard's texture holds no unsure labels
+    return fine.reshape(h, n, w, n).mean(axis=(1, 3), dtype=np.float32)
+
+
 def _render(camera, target, T_c_g, supersample: int, blur_sigma_px: float, noise_std: float,
-            lighting: Lighting, seed: int | None) -> NDArray[np.uint8]:  # fmt: skip
-    img, (x0, y0, x1, y1) = _render_levels(camera, target, T_c_g, supersample, lighting)
+            lighting: Lighting, seed: int | None, point_samples: int = 0
+            ) -> NDArray[np.uint8]:  # fmt: skip
+    if point_samples:
+        img = _point_sampled_levels(camera, target, T_c_g, point_samples, lighting)
+        x0, y0, (x1, y1) = 0, 0, camera.image_size
+    else:
+        img, (x0, y0, x1, y1) = _render_levels(camera, target, T_c_g, supersample, lighting)
     h, w = img.shape
     if lighting.vignetting or any(lighting.gradient):
         img *= _gain_field(w, h, float(lighting.vignetting), *map(float, lighting.gradient))

@@ -4,13 +4,26 @@ The board is found on a copy of the image reduced by an integer factor to at mos
 `COARSE_SIDE_PX` pixels (OpenCV's `findChessboardCorners`, then `findChessboardCornersSB` if
 that fails; a finer copy when the squares come out too small), which keeps detection fast on
 2-megapixel images; the corners are refined with `cornerSubPix` on that copy and then at full
-resolution, in a window of a third of the corner spacing (at most 11 px). Measured by
-bench/bench_intrinsics.py on rendered 1920x1200 views: 13 ms per view and 0.030 px RMS corner
-error, against 0.9 s and 0.130 px for `findChessboardCornersSB` with `CALIB_CB_ACCURACY` at
-full resolution, and against 1-8 s (same 0.030 px) for `findChessboardCorners` +
-`cornerSubPix` at full resolution. So SB serves only as the fallback finder and to measure a
-board's real size. A sub-grid of a larger board (which `findChessboardCorners` accepts, e.g.
-8x6 inside 9x6) is refused as a wrong board size.
+resolution, in a window of a third of the corner spacing (at most 11 px), and last by a saddle
+fit (`refine_saddle`). So SB serves only as the fallback finder and to measure a board's real
+size. A sub-grid of a larger board (which `findChessboardCorners` accepts, e.g. 8x6 inside 9x6)
+is refused as a wrong board size.
+
+Why the saddle fit: `cornerSubPix` solves for the point that every gradient in its window is
+orthogonal to, so it listens only to the edge pixels, and where the edges are aliased (a sensor
+without an optical low-pass filter: an edge's grey levels move in steps along it) those steps
+bias it; the saddle fit uses every pixel of a small window of the lightly smoothed image, whose
+grey levels around a corner are point-symmetric about it (the product of two edge profiles, each
+odd about the mid level, under any perspective), so a weighted quadratic fit's stationary point
+lies on the corner and the steps average out. Measured by bench/bench_aliased_corners.py
+(12 views, 9x6 board, strong barrel distortion, tilts to 40 degrees, blur 0.7 px, noise 2 grey
+levels; RMS corner error against the truth): aliased 1280x960 0.037 px against 0.075 px for
+`cornerSubPix` alone and 0.079 px for `findChessboardCornersSB` + `CALIB_CB_ACCURACY`;
+box-filtered 1280x960 0.012 px against 0.030 and 0.083 px; on the real 12x12 set of
+../shared/data a reprojection RMS of 0.311 px against 0.344 (cornerSubPix) and 0.316 px (SB).
+On bench/bench_intrinsics.py's box-filtered 1920x1200 views the corner error falls from 0.030 to
+0.010 px (SB: 0.130 px, at 2-3 s a view), and detection takes about 9 ms a view against 6 ms
+without the saddle fit (the same views, in turn, in one process).
 
 Corner order: OpenCV returns the grid row by row but may start at any of the grid's corners
 (and, for a square board, run along either axis). The result is re-ordered to the one
@@ -24,6 +37,7 @@ board in the two cameras of a stereo rig therefore agree unless the board is tur
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -37,6 +51,15 @@ COARSE_SIDE_PX = 1000
 
 MIN_COARSE_SPACING_PX = 10.0
 """Below this corner spacing in the reduced copy, the board is searched at a finer scale."""
+
+SADDLE_RADIUS = 0.25
+"""Half side of the saddle fit's window, as a fraction of the smallest corner spacing (3-12 px):
+well inside the four squares round the corner, so no other corner or edge enters it."""
+
+SADDLE_SIGMA = 0.12
+"""Std of the Gaussian smoothing before the saddle fit, as a fraction of the corner spacing
+(0.8-3 px): enough to make the grey levels near the corner quadratic, little enough to keep
+the window's neighbours (the squares' far edges) out of it."""
 
 _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 _SB_FLAGS = cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -182,6 +205,70 @@ def refine_corners(gray: NDArray[np.uint8], grid: NDArray[np.float64]) -> NDArra
     return pts.reshape(grid.shape).astype(np.float64)
 
 
+@lru_cache(maxsize=64)
+def _saddle_operator(r: int, sigma: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The sample offsets (2, m) px about a corner and the (6, m) linear operator that takes
+    the grey levels there to a, b, c, d, e, f of the quadratic a x^2 + b x y + c y^2 + d x +
+    e y + f fitted, with Gaussian weights of std r / 2, over the (2 r + 1)^2 window of the image
+    smoothed by a Gaussian of std `sigma`: the smoothing (truncated at 3 sigma) is folded into
+    the operator, so the samples are the raw image's, at the window grown by 3 sigma."""
+    R = r + int(np.ceil(3 * sigma))
+    off, ext = np.arange(-r, r + 1, dtype=np.float64), np.arange(-R, R + 1, dtype=np.float64)
+    g = np.exp(-((off[:, None] - ext[None, :]) ** 2) / (2 * sigma**2))
+    g /= g.sum(axis=1, keepdims=True)
+    smooth = np.kron(g, g)  # window (y, x) row-major <- grown window (y, x) row-major
+    dx, dy = (m.ravel() for m in np.meshgrid(off, off))
+    weight = np.exp(-(dx**2 + dy**2) / (2 * (r / 2) ** 2))
+    A = np.stack([dx**2, dx * dy, dy**2, dx, dy, np.ones_like(dx)], axis=1)
+    Aw = A * weight[:, None]
+    fit = np.linalg.solve(A.T @ Aw, Aw.T)
+    ex, ey = (m.ravel() for m in np.meshgrid(ext, ext))
+    return np.stack([ex, ey]), fit @ smooth
+
+
+def refine_saddle(gray: NDArray[np.uint8], grid: NDArray[np.float64], iterations: int = 3
+                  ) -> NDArray[np.float64]:  # fmt: skip
+    """Refine a (rows, cols, 2) corner grid (pixels, full resolution) to the saddle point of
+    the smoothed grey levels (module docstring): per corner, a Gaussian-weighted quadratic fit
+    over a window of SADDLE_RADIUS x the corner spacing, moved to its stationary point, a few
+    times, all corners at once. A corner whose fit is not a saddle, or would move by more than
+    half the window, or whose window leaves the image, keeps its input position."""
+    spacing = _corner_spacing(grid)
+    r = int(np.clip(SADDLE_RADIUS * spacing, 3, 12))
+    sigma = round(float(np.clip(SADDLE_SIGMA * spacing, 0.8, 3.0)), 2)
+    (ex, ey), op = _saddle_operator(r, sigma)
+    reach = int(ex.max()) + r + 2  # samples plus the largest accepted move, and a pixel
+    start = grid.reshape(-1, 2)
+    h, w = gray.shape
+    inside = ((start[:, 0] >= reach) & (start[:, 0] < w - 1 - reach)
+              & (start[:, 1] >= reach) & (start[:, 1] < h - 1 - reach))  # fmt: skip
+    if not inside.any():
+        return grid.copy()
+    # only the board's part of the image, in float: remap would round a uint8 image's samples
+    x0, y0 = (int(v) - reach for v in np.floor(start[inside].min(axis=0)))
+    x1, y1 = (int(v) + reach + 2 for v in np.ceil(start[inside].max(axis=0)))
+    crop = gray[y0:y1, x0:x1].astype(np.float32)
+    q = start[inside] - (x0, y0)
+    active = np.ones(len(q), dtype=bool)
+    for _ in range(iterations):
+        mx = (q[:, :1] + ex[None, :]).astype(np.float32)
+        my = (q[:, 1:] + ey[None, :]).astype(np.float32)
+        v = cv2.remap(crop, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        a, b, c, d, e, _ = (v.astype(np.float64) @ op.T).T
+        det = 4 * a * c - b * b  # the Hessian's determinant: negative at a saddle
+        active &= det < 0
+        safe = np.where(active, det, -1.0)
+        step = np.stack([(b * e - 2 * c * d) / safe, (b * d - 2 * a * e) / safe], axis=1)
+        q[active] += step[active]
+        if not np.any(np.hypot(*step[active].T) > 1e-3):
+            break
+    moved = q + (x0, y0)
+    keep = np.all(np.isfinite(moved), axis=1) & (np.hypot(*(moved - start[inside]).T) <= r / 2)
+    out = start.copy()
+    out[np.flatnonzero(inside)[keep]] = moved[keep]
+    return out.reshape(grid.shape)
+
+
 def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> ChessboardDetection:
     """Find the inner corners of `board` in an image (uint8 (H, W) grey or (H, W, 3) BGR).
 
@@ -232,5 +319,5 @@ def detect_chessboard(image: NDArray[np.uint8], board: Checkerboard) -> Chessboa
             )
     # Pixel centres map as u_full = (u_small + 0.5) * f - 0.5.
     f = gray.shape[1] / search.shape[1]
-    grid = refine_corners(gray, (coarse_grid + 0.5) * f - 0.5)
+    grid = refine_saddle(gray, refine_corners(gray, (coarse_grid + 0.5) * f - 0.5))
     return ChessboardDetection(True, canonical_order(grid), None)
