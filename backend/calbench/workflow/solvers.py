@@ -31,13 +31,13 @@ from calbench.solve.verify import verify_points
 from calbench.vision.intrinsics import calibrate_intrinsics, corrected_centroids
 from calbench.vision.stereo import (
     board_pose,
+    board_symmetries,
     calibrate_stereo,
     stereo_views,
     target_points,
-    target_symmetries,
     triangulate_points,
 )
-from calbench.vision.targets import Checkerboard, DotGrid
+from calbench.vision.targets import Board, dot_radius
 from calbench.workflow.procedures import PRESS
 from calbench.workflow.targets import target_from_dict
 
@@ -60,7 +60,7 @@ Solver = Callable[[Mapping[str, Any], Context], dict[str, Any]]
 
 
 def _detect_side(
-    inputs: Mapping[str, Any], ctx: Context, side: str, target: Checkerboard | DotGrid,
+    inputs: Mapping[str, Any], ctx: Context, side: str, target: Board,
     start: float, span: float,
 ) -> tuple[tuple[int, int], list[Any]]:
     """(image size, per capture (object points, pixels) or None) for one camera."""
@@ -141,11 +141,11 @@ def solve_stereo(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     found = {}
     for j, side in enumerate(("left", "right")):
         _, dets = _detect_side(inputs, ctx, side, target, 0.4 * j, 0.4)
-        if isinstance(target, DotGrid):
-            dets = _corrected(cams[side], dets, target.dot_radius)
+        if dot_radius(target) > 0:
+            dets = _corrected(cams[side], dets, dot_radius(target))
         found[side] = dets
     sv = stereo_views(found["left"], found["right"], cams["left"], cams["right"],
-                      target_symmetries(target.cols, target.rows))
+                      board_symmetries(target))
     if len(sv.pairs) < 3:
         raise DegenerateDataError(
             f"the board was seen whole by both cameras in only {len(sv.pairs)} views; need 3"
@@ -178,8 +178,8 @@ def solve_camera_to_world(inputs: Mapping[str, Any], ctx: Context) -> dict[str, 
             raise DegenerateDataError(
                 f"the {inputs['target'].get('kind')} was not found whole in the {side} image"
             )
-        if isinstance(target, DotGrid):
-            d = _corrected(camera, [d], target.dot_radius)[0]
+        if dot_radius(target) > 0:
+            d = _corrected(camera, [d], dot_radius(target))[0]
         dets[side] = d
     obj = target.object_points()
     uv = {side: _by_object_point(obj, *dets[side]) for side in dets}
