@@ -22,11 +22,18 @@ from calbench.vision.intrinsics.calibrate import (
     IntrinsicsResult,
     calibrate_intrinsics,
     cramer_rao_covariance,
+    intrinsic_information,
 )
 from calbench.vision.intrinsics.dot_bias import (
     centroid_offsets,
     corrected_centroids,
     pinhole_centroid_offsets,
+)
+from calbench.vision.intrinsics.next_view import (
+    ViewHint,
+    candidate_poses,
+    next_best_view,
+    projection_std,
 )
 from calbench.vision.intrinsics.zhang import (
     homography_dlt,
@@ -43,16 +50,21 @@ __all__ = [
     "DIST_NAMES",
     "IntrinsicsResult",
     "MIN_VIEWS",
+    "ViewHint",
     "calibrate_intrinsics",
+    "candidate_poses",
     "centroid_offsets",
     "corrected_centroids",
     "cramer_rao_covariance",
     "homography_dlt",
     "initial_estimate",
+    "intrinsic_information",
     "intrinsic_vector",
     "levenberg_marquardt",
+    "next_best_view",
     "pinhole_centroid_offsets",
     "pose_from_homography",
+    "projection_std",
     "reprojection_residuals",
     "zhang_closed_form",
 ]

@@ -404,6 +404,32 @@ def _result(fit: _Fit, table, keep, rejected, image_size) -> IntrinsicsResult:
     )
 
 
+def intrinsic_information(
+    camera: CameraModel,
+    T_c_g: Sequence[ArrayLike],
+    object_points: Sequence[ArrayLike],
+    *,
+    distortion: str = "k1k2p1p2k3",
+) -> NDArray[np.float64]:
+    """J^T J at unit pixel noise on (fx, fy, cx, cy, free distortion), marginal over the views'
+    poses (the Schur complement of the bundle's normal equations, m x m), at the given camera
+    and view poses (T_c_g (4, 4) per view, object points (N_j, 3) metres) for the free
+    coefficients of `distortion` (a key of DISTORTION_MODELS). A sum over the views: each
+    view's pose only couples to its own rows."""
+    free = DISTORTION_MODELS[distortion]
+    n_dist = 8 if max(free, default=0) >= 5 else 5
+    dist = np.zeros(n_dist)
+    dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
+    poses = [np.asarray(T, dtype=np.float64) for T in T_c_g]
+    rvecs, tvecs = to_rotvec_t(np.array(poses))
+    st = BundleState(camera.K.copy(), dist, list(rvecs), list(tvecs))
+    objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]
+    imgs = [np.zeros((len(o), 2)) for o in objs]
+    _, blocks = reprojection_residuals(objs, imgs, st, free)
+    S: NDArray[np.float64] = schur_complement(blocks, 0.0)[0]
+    return S
+
+
 def cramer_rao_covariance(
     camera: CameraModel,
     T_c_g: Sequence[ArrayLike],
@@ -419,14 +445,5 @@ def cramer_rao_covariance(
     estimated too (the intrinsic block of the inverse of the full information matrix). No
     method can estimate the intrinsics with less variance from such views at that pixel noise.
     """
-    free = DISTORTION_MODELS[distortion]
-    n_dist = 8 if max(free, default=0) >= 5 else 5
-    dist = np.zeros(n_dist)
-    dist[: min(n_dist, len(camera.dist))] = camera.dist[:n_dist]
-    poses = [np.asarray(T, dtype=np.float64) for T in T_c_g]
-    rvecs, tvecs = to_rotvec_t(np.array(poses))
-    st = BundleState(camera.K.copy(), dist, list(rvecs), list(tvecs))
-    objs = [np.asarray(o, dtype=np.float64).reshape(-1, 3) for o in object_points]
-    imgs = [np.zeros((len(o), 2)) for o in objs]
-    _, blocks = reprojection_residuals(objs, imgs, st, free)
-    return pixel_std**2 * np.linalg.inv(schur_complement(blocks, 0.0)[0])
+    S = intrinsic_information(camera, T_c_g, object_points, distortion=distortion)
+    return np.asarray(pixel_std**2 * np.linalg.inv(S), dtype=np.float64)
