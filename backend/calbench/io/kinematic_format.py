@@ -59,10 +59,11 @@ def _numbers(value: Any, n: int, what: str, sample: str) -> list[float]:
     return out
 
 
-def _in_sample(sid: str, check: Callable[[], R]) -> R:
-    """check(), its InvalidInputError ending with the sample's id (the path names its index)."""
+def _in_sample(sid: str, check: Callable[..., R], *args: Any) -> R:
+    """check(*args), its InvalidInputError ending with the sample's id (the path in the
+    message names the sample's index)."""
     try:
-        return check()
+        return check(*args)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{exc} (sample {sid!r})") from exc
 
@@ -94,10 +95,10 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
         seen.add(sid)
         ids.append(sid)
         q = _numbers(s.get("joints"), n_joints, "joints", sid)
-        joints.append(_in_sample(sid, lambda q=q, k=k: check_joints(
-            q, f"samples[{k}].joints", robot.lower, robot.upper)))
+        joints.append(_in_sample(sid, check_joints, q, f"samples[{k}].joints", robot.lower,
+                                 robot.upper))
         p = _numbers(s.get("point"), 3, "point", sid)
-        points.append(_in_sample(sid, lambda p=p, k=k: check_point(p, f"samples[{k}].point")))
+        points.append(_in_sample(sid, check_point, p, f"samples[{k}].point"))
         weight = _numbers([s.get("weight", 1.0)], 1, "weight", sid)[0]
         if weight <= 0:
             raise InvalidInputError(f"sample {sid!r}: weight must be positive, got {weight}")
@@ -109,8 +110,8 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
             )
         if chain is not None:
             cq = _numbers(s.get("camera_joints"), len(chain.joint_names), "camera_joints", sid)
-            camera_joints.append(_in_sample(sid, lambda cq=cq, k=k, c=chain: check_joints(
-                cq, f"samples[{k}].camera_joints", c.lower, c.upper)))
+            camera_joints.append(_in_sample(sid, check_joints, cq, f"samples[{k}].camera_joints",
+                                            chain.lower, chain.upper))
     return KinematicDataset(
         robot=robot,
         joints=np.array(joints),
