@@ -49,7 +49,9 @@ class Clients:
 
 
 def make_settings(tmp: Path, **kw) -> Settings:
-    return Settings(data_dir=tmp, sim=kw.pop("sim", 1), sim_seed=next(_SEEDS), viser_port=-1,
+    seed = kw.pop("sim_seed", None)
+    return Settings(data_dir=tmp, sim=kw.pop("sim", 1),
+                    sim_seed=next(_SEEDS) if seed is None else seed, viser_port=-1,
                     embedded_workers=kw.pop("embedded_workers", 1), **kw)
 
 

@@ -32,8 +32,9 @@ N_FULL = 120
 def clients(tmp_path_factory: pytest.TempPathFactory):
     from calbench.api.app import create_app
 
+    # a fixed simulator seed, whatever ran before in the process (seeded randomness)
     settings = make_settings(tmp_path_factory.mktemp("handeye"), sim=0, sim_robonaut=True,
-                             sim_camera_scale=0.5)
+                             sim_camera_scale=0.5, sim_seed=100)
     app = create_app(settings, pages=False)
     with TestClient(app) as base:
         yield Clients(app, base)
