@@ -102,7 +102,8 @@ def test_a_power_cycle_then_a_daily_check_recovers_the_new_offsets(clients, publ
     assert np.sqrt(np.mean(d**2)) < 1e-3
     status = clients["viewer"].get("/api/v1/modules/m1/status").json()
     assert status["calibration_version"] == published["version"] + 1
-    assert status["drift_m"] > status["drift_threshold_m"] > 0
+    assert 0 < status["drift_m"] < status["drift_threshold_m"] and not status["full_due"]
+    assert preview["document"]["daily"]["heldout_before_m"] > status["drift_threshold_m"]
 
 
 def test_the_overlay_puts_both_calibrations_predictions_beside_the_measured_points(

@@ -3,9 +3,9 @@ difference from the current version, and the daily check's verdict.
 
 A full calibration publishes the stereo rig, T_w_r, the calibrated arm, T_b_w and the
 verification table. A daily check publishes the current calibration with its joint offsets
-replaced, and only when it is better on the held-out dots; its drift (how far the published
-calibration's held-out error is from the noise the full calibration measured) tells whether a
-full calibration is due.
+replaced, and only when it is better on the held-out dots; its drift (the held-out error the
+new offsets leave, against the noise the full calibration measured) tells whether a full
+calibration is due.
 """
 
 from __future__ import annotations
@@ -67,16 +67,18 @@ def _daily_document(base: Publication, result: dict[str, Any]) -> dict[str, Any]
 
 def daily_verdict(base: Publication, result: dict[str, Any],
                   threshold: float | None = None) -> dict[str, Any]:
-    """Held-out errors before and after, the drift (the current calibration's held-out RMS),
-    the threshold and whether a full calibration is due."""
+    """Held-out errors before and after, the drift, the threshold and whether a full
+    calibration is due. The drift is what the new joint offsets cannot take away: the
+    held-out error left after them (the encoders' shift at a power cycle is what the offsets
+    correct, `heldout_before_m`); past the threshold the geometry itself has moved."""
     held = result["heldout"]
     noise = float(base.document.get("noise_m") or held["after_rms_m"])
     limit = threshold if threshold is not None else DRIFT_FACTOR * noise
     return {
         "heldout_before_m": held["before_rms_m"], "heldout_after_m": held["after_rms_m"],
-        "drift_m": held["before_rms_m"], "threshold_m": limit,
+        "drift_m": held["after_rms_m"], "threshold_m": limit,
         "better": held["after_rms_m"] < held["before_rms_m"],
-        "full_due": held["after_rms_m"] > limit,
+        "full_due": bool(held["after_rms_m"] > limit),
         "offset_change_rad": result["offset_change_rad"],
     }
 
