@@ -42,7 +42,7 @@ def heldout_error(result, truth: ArmModel, T_true: np.ndarray, q: np.ndarray) ->
     """RMS distance (m) between the calibrated and the true tool points at q (where the
     calibrated linkages close: a four-bar at the edge of its range may not)."""
     q = q[[places_tool(result.robot, qi[None]) for qi in q]]
-    p_est = transform_points(result.T_measurement_base, result.robot.tool_points(q))
+    p_est = transform_points(result.T_m_b, result.robot.tool_points(q))
     p_true = transform_points(T_true, truth.tool_points(q))
     return float(np.sqrt(np.mean(np.sum((p_est - p_true) ** 2, axis=1))))
 
@@ -63,7 +63,7 @@ def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> 
                 "random N": uniform_configurations(nominal, n, rng, feasible),
                 "random 2N": uniform_configurations(nominal, 2 * n, rng, feasible)}
         for key, q in sets.items():
-            ds = synthetic_dataset(truth, nominal, q, T_measurement_base=T_true, sigma=sigma,
+            ds = synthetic_dataset(truth, nominal, q, T_m_b=T_true, sigma=sigma,
                                    rng=rng, prior=prior)
             rows[key].append(heldout_error(calibrate(ds, "full"), truth, T_true, held))
     med = {k: float(np.median(v)) for k, v in rows.items()}

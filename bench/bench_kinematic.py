@@ -52,7 +52,7 @@ def fd_all_parameters(data) -> tuple[float, int, object]:
     """least_squares with finite differences on every candidate, from the rigid-fit base."""
     from calbench.solve.kinematic import _initial_base  # the same start as calibrate
 
-    layout = Layout(data, data.T_measurement_base)
+    layout = Layout(data, data.T_m_b)
     _, groups = free_groups(layout, "full")
     layout = Layout(data, _initial_base(data, set(layout.candidates)))
     problem = Problem(layout, group_matrix(groups, len(layout.candidates)))
@@ -68,15 +68,15 @@ def main() -> None:
     nominal, truth = robonaut_arm_nominal(), robonaut_arm_truth()
     q = rng.uniform(nominal.lower, nominal.upper, (N_TRAIN, 7))
     q_held = rng.uniform(nominal.lower, nominal.upper, (N_HELD, 7))
-    held = synthetic_dataset(truth, nominal, q_held, T_measurement_base=T_MB)
-    data = synthetic_dataset(truth, nominal, q, T_measurement_base=T_MB, sigma=SIGMA, rng=rng,
+    held = synthetic_dataset(truth, nominal, q_held, T_m_b=T_MB)
+    data = synthetic_dataset(truth, nominal, q, T_m_b=T_MB, sigma=SIGMA, rng=rng,
                              prior=np.eye(4))
     # the gauge-fixed truth (unidentifiable parameters at nominal), for the floor
-    exact = calibrate(synthetic_dataset(truth, nominal, q, T_measurement_base=T_MB,
+    exact = calibrate(synthetic_dataset(truth, nominal, q, T_m_b=T_MB,
                                         prior=np.eye(4)))
-    gt, T_gt = exact.robot, exact.T_measurement_base
-    floor = cramer_rao_floor(synthetic_dataset(gt, gt, q, T_measurement_base=T_gt),
-                             synthetic_dataset(gt, gt, q_held, T_measurement_base=T_gt), SIGMA)
+    gt, T_gt = exact.robot, exact.T_m_b
+    floor = cramer_rao_floor(synthetic_dataset(gt, gt, q, T_m_b=T_gt),
+                             synthetic_dataset(gt, gt, q_held, T_m_b=T_gt), SIGMA)
 
     print(f"Robonaut arm, {N_TRAIN} configurations, {SIGMA * 1e3:.0f} mm noise, "
           f"{N_HELD} held out; nominal error on held out "
@@ -86,7 +86,7 @@ def main() -> None:
           f"{len(result.parameters) + len(result.unidentifiable)}; held: "
           f"{', '.join(result.unidentifiable)}")
     standard = DHChain("standard", nominal.joints, "standard", nominal.tool)
-    std_result = calibrate(synthetic_dataset(standard, standard, q, T_measurement_base=T_MB,
+    std_result = calibrate(synthetic_dataset(standard, standard, q, T_m_b=T_MB,
                                              sigma=SIGMA, rng=rng, prior=np.eye(4)))
     print(f"same table read as standard DH: {len(std_result.parameters)} of "
           f"{len(std_result.parameters) + len(std_result.unidentifiable)}; held: "
@@ -111,7 +111,7 @@ def main() -> None:
     row("least_squares, finite differences", t_fd, r_fd.evaluations,
         evaluate(r_fd, held).fit.rms)
     t_all, n_all, st = fd_all_parameters(data)
-    rms_all = evaluate(st.robot, held, T_measurement_base=st.T_measurement_base).fit.rms
+    rms_all = evaluate(st.robot, held, T_m_b=st.T_m_b).fit.rms
     row("least_squares, finite differences, all 37", t_all, n_all, rms_all)
     t_gn, r_gn = median_seconds(lambda: calibrate(data, method="gauss-newton"), 10)
     row("Gauss-Newton (seed 000 Eq. 24)", t_gn, r_gn.evaluations, evaluate(r_gn, held).fit.rms)
@@ -127,22 +127,22 @@ def main() -> None:
     shift = np.zeros(gt.parameters.size)
     shift[gt.offset_parameter_indices] = rng.normal(0.0, 0.03, 7)
     drifted = gt.with_parameters(gt.parameters + shift)
-    held_off = synthetic_dataset(drifted, drifted, q_held, T_measurement_base=T_gt)
-    floor_off = cramer_rao_floor(synthetic_dataset(drifted, drifted, q, T_measurement_base=T_gt),
+    held_off = synthetic_dataset(drifted, drifted, q_held, T_m_b=T_gt)
+    floor_off = cramer_rao_floor(synthetic_dataset(drifted, drifted, q, T_m_b=T_gt),
                                  held_off, SIGMA, "offsets")
-    off_data = synthetic_dataset(drifted, gt, q, T_measurement_base=T_gt, sigma=SIGMA, rng=rng)
+    off_data = synthetic_dataset(drifted, gt, q, T_m_b=T_gt, sigma=SIGMA, rng=rng)
     t_off, r_off = median_seconds(lambda: calibrate(off_data, "offsets"), 50)
     print(f"\noffsets (daily) variant: solve {t_off * 1e3:.2f} ms (median), "
           f"{r_off.evaluations} evaluations; floor {floor_off * 1e3:.3f} mm (ANCHORS: 1.64)")
 
     sq_full, sq_off, t_full_mc = [], [], []
     for _ in range(N_DRAWS):
-        d = synthetic_dataset(truth, nominal, q, T_measurement_base=T_MB, sigma=SIGMA, rng=rng,
+        d = synthetic_dataset(truth, nominal, q, T_m_b=T_MB, sigma=SIGMA, rng=rng,
                               prior=np.eye(4))
         r = calibrate(d)
         t_full_mc.append(r.solve_seconds)
         sq_full.append(evaluate(r, held).fit.rms ** 2)
-        d = synthetic_dataset(drifted, gt, q, T_measurement_base=T_gt, sigma=SIGMA, rng=rng)
+        d = synthetic_dataset(drifted, gt, q, T_m_b=T_gt, sigma=SIGMA, rng=rng)
         sq_off.append(evaluate(calibrate(d, "offsets"), held_off).fit.rms ** 2)
     mc_full, mc_off = np.sqrt(np.mean(sq_full)), np.sqrt(np.mean(sq_off))
     print(f"\nMonte Carlo over {N_DRAWS} noise draws, held-out RMS against truth:")

@@ -37,8 +37,8 @@ def monte_carlo(name: str, truth, nominal, T_b_w_true, draws: int) -> None:
     rng = np.random.default_rng(0)
     q_cal = design_configurations(design_model(nominal, uniform_configurations(
         nominal, 1500, rng)), 30, criterion="D").joints
-    exact = synthetic_dataset(truth, nominal, q_cal, T_measurement_base=T_M, prior=T_M)
-    G = invert(calibrate(exact, "full").T_measurement_base) @ T_M  # the calibrated base gauge
+    exact = synthetic_dataset(truth, nominal, q_cal, T_m_b=T_M, prior=T_M)
+    G = invert(calibrate(exact, "full").T_m_b) @ T_M  # the calibrated base gauge
     T_bw = G @ T_b_w_true
     q_test = uniform_configurations(truth, 20, rng)
     q_test = 0.9 * q_test + 0.05 * (truth.lower + truth.upper)
@@ -49,7 +49,7 @@ def monte_carlo(name: str, truth, nominal, T_b_w_true, draws: int) -> None:
         invert(T_b_w_true), c[None])[0]
     errors, full, rigid_only, skipped = [], [], [], 0
     for _ in range(draws):
-        ds = synthetic_dataset(truth, nominal, q_cal, T_measurement_base=T_M, sigma=SIGMA,
+        ds = synthetic_dataset(truth, nominal, q_cal, T_m_b=T_M, sigma=SIGMA,
                                rng=rng, prior=T_M)
         res = calibrate(ds, "full")
         fit = fit_rigid(grid, transform_points(T_bw, grid) + rng.normal(0, SIGMA, grid.shape))

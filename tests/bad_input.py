@@ -60,7 +60,7 @@ def _examples() -> dict[str, dict[str, Any]]:
     arm = robonaut_arm_nominal()
     T = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.4, 0.2])
     data = synthetic_dataset(robonaut_arm_truth(), arm, rng.uniform(arm.lower, arm.upper, (40, 7)),
-                             T_measurement_base=T, sigma=0.0005, rng=rng)
+                             T_m_b=T, sigma=0.0005, rng=rng)
     dataset = dataset_to_dict(data)
     result = result_to_dict(calibrate(data, "offsets"))
     camera = camera_to_dict(CameraModel(np.array([[800.0, 0, 320], [0, 805.0, 240], [0, 0, 1]]),

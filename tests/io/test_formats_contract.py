@@ -147,7 +147,7 @@ def test_the_formats_md_examples_read_with_their_values() -> None:
     rig = stereo_from_dict(minimal_stereo())
     assert rig.rms_px == 0.3 and rig.epipolar_rms_px == 0.2
     data = dataset_from_dict(minimal_dataset())
-    np.testing.assert_array_equal(data.T_measurement_base, np.eye(4))  # absent: identity
+    np.testing.assert_array_equal(data.T_m_b, np.eye(4))  # absent: identity
     np.testing.assert_array_equal(data.weights, [1.0])  # absent: 1
     assert data.ids == ("c001",) and data.camera_chain is None
     result = result_from_dict(minimal_result())
@@ -258,7 +258,7 @@ def test_written_dataset_and_result_keys_are_formats_md_plus_the_documented_extr
     assert all(set(p) == {"name", "nominal", "estimate", "std"} for p in rdoc["parameters"])
     write_json(tmp_path / "r.json", rdoc)
     back = read_kinematic_result(tmp_path / "r.json")
-    np.testing.assert_array_equal(back.T_measurement_base, result.T_measurement_base)
+    np.testing.assert_array_equal(back.T_m_b, result.T_m_b)
     assert back.fit == result.fit and back.parameters == result.parameters
 
 

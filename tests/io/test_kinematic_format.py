@@ -44,7 +44,7 @@ def test_the_real_positioner_file_loads_all_205_samples() -> None:
     assert data.n_samples == 205
     assert data.robot.joint_names == ("j1", "j2")
     assert data.ids[0] == "1593701755"
-    assert data.T_measurement_base[1, 3] == pytest.approx(-0.7)
+    assert data.T_m_b[1, 3] == pytest.approx(-0.7)
 
 
 def test_dataset_round_trip_keeps_samples_weights_and_camera_chain() -> None:

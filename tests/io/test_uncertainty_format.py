@@ -22,7 +22,7 @@ def unc():
     rng = np.random.default_rng(4)
     nominal = robonaut_arm_nominal()
     q = uniform_configurations(nominal, 40, rng)
-    ds = synthetic_dataset(robonaut_arm_truth(), nominal, q, T_measurement_base=np.eye(4),
+    ds = synthetic_dataset(robonaut_arm_truth(), nominal, q, T_m_b=np.eye(4),
                            sigma=1e-3, rng=rng, prior=np.eye(4))
     return arm_uncertainty(calibrate(ds, "full"), ds)
 

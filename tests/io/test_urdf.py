@@ -33,11 +33,11 @@ def _calibrated_robonaut() -> tuple[DHChain, np.ndarray]:
     nominal = robonaut_arm_nominal()
     q = rng.uniform(nominal.lower, nominal.upper, (60, 7))
     T = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.2, 1.0])
-    ds = synthetic_dataset(robonaut_arm_truth(), nominal, q, T_measurement_base=T,
+    ds = synthetic_dataset(robonaut_arm_truth(), nominal, q, T_m_b=T,
                            sigma=0.002, rng=rng, prior=T)
     result = calibrate(ds, "full")
     assert isinstance(result.robot, DHChain)
-    return result.robot, result.T_measurement_base
+    return result.robot, result.T_m_b
 
 
 def _rvm1_with_offsets():

@@ -88,7 +88,7 @@ def test_a_camera_chain_with_a_base_pose_is_refused() -> None:
     T[0, 3] = 0.1
     with pytest.raises(InvalidInputError, match="share the root frame"):
         KinematicDataset(robot=data.robot, joints=data.joints, points=data.points,
-                         T_measurement_base=T, camera_chain=data.camera_chain,
+                         T_m_b=T, camera_chain=data.camera_chain,
                          camera_joints=data.camera_joints)
 
 

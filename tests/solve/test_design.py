@@ -85,11 +85,11 @@ def test_measured_error_of_a_designed_set_is_the_predicted_one_and_beats_random(
         held = D.uniform_configurations(spec.nominal, 300, rng)
         for q, out in ((d.joints, measured), (D.uniform_configurations(spec.nominal, n, rng),
                                               random)):
-            ds = synthetic_dataset(spec.true_geometry, spec.nominal, q, T_measurement_base=T,
+            ds = synthetic_dataset(spec.true_geometry, spec.nominal, q, T_m_b=T,
                                    sigma=sigma, rng=rng, prior=T)
             res = calibrate(ds, "full")
             h = held[[places_tool(res.robot, qi[None]) for qi in held]]
-            e = (transform_points(res.T_measurement_base, res.robot.tool_points(h))
+            e = (transform_points(res.T_m_b, res.robot.tool_points(h))
                  - transform_points(T, spec.true_geometry.tool_points(h)))
             out.append(np.sqrt(np.mean(np.sum(e**2, axis=1))))
         predicted.append(d.predicted_rms)

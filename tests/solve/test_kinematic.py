@@ -45,9 +45,9 @@ def robonaut():
     """Seed 001 Table 1 nominal, Table 2 truth, 67 noisy configurations, 150 held out."""
     rng = np.random.default_rng(0)
     nominal, truth = robonaut_arm_nominal(), robonaut_arm_truth()
-    train = synthetic_dataset(truth, nominal, _joints(truth, 67, rng), T_measurement_base=T_MB,
+    train = synthetic_dataset(truth, nominal, _joints(truth, 67, rng), T_m_b=T_MB,
                               sigma=SIGMA, rng=rng, prior=np.eye(4))
-    held = synthetic_dataset(truth, nominal, _joints(truth, 150, rng), T_measurement_base=T_MB)
+    held = synthetic_dataset(truth, nominal, _joints(truth, 150, rng), T_m_b=T_MB)
     return nominal, truth, train, held
 
 
@@ -56,7 +56,7 @@ def test_full_recovers_every_identifiable_parameter_within_four_sigma(robonaut) 
     result = calibrate(train, "full")
     # The gauge-fixed truth: the same solve on noise-free data of the true arm (the held
     # parameters are absorbed exactly by the base pose and the tool point).
-    exact = synthetic_dataset(truth, nominal, train.joints, T_measurement_base=T_MB,
+    exact = synthetic_dataset(truth, nominal, train.joints, T_m_b=T_MB,
                               prior=np.eye(4))
     reference = calibrate(exact, "full")
     assert reference.fit.rms < 1e-9
@@ -127,11 +127,11 @@ def test_full_recovers_the_kiwifruit_and_rvm1_arms(make, held) -> None:
     assert len(joints) == 60
     T = from_rotvec_t([0.02, -0.01, 0.03], [0.1, 0.2, -0.9])
     sigma = 0.0005
-    data = synthetic_dataset(truth, nominal, joints, T_measurement_base=T, sigma=sigma, rng=rng,
+    data = synthetic_dataset(truth, nominal, joints, T_m_b=T, sigma=sigma, rng=rng,
                              prior=np.eye(4))
     result = calibrate(data, "full")
     assert set(result.unidentifiable) == held
-    reference = calibrate(synthetic_dataset(truth, nominal, joints, T_measurement_base=T,
+    reference = calibrate(synthetic_dataset(truth, nominal, joints, T_m_b=T,
                                             prior=np.eye(4)), "full")
     assert reference.fit.rms < 0.01 * sigma  # held parameters absorbed (to first order: c2)
     est, ref = _estimates(result), _estimates(reference)
@@ -143,7 +143,7 @@ def test_full_recovers_the_kiwifruit_and_rvm1_arms(make, held) -> None:
 def test_full_predicts_held_out_configurations_near_the_noise_floor(robonaut) -> None:
     nominal, _, train, held = robonaut
     result = calibrate(train, "full")
-    before = evaluate(nominal, held, T_measurement_base=T_MB)
+    before = evaluate(nominal, held, T_m_b=T_MB)
     after = evaluate(result, held)
     # 30 parameters from 201 equations: the prediction error is about
     # sigma * sqrt(3 * 30 / 201) = 3.3 mm RMS; allow 1.5x for the spread of the set-up
@@ -158,12 +158,12 @@ def test_offsets_variant_recovers_encoder_offsets_on_a_correct_geometry() -> Non
     shift = np.zeros(truth.parameters.size)
     shift[truth.offset_parameter_indices] = rng.normal(0.0, 0.03, 7)
     drifted = truth.with_parameters(truth.parameters + shift)  # the encoders after a power cycle
-    data = synthetic_dataset(drifted, truth, _joints(truth, 40, rng), T_measurement_base=T_MB,
+    data = synthetic_dataset(drifted, truth, _joints(truth, 40, rng), T_m_b=T_MB,
                              sigma=SIGMA, rng=rng)
     result = calibrate(data, "offsets")
     assert result.unidentifiable == ()
     assert len(result.parameters) == 7
-    np.testing.assert_array_equal(result.T_measurement_base, T_MB)  # the base is held
+    np.testing.assert_array_equal(result.T_m_b, T_MB)  # the base is held
     for p, k in zip(result.parameters, truth.offset_parameter_indices, strict=True):
         assert p.name == f"joints[{k // 4}].theta_offset"
         assert abs(p.estimate - drifted.parameters[k]) < 4 * p.std
@@ -200,7 +200,7 @@ def test_nelder_mead_minimises_the_sum_of_distances() -> None:
     shift = np.zeros(truth.parameters.size)
     shift[truth.offset_parameter_indices] = rng.normal(0.0, 0.02, 7)
     data = synthetic_dataset(truth.with_parameters(truth.parameters + shift), truth,
-                             _joints(truth, 30, rng), T_measurement_base=T_MB, sigma=SIGMA,
+                             _joints(truth, 30, rng), T_m_b=T_MB, sigma=SIGMA,
                              rng=rng)
     lm = calibrate(data, "offsets")
     nm = calibrate(data, "offsets", method="nelder-mead")
@@ -251,7 +251,7 @@ def test_full_calibration_fits_the_real_positioner_as_well_as_the_reference() ->
     data = KinematicDataset(
         robot=robot, joints=np.array([s["joints"] for s in doc["samples"]]),
         points=np.array([s["point"] for s in doc["samples"]]),
-        T_measurement_base=np.array(doc["T_measurement_base"]))
+        T_m_b=np.array(doc["T_measurement_base"]))
     assert evaluate(robot, data).fit.rms > 0.13  # the 136 mm prior
     result = calibrate(data, "full")
     assert result.fit.n == 205
@@ -267,7 +267,7 @@ def test_full_calibration_fits_the_real_positioner_as_well_as_the_reference() ->
 def _small(n: int = 20, seed: int = 3) -> KinematicDataset:
     rng = np.random.default_rng(seed)
     arm = robonaut_arm_nominal()
-    return synthetic_dataset(arm, arm, _joints(arm, n, rng), T_measurement_base=T_MB,
+    return synthetic_dataset(arm, arm, _joints(arm, n, rng), T_m_b=T_MB,
                              sigma=0.001, rng=rng)
 
 

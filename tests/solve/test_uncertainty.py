@@ -57,7 +57,7 @@ def test_arm_jacobian_matches_finite_differences_of_the_model(arm: str) -> None:
     else:
         truth, nominal = robonaut_arm_truth(), robonaut_arm_nominal()
     q = uniform_configurations(nominal, 40, rng)
-    ds = synthetic_dataset(truth, nominal, q, T_measurement_base=T_M, sigma=1e-3, rng=rng,
+    ds = synthetic_dataset(truth, nominal, q, T_m_b=T_M, sigma=1e-3, rng=rng,
                            prior=T_M)
     unc = arm_uncertainty(calibrate(ds, "full"), ds)
     q_new = uniform_configurations(unc.robot, 4, rng)
@@ -92,10 +92,10 @@ def test_reported_std_matches_the_spread_over_repeated_calibrations() -> None:
     rng = np.random.default_rng(0)
     q_cal = design_configurations(design_model(nominal, uniform_configurations(
         nominal, 1000, rng)), 30, criterion="D").joints
-    free = synthetic_dataset(truth, nominal, q_cal, T_measurement_base=T_M, prior=T_M)
+    free = synthetic_dataset(truth, nominal, q_cal, T_m_b=T_M, prior=T_M)
     # the calibrated base frame holds the unidentifiable parameters at nominal: the truth in
     # that frame is G @ (true base frame), G from a noise-free calibration
-    G = invert(calibrate(free, "full").T_measurement_base) @ T_M
+    G = invert(calibrate(free, "full").T_m_b) @ T_M
     T_bw = G @ spec.T_b_w
     q_test = uniform_configurations(truth, 12, rng)
     q_test = 0.9 * q_test + 0.05 * (truth.lower + truth.upper)  # away from the limits
@@ -104,7 +104,7 @@ def test_reported_std_matches_the_spread_over_repeated_calibrations() -> None:
                                 [0.0, 0.1]), -1).reshape(-1, 3)
     errors, stds = [], []
     for _ in range(120):
-        ds = synthetic_dataset(truth, nominal, q_cal, T_measurement_base=T_M, sigma=5e-4,
+        ds = synthetic_dataset(truth, nominal, q_cal, T_m_b=T_M, sigma=5e-4,
                                rng=rng, prior=T_M)
         res = calibrate(ds, "full")
         fit = fit_rigid(grid, transform_points(T_bw, grid) + rng.normal(0, 5e-4, grid.shape))

@@ -43,7 +43,7 @@ def calibrate_kinematic(
         closed = result.camera_chain is not None
         write_urdf(out.with_suffix(".urdf"), result.robot,
                    root=None if closed else data.measurement_frame,
-                   T_root_base=None if closed else result.T_measurement_base)
+                   T_root_base=None if closed else result.T_m_b)
     write_json(out, result_to_dict(result))
     fit = result.fit
     typer.echo(f"kinematic calibration ({result.variant}) of {data.robot.name}: "

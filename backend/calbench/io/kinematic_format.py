@@ -76,7 +76,7 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
         raise InvalidInputError(f"{source}: needs 'robot' and 'samples'")
     robot = robot_from_dict(d["robot"])
     T = d.get("T_measurement_base")
-    T_measurement_base = np.eye(4) if T is None else check_rigid(T, "T_measurement_base")
+    T_m_b = np.eye(4) if T is None else check_rigid(T, "T_measurement_base")
     chain = robot_from_dict(d["camera_chain"]) if d.get("camera_chain") is not None else None
     samples = d["samples"]
     if not isinstance(samples, list) or not samples:
@@ -116,7 +116,7 @@ def dataset_from_dict(d: Any, source: str = "kinematic dataset") -> KinematicDat
         robot=robot,
         joints=np.array(joints),
         points=np.array(points),
-        T_measurement_base=T_measurement_base,
+        T_m_b=T_m_b,
         weights=np.array(weights),
         ids=tuple(ids),
         camera_chain=chain,
@@ -140,7 +140,7 @@ def dataset_to_dict(dataset: KinematicDataset) -> dict[str, Any]:
         "format": DATASET_FORMAT,
         "robot": robot_to_dict(dataset.robot),
         "measurement_frame": dataset.measurement_frame,
-        "T_measurement_base": dataset.T_measurement_base.tolist(),
+        "T_measurement_base": dataset.T_m_b.tolist(),
     }
     if dataset.camera_chain is not None:
         out["camera_chain"] = robot_to_dict(dataset.camera_chain)
@@ -155,7 +155,7 @@ def result_to_dict(result: KinematicResult) -> dict[str, Any]:
         "format": RESULT_FORMAT,
         "variant": result.variant,
         "robot": robot_to_dict(result.robot),
-        "T_measurement_base": result.T_measurement_base.tolist(),
+        "T_measurement_base": result.T_m_b.tolist(),
         "fit": {"rms": result.fit.rms, "mean": result.fit.mean, "max": result.fit.max,
                 "n": result.fit.n},
         "parameters": [{"name": p.name, "nominal": p.nominal, "estimate": p.estimate,
@@ -253,7 +253,7 @@ def result_from_dict(d: Any, source: str = "kinematic result") -> KinematicResul
     return KinematicResult(
         variant=str(d["variant"]),
         robot=robot,
-        T_measurement_base=T,
+        T_m_b=T,
         fit=fit,
         parameters=parameters,
         unidentifiable=unidentifiable,

@@ -133,7 +133,7 @@ def design_model(
     candidates: NDArray[np.float64],
     variant: str | ParameterMask = "full",
     *,
-    T_measurement_base: NDArray[np.float64] | None = None,
+    T_m_b: NDArray[np.float64] | None = None,
     rank_tol: float = RANK_TOL,
 ) -> DesignModel:
     """The information blocks of `candidates` (M, n) rad for calibrating `variant` of `robot`
@@ -141,9 +141,9 @@ def design_model(
     predicted distances do not depend on it). Only identifiable parameters are kept, as the
     calibration does (identifiability.split_identifiable)."""
     candidates = np.asarray(candidates, dtype=np.float64)
-    T = np.eye(4) if T_measurement_base is None else T_measurement_base
+    T = np.eye(4) if T_m_b is None else T_m_b
     ds = KinematicDataset(robot=robot, joints=candidates, points=np.zeros((len(candidates), 3)),
-                          T_measurement_base=T)
+                          T_m_b=T)
     layout = Layout(ds, T)
     label, groups = free_groups(layout, variant)
     problem = Problem(layout, group_matrix(groups, len(layout.candidates)))

@@ -189,7 +189,7 @@ def cramer_rao_floor(
     (and the same T_measurement_base) for the Cramér-Rao bound sqrt(mean tr(J_h C J_h^T)),
     C = sigma^2 (J^T W J)^-1 over the identifiable parameters (ANCHORS.md's "floor").
     """
-    layout = Layout(dataset, dataset.T_measurement_base)
+    layout = Layout(dataset, dataset.T_m_b)
     _, groups = free_groups(layout, variant, ties)
     problem = Problem(layout, group_matrix(groups, len(layout.candidates)))
     kept, _ = split_identifiable(problem, groups, tol)
@@ -197,7 +197,7 @@ def cramer_rao_floor(
     x0 = np.zeros(kept.size)
     J = problem.jacobian(x0)
     C = sigma**2 * np.linalg.inv(J.T @ J)
-    held_layout = Layout(held_out, dataset.T_measurement_base)
+    held_layout = Layout(held_out, dataset.T_m_b)
     if held_layout.candidates != layout.candidates:
         raise InvalidInputError("the held-out data set must have the same models")
     held = Problem(held_layout, problem.G)

@@ -95,7 +95,7 @@ class KinematicResult:
 
     variant: str
     robot: ArmModel
-    T_measurement_base: NDArray[np.float64]
+    T_m_b: NDArray[np.float64]
     fit: FitSummary
     parameters: tuple[ParameterEstimate, ...]
     unidentifiable: tuple[str, ...]
@@ -113,7 +113,7 @@ def evaluate(
     model: KinematicResult | ArmModel,
     dataset: KinematicDataset,
     *,
-    T_measurement_base: NDArray[np.float64] | None = None,
+    T_m_b: NDArray[np.float64] | None = None,
     camera_chain: ArmModel | None = None,
 ) -> Evaluation:
     """Errors of a calibrated model on a data set: residuals (N, 3) m, distances, summary.
@@ -125,11 +125,11 @@ def evaluate(
     """
     T: NDArray[np.float64] | None
     if isinstance(model, KinematicResult):
-        robot, T, chain = model.robot, model.T_measurement_base, model.camera_chain
+        robot, T, chain = model.robot, model.T_m_b, model.camera_chain
     else:
-        robot, T, chain = model, T_measurement_base, camera_chain
+        robot, T, chain = model, T_m_b, camera_chain
     if T is None:
-        T = dataset.T_measurement_base
+        T = dataset.T_m_b
     if chain is None:
         chain = dataset.camera_chain
     if len(robot.joint_names) != dataset.joints.shape[1]:
@@ -138,10 +138,10 @@ def evaluate(
         )
     ds = KinematicDataset(
         robot=robot, joints=dataset.joints, points=dataset.points,
-        T_measurement_base=T if chain is None else np.eye(4), weights=dataset.weights,
+        T_m_b=T if chain is None else np.eye(4), weights=dataset.weights,
         ids=dataset.ids, camera_chain=chain, camera_joints=dataset.camera_joints,
     )
-    layout = Layout(ds, ds.T_measurement_base)
+    layout = Layout(ds, ds.T_m_b)
     residuals = layout.predict(layout.state(np.zeros(len(layout.candidates)))) - ds.points
     return _evaluation(ds.ids, residuals)
 
@@ -171,12 +171,12 @@ def _check_data(dataset: KinematicDataset) -> None:
 
 def _initial_base(dataset: KinematicDataset, free: set[str]) -> NDArray[np.float64]:
     if dataset.camera_chain is not None or not set(BASE_NAMES) <= free:
-        return dataset.T_measurement_base
+        return dataset.T_m_b
     try:
         fit = fit_rigid(dataset.robot.tool_points(dataset.joints), dataset.points,
                         dataset.weights)
     except DegenerateDataError:  # collinear tool points: keep the prior, LM still refines it
-        return dataset.T_measurement_base
+        return dataset.T_m_b
     return fit.T_dst_src
 
 
@@ -208,7 +208,7 @@ def calibrate(
         raise InvalidInputError(f"a robust loss needs method 'lm' or 'lm-fd', not {method!r}")
     _check_data(dataset)
     t_start = time.perf_counter()
-    layout = Layout(dataset, dataset.T_measurement_base)
+    layout = Layout(dataset, dataset.T_m_b)
     label, groups = free_groups(layout, variant, ties)
     free = {layout.candidates[i] for g in groups for i, _ in g}
     layout = Layout(dataset, _initial_base(dataset, free))
@@ -225,9 +225,9 @@ def calibrate(
     return KinematicResult(
         variant=label,
         robot=state.robot,
-        T_measurement_base=state.T_measurement_base,
+        T_m_b=state.T_m_b,
         fit=evaluation.fit,
-        parameters=_estimates(layout, groups, sol.x, cov, state.T_measurement_base),
+        parameters=_estimates(layout, groups, sol.x, cov, state.T_m_b),
         unidentifiable=unidentifiable,
         solve_seconds=solve_seconds,
         evaluation=evaluation,
@@ -245,7 +245,7 @@ def _estimates(layout: Layout, groups: list[Group], x: NDArray[np.float64],
     order = {name: k for k, name in enumerate(layout.candidates)}
     base: dict[str, tuple[float, float]] = {}
     if any(layout.candidates[idx] in BASE_NAMES for g in groups for idx, _ in g):
-        before = np.concatenate(to_rotvec_t(layout.dataset.T_measurement_base))
+        before = np.concatenate(to_rotvec_t(layout.dataset.T_m_b))
         after = np.concatenate(to_rotvec_t(T))
         base = {n: (float(before[k]), float(after[k])) for k, n in enumerate(BASE_NAMES)}
     out = []

@@ -52,8 +52,8 @@ class KinematicDataset:
     """Joint readings and measured tool points of one kinematic calibration.
 
     robot: the nominal arm; joints: (N, n_joints) rad; points: (N, 3) m in the measurement
-    frame; T_measurement_base: (4, 4) prior base pose in the measurement frame (identity, and
-    unused, in a closed loop); weights: (N,) positive; ids: N names; camera_chain and
+    frame; T_m_b: (4, 4) prior base pose in the measurement frame, the file's
+    "T_measurement_base" (identity, and unused, in a closed loop); weights: (N,) positive; ids: N names; camera_chain and
     camera_joints (N, m) rad: the neck carrying the measuring camera (seed 001), both or neither.
     Validates at construction and raises InvalidInputError naming the offending sample.
     """
@@ -61,7 +61,7 @@ class KinematicDataset:
     robot: ArmModel
     joints: NDArray[np.float64]
     points: NDArray[np.float64]
-    T_measurement_base: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
+    T_m_b: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     weights: NDArray[np.float64] = None  # type: ignore[assignment]  # default: ones (N,)
     ids: tuple[str, ...] = None  # type: ignore[assignment]  # default: "s000", "s001", ...
     camera_chain: ArmModel | None = None
@@ -89,7 +89,7 @@ class KinematicDataset:
         weights = np.ones(n) if self.weights is None else np.asarray(self.weights, np.float64)
         if weights.shape != (n,) or not np.all(np.isfinite(weights)) or np.any(weights <= 0):
             raise InvalidInputError("weights must be N positive finite numbers")
-        T = check_transform(self.T_measurement_base, "T_measurement_base")
+        T = check_transform(self.T_m_b, "T_measurement_base")
         if (self.camera_chain is None) != (self.camera_joints is None):
             raise InvalidInputError("camera_chain and camera_joints must be given together")
         camera_joints = None
@@ -121,7 +121,7 @@ class KinematicDataset:
             robot=self.robot,
             joints=self.joints[idx],
             points=self.points[idx],
-            T_measurement_base=self.T_measurement_base,
+            T_m_b=self.T_m_b,
             weights=self.weights[idx],
             ids=tuple(self.ids[i] for i in idx),
             camera_chain=self.camera_chain,
@@ -136,7 +136,7 @@ class State:
 
     robot: ArmModel
     camera_chain: ArmModel | None
-    T_measurement_base: NDArray[np.float64]
+    T_m_b: NDArray[np.float64]
     base_delta: NDArray[np.float64]
     p_b: NDArray[np.float64]
 
@@ -218,7 +218,7 @@ class Layout:
         """Predicted points (N, 3) in the measurement frame."""
         p_b = state.p_b
         if state.camera_chain is None:
-            T = state.T_measurement_base
+            T = state.T_m_b
             return p_b @ T[:3, :3].T + T[:3, 3]
         T_e_b = invert(state.camera_chain.link_transforms(self.camera_joints))
         return np.einsum("nij,nj->ni", T_e_b[:, :3, :3], p_b) + T_e_b[:, :3, 3]
@@ -231,7 +231,7 @@ class Layout:
         J_arm = state.robot.tool_jacobian_parameters(ds.joints)[:, :, self.arm_index]
         arm = slice(self.arm_slot, self.arm_slot + self.arm_index.size)
         if state.camera_chain is None:
-            T = state.T_measurement_base
+            T = state.T_m_b
             R = T[:3, :3]
             J[:, :, arm] = R @ J_arm
             J[:, :, 0:3] = -(R @ so3.skew(state.p_b)) @ so3.jr(state.base_delta[:3])
@@ -297,7 +297,7 @@ def synthetic_dataset(
     nominal: ArmModel,
     joints: NDArray[np.float64],
     *,
-    T_measurement_base: NDArray[np.float64] | None = None,
+    T_m_b: NDArray[np.float64] | None = None,
     sigma: float = 0.0,
     rng: np.random.Generator | None = None,
     camera_truth: ArmModel | None = None,
@@ -310,19 +310,19 @@ def synthetic_dataset(
     isotropic Gaussian noise sigma metres per axis; prior: the data set's base guess
     (default the true base). For tests, benchmarks and what-if studies of a set-up."""
     rng = np.random.default_rng(0) if rng is None else rng
-    T = np.eye(4) if T_measurement_base is None else T_measurement_base
+    T = np.eye(4) if T_m_b is None else T_m_b
     closed = camera_truth is not None
     ds_true = KinematicDataset(
         robot=truth, joints=joints, points=np.zeros((len(joints), 3)),
-        T_measurement_base=np.eye(4) if closed else T, camera_chain=camera_truth,
+        T_m_b=np.eye(4) if closed else T, camera_chain=camera_truth,
         camera_joints=camera_joints,
     )
-    layout = Layout(ds_true, ds_true.T_measurement_base)
+    layout = Layout(ds_true, ds_true.T_m_b)
     points = layout.predict(layout.state(np.zeros(len(layout.candidates))))
     points = points + rng.normal(0.0, sigma, points.shape)
     return KinematicDataset(
         robot=nominal, joints=joints, points=points,
-        T_measurement_base=np.eye(4) if closed else (T if prior is None else prior),
+        T_m_b=np.eye(4) if closed else (T if prior is None else prior),
         camera_chain=camera_nominal if closed else None,
         camera_joints=camera_joints if closed else None,
     )

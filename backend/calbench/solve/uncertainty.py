@@ -112,9 +112,9 @@ def arm_uncertainty(
         raise InvalidInputError("the uncertainty of a closed-loop (camera chain) calibration is "
                                 "not propagated yet: calibrate the arm in a fixed frame")
     ds = KinematicDataset(robot=result.robot, joints=dataset.joints, points=dataset.points,
-                          T_measurement_base=result.T_measurement_base, weights=dataset.weights,
+                          T_m_b=result.T_m_b, weights=dataset.weights,
                           ids=dataset.ids)
-    layout = Layout(ds, ds.T_measurement_base)
+    layout = Layout(ds, ds.T_m_b)
     # exactly the parameters the calibration freed (the nominal's identifiable ones): the rank
     # test at the calibrated geometry could free more (a four-bar no longer a parallelogram)
     _, groups = free_groups(layout, ParameterMask(tuple(p.name for p in result.parameters)))

@@ -216,7 +216,7 @@ def _dataset(inputs: Mapping[str, Any], samples, robot_doc) -> KinematicDataset:
         robot=robot_from_dict(robot_doc),
         joints=np.array([s["joints"] for s in samples], dtype=np.float64),
         points=marked_points_w(samples),
-        T_measurement_base=np.asarray(inputs["T_w_b"], dtype=np.float64),
+        T_m_b=np.asarray(inputs["T_w_b"], dtype=np.float64),
         ids=tuple(str(s["id"]) for s in samples),
         measurement_frame="world",
     )

@@ -60,7 +60,7 @@ def test_verification_marks_of_the_calibrated_arm_land_on_the_circular_array(kiw
     kiwifruit.plate.mount(array, PlateSetting(height=0.7))
     rng = np.random.default_rng(5)
     errors = []
-    for model, T_b_w in ((None, None), (result.robot, invert(result.T_measurement_base))):
+    for model, T_b_w in ((None, None), (result.robot, invert(result.T_m_b))):
         dots = kiwifruit.mark_dots(array.object_points()[:, :2], rng, model=model, T_b_w=T_b_w)
         assert len(dots.indices) >= 0.8 * array.n_points  # some of the outer ring is out of reach
         marked_t = transform_points(invert(kiwifruit.plate.T_w_g()), dots.marks.points_w)
@@ -77,7 +77,7 @@ def test_daily_calibration_recovers_the_encoder_shift_of_a_power_cycle(kiwifruit
     samples = kiwifruit.kinematic_samples(30, np.random.default_rng(2))
     d = samples.dataset
     daily = KinematicDataset(robot=before.robot, joints=d.joints, points=d.points,
-                             T_measurement_base=invert(before.T_b_w), measurement_frame="world")
+                             T_m_b=invert(before.T_b_w), measurement_frame="world")
     result = calibrate(daily, "offsets")
     est = {p.name: p for p in result.parameters}
     for k, delta in enumerate(shift):
@@ -88,4 +88,4 @@ def test_daily_calibration_recovers_the_encoder_shift_of_a_power_cycle(kiwifruit
 
 def _with_points(d: KinematicDataset, points: np.ndarray) -> KinematicDataset:
     return KinematicDataset(robot=d.robot, joints=d.joints, points=points,
-                            T_measurement_base=d.T_measurement_base, measurement_frame="world")
+                            T_m_b=d.T_m_b, measurement_frame="world")

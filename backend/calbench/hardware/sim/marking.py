@@ -57,7 +57,7 @@ def mark_plate_points(
         robot=module.spec.nominal,
         joints=joints,
         points=np.vstack([r.marks.points_w for r in runs]),
-        T_measurement_base=invert(module.spec.T_b_w_nominal),
+        T_m_b=invert(module.spec.T_b_w_nominal),
         ids=tuple(f"d{i:03d}" for i in range(len(joints))),
         measurement_frame="world",
     )
