@@ -80,7 +80,7 @@ def main() -> None:
 
     print(f"Robonaut arm, {N_TRAIN} configurations, {SIGMA * 1e3:.0f} mm noise, "
           f"{N_HELD} held out; nominal error on held out "
-          f"{evaluate(nominal, held, T_measurement_base=T_MB).fit.rms * 1e3:.1f} mm RMS")
+          f"{evaluate(nominal, held, T_m_b=T_MB).fit.rms * 1e3:.1f} mm RMS")
     result = calibrate(data)
     print(f"identifiable: {len({p.name for p in result.parameters})} of "
           f"{len(result.parameters) + len(result.unidentifiable)}; held: "

@@ -137,7 +137,7 @@ def design_model(
     rank_tol: float = RANK_TOL,
 ) -> DesignModel:
     """The information blocks of `candidates` (M, n) rad for calibrating `variant` of `robot`
-    (the nominal model), in a measurement frame at T_measurement_base (default identity; the
+    (the nominal model), in a measurement frame at T_m_b (default identity; the
     predicted distances do not depend on it). Only identifiable parameters are kept, as the
     calibration does (identifiability.split_identifiable)."""
     candidates = np.asarray(candidates, dtype=np.float64)

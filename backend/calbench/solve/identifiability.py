@@ -186,7 +186,7 @@ def cramer_rao_floor(
     configurations with isotropic noise sigma (m per axis, scaled by 1/sqrt(weight)).
 
     The linearisation is taken at the data sets' models and base pose: give the true ones
-    (and the same T_measurement_base) for the Cramér-Rao bound sqrt(mean tr(J_h C J_h^T)),
+    (and the same T_m_b) for the Cramér-Rao bound sqrt(mean tr(J_h C J_h^T)),
     C = sigma^2 (J^T W J)^-1 over the identifiable parameters (ANCHORS.md's "floor").
     """
     layout = Layout(dataset, dataset.T_m_b)

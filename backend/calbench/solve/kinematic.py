@@ -86,7 +86,7 @@ class Evaluation:
 class KinematicResult:
     """The calbench/kinematic-result@1 content, plus the solver's evidence.
 
-    robot (and camera_chain in a closed loop): calibrated models; T_measurement_base (4, 4);
+    robot (and camera_chain in a closed loop): calibrated models; T_m_b (4, 4);
     parameters: the freed ones (base rotvec/t reported absolutely, nominal = the data set's
     prior, std of the local delta);
     unidentifiable: candidates held at nominal; evaluation: per-sample residuals after the
@@ -119,8 +119,8 @@ def evaluate(
     """Errors of a calibrated model on a data set: residuals (N, 3) m, distances, summary.
 
     model: a KinematicResult (its robot, base pose and camera chain are used) or an arm model
-    with T_measurement_base (default: the data set's prior) and camera_chain (default: the
-    data set's). Predictions follow FORMATS.md: T_measurement_base @ T_b_n(q) @ tool, or
+    with T_m_b (default: the data set's prior) and camera_chain (default: the
+    data set's). Predictions follow FORMATS.md: T_m_b @ T_b_n(q) @ tool, or
     T_e_b(c) @ T_b_n(q) @ tool in a closed loop.
     """
     T: NDArray[np.float64] | None

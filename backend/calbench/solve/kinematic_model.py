@@ -3,7 +3,7 @@
 A sample i is a joint reading q_i (n,) rad and a measured tool point y_i (3,) m in the
 measurement frame. The prediction (seed 000 Eq. 13, seed 001's P_e,i) is
 
-    open chain:   p_i = T_measurement_base @ T_b_n(arm, q_i) @ tool
+    open chain:   p_i = T_m_b @ T_b_n(arm, q_i) @ tool
     closed loop:  p_i = T_e_b(neck, c_i) @ T_b_n(arm, q_i) @ tool
 
 where in the closed loop the arm and the camera (neck) chain share the root frame, the base b,
@@ -53,8 +53,9 @@ class KinematicDataset:
 
     robot: the nominal arm; joints: (N, n_joints) rad; points: (N, 3) m in the measurement
     frame; T_m_b: (4, 4) prior base pose in the measurement frame, the file's
-    "T_measurement_base" (identity, and unused, in a closed loop); weights: (N,) positive; ids: N names; camera_chain and
-    camera_joints (N, m) rad: the neck carrying the measuring camera (seed 001), both or neither.
+    "T_measurement_base" (identity, and unused, in a closed loop); weights: (N,) positive;
+    ids: N names; camera_chain and camera_joints (N, m) rad: the neck carrying the measuring
+    camera (seed 001), both or neither.
     Validates at construction and raises InvalidInputError naming the offending sample.
     """
 
@@ -306,7 +307,7 @@ def synthetic_dataset(
     prior: NDArray[np.float64] | None = None,
 ) -> KinematicDataset:
     """A data set of `nominal` whose points are the `truth`'s at joints (N, n) rad, seen in the
-    measurement frame (T_measurement_base, or the true camera chain at camera_joints) with
+    measurement frame (T_m_b, or the true camera chain at camera_joints) with
     isotropic Gaussian noise sigma metres per axis; prior: the data set's base guess
     (default the true base). For tests, benchmarks and what-if studies of a set-up."""
     rng = np.random.default_rng(0) if rng is None else rng
