@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from sqlmodel import Session
 
-from calbench.geometry.se3 import invert, transform_points
+from calbench.geometry.se3 import from_rotvec_t, invert, transform_points
 from calbench.hardware.sim import get_module
 from calbench.hardware.sim.truth_format import truth_to_dict
 from calbench.io.robot_format import robot_from_dict
@@ -87,3 +87,30 @@ def test_transform_refuses_points_that_are_not_xyz(clients, published) -> None:
     bad = clients["scheduler"].post("/api/v1/modules/m1/transform",
                                     json={"points_world": [[1.0, 2.0]]})
     assert bad.status_code == 422 and "points_world" in bad.json()["detail"]
+
+
+def test_the_published_arm_downloads_as_urdf_rooted_at_the_world(clients, published) -> None:
+    import io
+
+    import yourdfpy
+
+    from calbench.io.robot_format import robot_to_dict
+    from calbench.robot.presets import robonaut_arm_nominal
+
+    scheduler = clients["scheduler"]
+    kiwi = scheduler.get("/api/v1/modules/m1/calibration/robot.urdf")
+    assert kiwi.status_code == 422 and "four-bar linkages are closed loops" in kiwi.json()["detail"]
+    arm = robonaut_arm_nominal()
+    T_b_w = from_rotvec_t([0.0, 0.1, 0.2], [0.3, -0.1, 0.5])
+    state = clients.app.state.calbench
+    with Session(state.engine) as db:
+        module_repo.publish(db, module_id="m1", published_by="test", document={
+            **published[1], "robot": robot_to_dict(arm), "T_b_w": T_b_w.tolist()})
+    got = scheduler.get("/api/v1/modules/m1/calibration/robot.urdf")
+    assert got.status_code == 200 and got.headers["etag"] == '"3"'
+    urdf = yourdfpy.URDF.load(io.StringIO(got.text), build_scene_graph=True, load_meshes=False)
+    q = np.random.default_rng(5).uniform(arm.lower, arm.upper)
+    urdf.update_cfg(dict(zip(arm.joint_names, q, strict=True)))
+    tool_w = urdf.get_transform("tool", "world")[:3, 3]
+    expected = transform_points(invert(T_b_w), arm.tool_points(q[None]))[0]
+    assert np.allclose(tool_w, expected, atol=1e-9)

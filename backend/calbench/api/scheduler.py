@@ -16,9 +16,11 @@ from pydantic import BaseModel, Field
 from calbench.api.deps import DbDep, StateDep
 from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
+from calbench.geometry.se3 import invert
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.schemas import schema_for
 from calbench.io.uncertainty_format import arm_uncertainty_from_dict
+from calbench.io.urdf import urdf_string
 from calbench.solve.uncertainty import transform_points_with_std
 from calbench.store import modules as module_repo
 
@@ -58,6 +60,22 @@ def history(module_id: str, db: DbDep) -> list[dict[str, Any]]:
         raise NotFoundError(f"module {module_id!r} does not exist")
     return [dict(p.document) | {"published_by": p.published_by, "session_id": p.session_id}
             for p in module_repo.publication_history(db, module_id=module_id)]
+
+
+@router.get("/modules/{module_id}/calibration/robot.urdf", **role("read"),
+            response_class=Response)
+def urdf(module_id: str, request: Request) -> Response:
+    """The published arm as URDF, rooted at the world frame (T_w_b from the published T_b_w):
+    a download for tools that read robots as URDF; 422 for an arm URDF cannot express (the
+    kiwifruit arm's closed four-bar loops)."""
+    got = request.app.state.calbench.publications.current(module_id)
+    if got is None:
+        raise NotFoundError(f"module {module_id!r} has no published calibration")
+    version, body = got
+    doc = json.loads(body)
+    text = urdf_string(robot_from_dict(doc["robot"]), name=f"{module_id}-v{version}",
+                       root="world", T_root_base=invert(np.asarray(doc["T_b_w"])))
+    return Response(text, media_type="application/xml", headers={"ETag": f'"{version}"'})
 
 
 class TransformRequest(BaseModel):
