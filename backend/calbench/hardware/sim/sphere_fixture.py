@@ -10,6 +10,7 @@ rig's depth map of the fixture for the Hough finder.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -53,6 +54,19 @@ def observe_sphere(module: SimModule, n: int, rng: np.random.Generator) -> Kinem
     """`n` samples of the fixture's centre in the eye frame (module docstring), drawn within
     `sample_fraction` of the arm's limits; DegenerateDataError when the rig sees it in fewer
     than n of 60 n configurations."""
+    return gather_sphere_samples(module, n, rng, _measure, "the rig saw")
+
+
+Measure = Callable[..., "tuple[NDArray[np.float64], ...] | None"]
+
+
+def gather_sphere_samples(
+    module: SimModule, n: int, rng: np.random.Generator, measure: Measure, found_by: str
+) -> KinematicSamples:
+    """Drive the arm to up to 60 n random configurations within `sample_fraction` of its
+    limits and keep the first `n` that `measure(module, rng, mid, half)` measures (arm
+    readings, neck readings, measured and true centre in e), as a closed-loop data set;
+    DegenerateDataError, saying what `found_by` it, when fewer are found."""
     if module.neck is None or module.spec.neck is None:
         raise InvalidInputError(f"{module.module_id} has no camera on a neck")
     if n < 1:
@@ -63,12 +77,12 @@ def observe_sphere(module: SimModule, n: int, rng: np.random.Generator) -> Kinem
     for _ in range(60 * n):
         if len(samples) == n:
             break
-        got = _measure(module, rng, mid, half)
+        got = measure(module, rng, mid, half)
         if got is not None:
             samples.append(got)
     if len(samples) < n:
         raise DegenerateDataError(
-            f"{module.module_id}: the rig saw the sphere fixture in only {len(samples)} of the "
+            f"{module.module_id}: {found_by} the sphere fixture in only {len(samples)} of the "
             f"{n} configurations asked for"
         )
     arm.home()

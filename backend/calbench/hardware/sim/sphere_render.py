@@ -25,12 +25,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from calbench.errors import DegenerateDataError, InvalidInputError
+from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import compose, invert, transform_points
 from calbench.hardware.sim.rig import StereoRigTruth, pixel_rays
 from calbench.hardware.sim.spec import KinematicSamples
-from calbench.hardware.sim.sphere_fixture import _aim_neck, _sphere_visible
-from calbench.solve.kinematic_model import KinematicDataset
+from calbench.hardware.sim.sphere_fixture import _aim_neck, _sphere_visible, gather_sphere_samples
 from calbench.vision.camera import CameraModel
 from calbench.vision.locate import SphereDetection, find_sphere_in_depth
 from calbench.vision.stereo import depth_map
@@ -183,32 +182,8 @@ def observe_sphere_rendered(
     """`n` samples of the fixture's centre in the eye frame found in rendered stereo images
     (module docstring), drawn as `observe_sphere` draws them; DegenerateDataError when the
     chain finds it in fewer than n of 60 n configurations."""
-    neck_spec = module.spec.neck
-    if module.neck is None or neck_spec is None:
-        raise InvalidInputError(f"{module.module_id} has no camera on a neck")
-    if n < 1:
-        raise InvalidInputError(f"ask for at least one sphere sample, not {n}")
     s = settings if settings is not None else SphereImageSettings()
-    arm, neck, spec = module.arm, module.neck, module.spec
-    mid, half = (arm.lower + arm.upper) / 2, (arm.upper - arm.lower) / 2 * spec.sample_fraction
-    samples: list[tuple[NDArray[np.float64], ...]] = []
-    for _ in range(60 * n):
-        if len(samples) == n:
-            break
-        got = _measure(module, rng, mid, half, s)
-        if got is not None:
-            samples.append(got)
-    if len(samples) < n:
-        raise DegenerateDataError(
-            f"{module.module_id}: the rendered chain found the sphere fixture in only "
-            f"{len(samples)} of the {n} configurations asked for"
-        )
-    arm.home()
-    neck.home()
-    joints, cams, measured, true = (np.array(c) for c in zip(*samples, strict=True))
-    dataset = KinematicDataset(
-        robot=spec.nominal, joints=joints, points=measured,
-        ids=tuple(f"c{i:03d}" for i in range(n)), camera_chain=neck_spec.nominal,
-        camera_joints=cams, measurement_frame="camera",
+    return gather_sphere_samples(
+        module, n, rng, lambda m, r, mid, half: _measure(m, r, mid, half, s),
+        "the rendered chain found",
     )
-    return KinematicSamples(dataset=dataset, true_points=true)
