@@ -239,7 +239,10 @@ def _checker_ink(target: Checkerboard, X, Y, jX, jY):
     return ink, fractional[0] & fractional[1]
 
 
-def _pose_homography(T_c_g: ArrayLike):
+def pose_homography(T_c_g: ArrayLike):
+    """The inverse of the plane's homography H = [r1 r2 t] of a pose T_c_g (4, 4; None when
+    the plane is seen edge-on) and whether the camera faces the printed side; InvalidInputError
+    for a pose that is not a finite 4x4."""
     T = np.asarray(T_c_g, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InvalidInputError(f"T_c_g must be a finite 4x4 transform, got shape {T.shape}")
@@ -280,7 +283,7 @@ def _render_levels(camera, target, T_c_g, supersample: int, lighting: Lighting):
     h, w = rays.valid.shape
     levels = np.array([lighting.background, lighting.paper, lighting.ink], dtype=np.float32)
     out = np.full((h, w), lighting.background, dtype=np.float32)
-    Hinv, front = _pose_homography(T_c_g)
+    Hinv, front = pose_homography(T_c_g)
     if Hinv is None:
         return out, (0, 0, 0, 0)
     (x0, y0, x1, y1), all_hit = _target_bbox(rays, Hinv, target)
@@ -406,7 +409,7 @@ def render_target(
     point_samples n > 0: aliased, each pixel the mean of n x n point samples (module docstring;
     `supersample` is then unused).
     """
-    _check_options(supersample, blur_sigma_px, noise_std)
+    check_options(supersample, blur_sigma_px, noise_std)
     if point_samples < 0:
         raise InvalidInputError(f"point_samples must be >= 0, got {point_samples}")
     seed = _noise_seed(noise_std, rng if rng is not None else np.random.default_rng(0))
@@ -433,7 +436,7 @@ def render_stereo_pair(
     drawn first, so a seeded pair is reproducible (and equals two `render_target` calls). The
     right image renders in a second thread (numpy and OpenCV release the GIL).
     """
-    _check_options(supersample, blur_sigma_px, noise_std)
+    check_options(supersample, blur_sigma_px, noise_std)
     rng = rng if rng is not None else np.random.default_rng(0)
     seeds = [_noise_seed(noise_std, rng) for _ in range(2)]
     common = (int(supersample), blur_sigma_px, noise_std, lighting or Lighting())
@@ -443,7 +446,8 @@ def render_stereo_pair(
         return left, right.result()
 
 
-def _check_options(supersample: int, blur_sigma_px: float, noise_std: float) -> None:
+def check_options(supersample: int, blur_sigma_px: float, noise_std: float) -> None:
+    """InvalidInputError for a supersampling below 1 or a negative blur or noise."""
     if supersample < 1:
         raise InvalidInputError(f"supersample must be >= 1, got {supersample}")
     if blur_sigma_px < 0 or noise_std < 0:
@@ -461,7 +465,7 @@ def _point_sampled_levels(camera: CameraModel, target: PlanarTarget, T_c_g, n: i
     w, h = camera.image_size
     S = np.array([[n, 0, (n - 1) / 2], [0, n, (n - 1) / 2], [0, 0, 1]], dtype=np.float64)
     rays = ray_grid(CameraModel(S @ camera.K, camera.dist, (n * w, n * h)))
-    Hinv, front = _pose_homography(T_c_g)
+    Hinv, front = pose_homography(T_c_g)
     if Hinv is None:
         return np.full((h, w), lighting.background, dtype=np.float32)
     labels = _point_labels(target, rays.xy32, Hinv, front)

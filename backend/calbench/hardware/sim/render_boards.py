@@ -22,9 +22,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from calbench.errors import InvalidInputError
 from calbench.hardware.sim.rays import ray_grid
-from calbench.hardware.sim.render import Lighting
+from calbench.hardware.sim.render import Lighting, check_options, pose_homography
 from calbench.vision.board_layout import board_layout, rasterise_layout
 from calbench.vision.camera import CameraModel
 from calbench.vision.targets import Board
@@ -59,23 +58,19 @@ def render_board(
     additive Gaussian noise drawn from `rng` (default seeded with 0). A board seen from behind
     renders as blank paper.
     """
-    if supersample < 1 or blur_sigma_px < 0 or noise_std < 0:
-        raise InvalidInputError("supersample must be >= 1, blur_sigma_px and noise_std >= 0")
-    T = np.asarray(T_c_g, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidInputError(f"T_c_g must be a finite 4x4 transform, got shape {T.shape}")
+    check_options(supersample, blur_sigma_px, noise_std)
+    Hinv, front = pose_homography(T_c_g)
     light = lighting or Lighting()
     rays = ray_grid(camera)
     h, w = rays.valid.shape
     layout = board_layout(board)
     x0, y0, _, _ = layout.paper
     tex = _texture(board, float(texels_per_m))
-    front = float(T[:3, 2] @ T[:3, 3]) > 0
-    Hinv = np.linalg.inv(np.column_stack([T[:3, 0], T[:3, 1], T[:3, 3]]))
     ink = np.zeros((h, w), np.float32)
     paper = np.zeros((h, w), np.float32)
     s = int(supersample)
-    offsets = (np.arange(s) + 0.5) / s - 0.5
+    # a board seen edge-on (no homography) leaves only the background
+    offsets = (np.arange(s) + 0.5) / s - 0.5 if Hinv is not None else []
     jac = rays.jac.astype(np.float64)
     for ov in offsets:
         for ou in offsets:
