@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -16,13 +15,9 @@ from pathlib import Path
 import httpx
 import pytest
 
+from local_server import free_port
+
 N = 40
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _serve(data: Path, port: int) -> subprocess.Popen:
@@ -52,7 +47,7 @@ def test_kill_9_during_a_configuration_run_loses_nothing_and_resumes(tmp_path: P
                            "technician", "--data-dir", str(tmp_path)], capture_output=True,
                           text=True, check=True)
     token = made.stdout.strip().splitlines()[-1]
-    port = _free_port()
+    port = free_port()
     server = _serve(tmp_path, port)
     base = f"http://127.0.0.1:{port}"
     headers = {"Authorization": f"Bearer {token}"}

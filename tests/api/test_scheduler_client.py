@@ -6,14 +6,10 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import socket
 import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
-import uvicorn
 from sqlmodel import Session
 
 from calbench.api.app import create_app
@@ -21,6 +17,7 @@ from calbench.hardware.sim import get_module
 from calbench.hardware.sim.truth_format import truth_to_dict
 from calbench.store import modules as module_repo
 from calbench.store import users
+from local_server import serving
 
 from .conftest import make_settings
 
@@ -38,15 +35,7 @@ def _example():
 def test_the_documented_client_reads_a_running_server(tmp_path) -> None:
     settings = make_settings(tmp_path)
     app = create_app(settings, pages=False)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.05)
-    try:
+    with serving(app) as url:
         state = app.state.calbench
         truth = truth_to_dict(get_module("harvester", settings.sim_seed, "m1").truth())
         with Session(state.engine) as db:
@@ -55,7 +44,6 @@ def test_the_documented_client_reads_a_running_server(tmp_path) -> None:
                                                                 "T_b_w")})
             token, _ = users.create_token(db, role="scheduler", label="client example")
         client_module = _example()
-        url = f"http://127.0.0.1:{port}"
         with client_module.make_client(url, token) as client:
             assert client_module.list_modules(client) == [
                 {"id": "m1", "name": "module 1", "calibration_version": 1}]
@@ -70,6 +58,3 @@ def test_the_documented_client_reads_a_running_server(tmp_path) -> None:
                               timeout=60)
         assert done.returncode == 0, done.stderr
         assert "m1" in done.stdout
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)

@@ -4,19 +4,16 @@ Derandomised with a fixed number of examples per operation, so CI is repeatable.
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
 from collections.abc import Iterator
 
 import pytest
 import schemathesis
-import uvicorn
 from hypothesis import HealthCheck, given, settings
 from sqlmodel import Session
 
 from calbench.api.app import create_app
 from calbench.store import users
+from local_server import serving
 
 from .conftest import make_settings
 
@@ -24,26 +21,13 @@ SKIPPED = ("/api/v1/events",)  # a stream: the fuzzer's "seconds" would hold it 
 EXAMPLES = 12
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory) -> Iterator[tuple[str, str]]:
     app = create_app(make_settings(tmp_path_factory.mktemp("fuzz")), pages=False)
-    port = _free_port()
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    while not srv.started:
-        time.sleep(0.05)
-    with Session(app.state.calbench.engine) as db:
-        token, _ = users.create_token(db, role="technician", label="fuzz")
-    yield f"http://127.0.0.1:{port}", token
-    srv.should_exit = True
-    thread.join(timeout=10)
+    with serving(app) as url:
+        with Session(app.state.calbench.engine) as db:
+            token, _ = users.create_token(db, role="technician", label="fuzz")
+        yield url, token
 
 
 def test_no_request_gets_a_server_error(server) -> None:

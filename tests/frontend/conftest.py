@@ -7,14 +7,13 @@ They skip, saying why, when /usr/bin/chromium or the playwright package is missi
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from local_server import free_port, serving
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -25,12 +24,6 @@ ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"
 README_IMAGES = Path(__file__).resolve().parents[2] / "docs" / "images"
 PASSWORD = "orchard-2026"
 USERS = {"tech": "technician", "viewer": "viewer"}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass(frozen=True)
@@ -60,7 +53,6 @@ def browser(playwright_api):
 def server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator[Server]:
     """The workbench with a simulated harvester of four modules, serving on a free port until
     the session ends."""
-    import uvicorn
     from sqlmodel import Session
 
     from calbench.api.app import create_app
@@ -69,8 +61,8 @@ def server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator
     from calbench.store.users import create_user
 
     data_dir = tmp_path_factory.mktemp("calbench-data")
-    port = _free_port()
-    settings = Settings(data_dir=data_dir, sim=4, port=port, viser_port=_free_port(),
+    port = free_port()
+    settings = Settings(data_dir=data_dir, sim=4, port=port, viser_port=free_port(),
                         embedded_workers=1, login_attempts_per_minute=100)
     engine = make_engine(settings.db_url)
     init_db(engine)
@@ -78,19 +70,8 @@ def server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator
         for name, role in USERS.items():
             create_user(db, name=name, password=PASSWORD, role=role)
     engine.dispose()
-    app = create_app(settings)
-    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
-    srv = uvicorn.Server(config)
-    thread = threading.Thread(target=srv.run, name="calbench-test-server", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 60
-    while not srv.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("the test server did not start")
-        time.sleep(0.05)
-    yield Server(f"http://127.0.0.1:{port}", settings)
-    srv.should_exit = True
-    thread.join(timeout=30)
+    with serving(create_app(settings), port) as url:
+        yield Server(url, settings)
 
 
 @pytest.fixture()

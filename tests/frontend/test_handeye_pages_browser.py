@@ -7,7 +7,6 @@ and docs/images/ (handeye-live, labtest-report)."""
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Iterator
 
@@ -15,7 +14,9 @@ import cv2
 import numpy as np
 import pytest
 
-from .conftest import PASSWORD, USERS, Server, _free_port, log_in, screenshot
+from local_server import free_port, serving
+
+from .conftest import PASSWORD, USERS, Server, log_in, screenshot
 
 pytestmark = pytest.mark.slow
 
@@ -34,7 +35,6 @@ def _wait(page, server: Server, job_id: str, timeout: float = 240.0) -> dict:
 @pytest.fixture(scope="module")
 def robonaut_server(tmp_path_factory: pytest.TempPathFactory, playwright_api) -> Iterator[tuple]:
     """The workbench with r1 (robonaut) and m1 (kiwifruit) on a free port; (server, app)."""
-    import uvicorn
     from sqlmodel import Session
 
     from calbench.api.app import create_app
@@ -44,7 +44,7 @@ def robonaut_server(tmp_path_factory: pytest.TempPathFactory, playwright_api) ->
 
     settings = Settings(data_dir=tmp_path_factory.mktemp("handeye-pages"), sim=1,
                         sim_robonaut=True, sim_camera_scale=0.5, sim_seed=31,
-                        port=_free_port(), viser_port=-1, login_attempts_per_minute=100)
+                        port=free_port(), viser_port=-1, login_attempts_per_minute=100)
     engine = make_engine(settings.db_url)
     init_db(engine)
     with Session(engine) as db:
@@ -52,15 +52,8 @@ def robonaut_server(tmp_path_factory: pytest.TempPathFactory, playwright_api) ->
             create_user(db, name=name, password=PASSWORD, role=role)
     engine.dispose()
     app = create_app(settings)
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=settings.port,
-                                        log_level="warning", lifespan="on"))
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    while not srv.started:
-        time.sleep(0.05)
-    yield Server(f"http://127.0.0.1:{settings.port}", settings), app
-    srv.should_exit = True
-    thread.join(timeout=30)
+    with serving(app, settings.port) as url:
+        yield Server(url, settings), app
 
 
 def test_the_live_overlay_page_draws_the_ball_where_the_api_says(context, robonaut_server):
