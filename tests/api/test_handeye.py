@@ -105,22 +105,45 @@ def test_the_full_held_out_error_is_within_15_percent_of_the_true_models(full) -
     assert set(result["unidentifiable_why"]) == set(result["unidentifiable"])
 
 
-def test_the_full_calibration_predicts_the_ball_where_the_truth_does(clients, full) -> None:
-    # over fresh configurations of the same region, the calibrated models' prediction differs
-    # from the truth's by the estimation error: about sqrt(p / 3n) of the noise per sample
-    sim = _sim(clients)
+def _prediction_error(clients: Clients, result: dict, truth: dict, noise: float
+                      ) -> tuple[float, float]:  # fmt: skip
+    """Over fresh configurations of the same region, the RMS distance (m) between the
+    calibrated and the true models' predictions of the ball, and its bound: the estimation
+    error, about sqrt(p / 3n) of the noise per sample, three times."""
     fixture = clients.app.state.calbench.rigs["r1"].fixture
     q = fixture.configurations(40, seed=999)
     c = np.zeros((len(q), 3))
-    result, truth = full["result"], full["truth"]
     T = np.asarray(result["T_e_r"])
     got = Models(result["robot"], result["camera_chain"], T).predict_r(q, c)
     want = Models(truth["robot"], truth["camera_chain"], T).predict_r(q, c)
-    noise = float(np.sqrt(np.mean(np.square(list(full["true_errors"].values())))))
     p = len({x["name"] for x in result["parameters"]})
-    bound = 3 * noise * np.sqrt(p / (3 * result["train"]["n"]))
-    assert np.sqrt(np.mean(np.sum((got - want) ** 2, axis=1))) < bound
-    assert sim.neck is not None
+    return (float(np.sqrt(np.mean(np.sum((got - want) ** 2, axis=1)))),
+            3 * noise * np.sqrt(p / (3 * result["train"]["n"])))
+
+
+def test_the_full_calibration_predicts_the_ball_where_the_truth_does(clients, full) -> None:
+    noise = float(np.sqrt(np.mean(np.square(list(full["true_errors"].values())))))
+    error, bound = _prediction_error(clients, full["result"], full["truth"], noise)
+    assert error < bound
+    assert _sim(clients).neck is not None
+
+
+def test_a_designed_plan_is_chosen_in_its_run_and_calibrates_within_the_bound(clients, full):
+    tech = clients["technician"]
+    sid = tech.post("/api/v1/modules/r1/sessions", json={"kind": "handeye-full"}).json()["id"]
+    url = f"/api/v1/sessions/{sid}/handeye/configurations/run"
+    few = tech.post(url, json={"source": "designed", "n": 30})
+    assert few.status_code == 422 and "at least 40" in few.json()["detail"]
+    run = tech.post(url, json={"source": "designed", "n": 60})
+    assert run.status_code == 202, run.text
+    assert run.json()["planned"] == 60
+    assert wait_job(tech, run.json()["job_id"])["state"] == "done"
+    samples = tech.get(f"/api/v1/sessions/{sid}/handeye/samples").json()
+    assert len(samples) >= 54 and all(c["meta"]["config_id"].startswith("d") for c in samples)
+    result = _solve(tech, sid)
+    noise = float(np.sqrt(np.mean(np.square(list(full["true_errors"].values())))))
+    error, bound = _prediction_error(clients, result, full["truth"], noise)
+    assert error < bound
 
 
 def test_publish_then_a_daily_session_by_observation_recovers_the_new_offsets(clients, full):

@@ -57,17 +57,57 @@ def test_a_design_is_within_the_limits_and_beats_random_sets_of_twice_its_size(k
     assert d_opt.predicted_rms < 1.2 * random_2n
 
 
-def test_robonaut_anchor_designed_set_predicts_a_quarter_below_random_sets() -> None:
-    """ANCHORS.md: greedy I-optimal from 1,500 uniform candidates, full variant, 1 cm, N = 40:
-    23-25 % below random sets of the same size (7.8 mm against 10.2 mm)."""
+@pytest.fixture(scope="module")
+def robonaut():
     robot = robonaut_arm_nominal()
     rng = np.random.default_rng(0)
-    model = D.design_model(robot, D.uniform_configurations(robot, 1500, rng))
+    return D.design_model(robot, D.uniform_configurations(robot, 1500, rng)), rng
+
+
+def test_robonaut_anchor_designed_set_predicts_a_quarter_below_random_sets(robonaut) -> None:
+    """ANCHORS.md: greedy I-optimal from 1,500 uniform candidates, full variant, 1 cm, N = 40:
+    23-25 % below random sets of the same size (7.8 mm against 10.2 mm)."""
+    model, rng = robonaut
     d = D.design_configurations(model, 40, sigma=0.01, exchange_passes=1)
     random = np.median([D.heldout_rms(model, rng.choice(1500, 40, replace=False), 0.01)
                         for _ in range(30)])
     assert 0.0075 < d.predicted_rms < 0.0083
     assert 0.72 < d.predicted_rms / random < 0.82
+
+
+def test_bound_finds_the_known_optimum_of_a_straight_line_fit() -> None:
+    """y = a + b x on x in [-1, 1], held-out error averaged over the candidates: every
+    symmetric design has M = diag(1, E[x^2]), so phi* = M_h[0, 0] + M_h[1, 1], reached with
+    half the weight at each end (E[x^2] = 1)."""
+    x = np.linspace(-1.0, 1.0, 201)
+    blocks = np.zeros((x.size, 3, 2))
+    blocks[:, 0, 0], blocks[:, 0, 1] = 1.0, x
+    M_h = np.einsum("mip,miq->pq", blocks, blocks) / x.size
+    model = D.DesignModel(x[:, None], blocks, ("a", "b"), M_h, "line")
+    b = D.design_bound(model, gap=1e-4)
+    optimum = M_h[0, 0] + M_h[1, 1]
+    assert b.lower <= optimum <= b.phi
+    assert b.phi == pytest.approx(optimum, rel=1e-4)
+    assert b.weights[np.abs(x) > 0.95].sum() > 0.99
+
+
+def test_no_design_beats_the_bound_and_the_greedy_one_is_near_it(kiwi, robonaut) -> None:
+    for model, n, sigma in ((kiwi[1], 10, 0.001), (robonaut[0], 40, 0.01)):
+        b = D.design_bound(model)
+        d = D.design_configurations(model, n, sigma=sigma)
+        assert 0 <= b.phi - b.lower <= 0.01 * b.phi
+        assert b.rms_floor(n, sigma) <= d.predicted_rms < 1.1 * b.rms_floor(n, sigma)
+
+
+def test_robonaut_no_set_of_n_predicts_the_error_of_random_sets_of_2n(robonaut) -> None:
+    """Issue 10's target (a designed N as good as a random 2N) is out of reach on seed 001's
+    arm: even the approximate design's floor at N = 40 (7.8 mm) lies above the median
+    random set of 80 (6.5 mm)."""
+    model, rng = robonaut
+    floor = D.design_bound(model).rms_floor(40, 0.01)
+    random_2n = np.median([D.heldout_rms(model, rng.choice(1500, 80, replace=False), 0.01)
+                           for _ in range(30)])
+    assert floor > 1.1 * random_2n
 
 
 def test_measured_error_of_a_designed_set_is_the_predicted_one_and_beats_random() -> None:

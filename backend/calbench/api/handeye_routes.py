@@ -25,10 +25,11 @@ router = APIRouter(prefix="/api/v1", tags=["hand-eye"])
 
 
 class ConfigurationRun(BaseModel):
-    """Where the configurations come from (workflow/handeye_gather.plan_from); nothing given
-    resumes the stored plan or takes the session kind's default."""
+    """Where the configurations come from (workflow/handeye_gather.plan_from; "designed":
+    `designed_plan`, chosen in the run's job); nothing given resumes the stored plan or takes
+    the session kind's default."""
 
-    source: Literal["fixture", "set", "session"] | None = None
+    source: Literal["fixture", "designed", "set", "session"] | None = None
     n: int | None = Field(None, ge=1, le=1000)
     document: dict[str, Any] | None = Field(None, description="calbench/configurations@1")
     session_id: int | None = None
@@ -39,22 +40,34 @@ class ConfigurationRun(BaseModel):
 def run_configurations(session_id: int, body: ConfigurationRun, db: DbDep,
                        state: StateDep) -> dict[str, Any]:
     """Drive the configurations in turn and log the ball at each (a job in this server, which
-    owns the arm); a run after a crash resumes at the next configuration not yet logged."""
+    owns the arm); a run after a crash resumes at the next configuration not yet logged. A
+    designed plan is chosen in the job (drawing its candidates takes seconds)."""
     cal, spec, _ = sessions.require_open(db, session_id, gather.GATHER)
     rig = state.rig(cal.module_id)
-    plan, new = gather.plan_from(db, rig, cal, spec, source=body.source, n=body.n,
-                                 document=body.document, from_session=body.session_id)
-    gather.set_plan(db, session_id, plan, new)
+    designed, kind = body.source == "designed", cal.kind
+    if designed:
+        gather.sphere_fixture(rig)
+        n = gather.designed_size(cal, spec, body.n)
+        plan = [{"id": f"d{k + 1:03d}"} for k in range(n)]
+    else:
+        plan, new = gather.plan_from(db, rig, cal, spec, source=body.source, n=body.n,
+                                     document=body.document, from_session=body.session_id)
+        gather.set_plan(db, session_id, plan, new)
 
     def work(ctx: jobs.JobContext) -> None:
         with state.db() as job_db:
+            if designed:
+                ctx.progress(0.0, f"designing {len(plan)} configurations")
+                chosen = gather.designed_plan(rig, kind, session_id, len(plan))
+                gather.set_plan(job_db, session_id, chosen, True)
             gather.run_configurations(job_db, rig, session_id, ctx.progress)
 
     job_id = state.run_hardware_job(kind="sequence:configurations", session_id=session_id,
                                     step_name=gather.GATHER,
                                     inputs={"plan": [p["id"] for p in plan]}, work=work)
-    return {"job_id": job_id, "planned": len(plan),
-            "remaining": len([p for p in plan if p["id"] not in gather.done_ids(db, session_id)])}
+    remaining = len(plan) if designed else len(
+        [p for p in plan if p["id"] not in gather.done_ids(db, session_id)])
+    return {"job_id": job_id, "planned": len(plan), "remaining": remaining}
 
 
 @router.post("/sessions/{session_id}/handeye/observe", status_code=201, **role("technician"))

@@ -21,6 +21,14 @@ all candidates scored at once), then Fedorov exchange passes (drop one chosen
 configuration, add the best candidate, keep the swap when the criterion falls). The
 D-optimal criterion log det A_S is offered too. The linearisation is at the nominal model;
 geometric errors of a few cm and degrees change the predicted rms by a few per cent only.
+
+How good can any set of N be? `design_bound` answers it for the candidates: an exact design
+of N (repeats allowed) has A_S = N M(w), M(w) = sum_i w_i J_i^T J_i with the weights w_i =
+n_i / N on the simplex, so tr(M_h A_S^-1) >= phi* / N, phi* = min_w tr(M_h M(w)^-1), the
+approximate I-optimal design (Kiefer; convex in w). Torsney's multiplicative iteration
+w_i <- w_i sqrt(g_i / phi), g_i = tr(J_i M^-1 M_h M^-1 J_i^T) the criterion's descent
+direction, approaches it, and convexity certifies a lower bound at any w: phi* >= 2 phi(w) -
+max_i g_i(w) (the Frank-Wolfe gap, from sum_i w_i g_i = phi(w)).
 """
 
 from __future__ import annotations
@@ -45,8 +53,10 @@ from calbench.solve.kinematic_model import (
 
 __all__ = [
     "CRITERIA",
+    "DesignBound",
     "DesignModel",
     "PoseDesign",
+    "design_bound",
     "design_configurations",
     "design_model",
     "heldout_rms",
@@ -252,6 +262,43 @@ def _update(A_inv: NDArray[np.float64], block: NDArray[np.float64], sign: float
 
 
 @dataclass(frozen=True)
+class DesignBound:
+    """The approximate I-optimal design of a DesignModel (module docstring): weights (M,) on
+    the candidates (sum 1), phi = tr(M_h M(w)^-1) at them, and lower, a certified lower bound
+    on phi* (lower <= phi* <= phi). No set of N candidates, repeats allowed, predicts a
+    held-out RMS below `rms_floor(n, sigma)`."""
+
+    weights: NDArray[np.float64]
+    phi: float
+    lower: float
+
+    def rms_floor(self, n: int, sigma: float) -> float:
+        """The least predicted held-out RMS (m) of any n configurations from the candidates,
+        noise sigma m per axis: sigma sqrt(lower / n)."""
+        return float(sigma * np.sqrt(self.lower / n))
+
+
+def design_bound(model: DesignModel, *, gap: float = 1e-2, max_iterations: int = 5000
+                 ) -> DesignBound:  # fmt: skip
+    """The approximate I-optimal design of `model`'s candidates by Torsney's multiplicative
+    iteration from uniform weights, until the certified gap (phi - lower) / phi is below
+    `gap` or max_iterations pass (the bound holds either way, only less tight)."""
+    J = model.blocks.reshape(-1, model.n_parameters)  # the candidates' rows, 3 per candidate
+    w = np.full(len(model.blocks), 1.0 / len(model.blocks))
+    phi, lower = np.inf, -np.inf
+    for _ in range(max_iterations):
+        M_inv = np.linalg.inv((J.T * np.repeat(w, 3)) @ J)
+        g = np.sum((J @ (M_inv @ model.M_h @ M_inv)) * J, axis=1).reshape(-1, 3).sum(axis=1)
+        phi = float(np.trace(model.M_h @ M_inv))
+        lower = max(lower, 2.0 * phi - float(np.max(g)))
+        if phi - lower <= gap * phi:
+            break
+        w = w * np.sqrt(np.maximum(g, 0.0) / phi)
+        w /= w.sum()
+    return DesignBound(w, phi, lower)
+
+
+@dataclass(frozen=True)
 class PlanPoint:
     """At n configurations: the designed set's and the median random set's predicted
     held-out RMS (m)."""
@@ -282,16 +329,21 @@ def plan_kinematic(
     feasible: Feasible | None = None,
     curve_ns: tuple[int, ...] | None = None,
     n_random: int = 25,
+    candidates: NDArray[np.float64] | None = None,
 ) -> KinematicPlan:
     """Design n configurations of `robot` (nominal) within its joint limits for calibrating
     `variant` with noise sigma (m per axis): an I-optimal pick from n_candidates uniform
-    feasible configurations (seeded), and the predicted held-out RMS of designed and random
-    sets at curve_ns (default n/2, n, 2n, within what the candidates allow)."""
+    feasible configurations (seeded), or from `candidates` (M, n_joints) rad where the site
+    has its own (configurations a head is known to see the tool in), and the predicted
+    held-out RMS of designed and random sets at curve_ns (default n/2, n, 2n, within what
+    the candidates allow)."""
     if not sigma > 0:
         raise InvalidInputError(f"sigma must be a positive distance in metres, got {sigma}")
     rng = np.random.default_rng(seed)
-    model = design_model(robot, uniform_configurations(robot, n_candidates, rng, feasible),
-                         variant)
+    if candidates is None:
+        candidates = uniform_configurations(robot, n_candidates, rng, feasible)
+    n_candidates = len(candidates)
+    model = design_model(robot, candidates, variant)
     design = design_configurations(model, n, sigma=sigma)
     if curve_ns is None:
         curve_ns = tuple(sorted({max(n // 2, model.min_configurations), n, 2 * n}))

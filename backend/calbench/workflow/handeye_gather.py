@@ -41,6 +41,7 @@ from calbench.io.configurations_format import (
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.stereo_format import stereo_from_dict
 from calbench.robot.model import ArmModel
+from calbench.solve.design import design_configurations, design_model
 from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.store.models import CalSession, Capture
@@ -49,6 +50,7 @@ from calbench.vision.locate import SphereDetection, find_sphere_in_depth
 from calbench.vision.stereo import StereoRig
 from calbench.workflow import sessions
 from calbench.workflow.handeye import GATHER, HANDEYE_DAILY, HANDEYE_FULL, SOLVE
+from calbench.workflow.handeye_solve import MIN_SAMPLES
 from calbench.workflow.procedures import StepSpec
 from calbench.workflow.rig import ModuleRig
 
@@ -342,6 +344,11 @@ def _nearest(db: Session, session_id: int, q: NDArray[np.float64]) -> int | None
 
 # ---- gathering by prerecorded configurations
 
+DESIGN_CANDIDATES_PER_CONFIGURATION = 4
+"""A designed plan of n picks from 4 n (at least 300) configurations in which the head sees
+the ball: drawing one costs about 17 ms on the simulated Robonaut, and the greedy design's
+predicted error gains under 5 % from more."""
+
 
 def plan_from(db: Session, rig: ModuleRig, cal: CalSession, spec: StepSpec, *,
               source: str | None, n: int | None, document: Mapping[str, Any] | None,
@@ -381,6 +388,31 @@ def plan_from(db: Session, rig: ModuleRig, cal: CalSession, spec: StepSpec, *,
         rows = session_configurations(db, from_session)
         return (rows[: n] if n else rows), True
     raise InvalidInputError(f"configurations come from fixture, set or session, not {source!r}")
+
+
+def designed_size(cal: CalSession, spec: StepSpec, n: int | None) -> int:
+    """How many configurations a designed plan of the session has (n, or the step's views);
+    InvalidInputError when the session's fit could not solve from them."""
+    n = int(n or spec.views)
+    least = MIN_SAMPLES["full" if cal.kind == "handeye-full" else "offsets"]
+    if n < least:
+        raise InvalidInputError(f"a {cal.kind} session solves from at least {least} samples: "
+                                f"design {least} configurations or more, not {n}")
+    return n
+
+
+def designed_plan(rig: ModuleRig, kind: str, session_id: int, n: int) -> list[dict[str, Any]]:
+    """n configurations designed for the fit of a session of `kind` (solve/design.py:
+    I-optimal for the arm's parameters of its variant, full or offsets, at the nominal arm)
+    from the head's prerecorded configurations, as [{"id": "d001", "joints"}]. The design
+    sees the arm alone: the neck moves with the head, and any spread of ball positions
+    informs its parameters.
+    Seeded by the session, so a run resumed after a crash designs the same plan."""
+    variant = "full" if kind == "handeye-full" else "offsets"
+    candidates = sphere_fixture(rig).configurations(
+        max(DESIGN_CANDIDATES_PER_CONFIGURATION * n, 300), session_id)
+    design = design_configurations(design_model(rig.nominal_model(), candidates, variant), n)
+    return [{"id": f"d{k + 1:03d}", "joints": q.tolist()} for k, q in enumerate(design.joints)]
 
 
 def session_configurations(db: Session, session_id: int) -> list[dict[str, Any]]:
