@@ -23,10 +23,12 @@ import time
 import numpy as np
 
 from calbench.geometry.se3 import from_rotvec_t, invert, transform_points
-from calbench.hardware.sim import build_modules
+from calbench.hardware.sim import build_modules, get_module
+from calbench.hardware.sim.sphere_rig import SimSphereFixture
 from calbench.robot.model import ArmModel
 from calbench.robot.presets import robonaut_arm_nominal, robonaut_arm_truth
 from calbench.solve.design import (
+    design_bound,
     design_configurations,
     design_model,
     heldout_rms,
@@ -47,21 +49,26 @@ def heldout_error(result, truth: ArmModel, T_true: np.ndarray, q: np.ndarray) ->
     return float(np.sqrt(np.mean(np.sum((p_est - p_true) ** 2, axis=1))))
 
 
-def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> None:
+def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None, draw=None,
+        n_candidates=1500) -> None:
+    """draw(m, rng) -> (m, n_joints) configurations, default uniform within the limits where
+    `feasible` holds."""
+    if draw is None:
+        def draw(m, rng):
+            return uniform_configurations(nominal, m, rng, feasible)
     t0 = time.perf_counter()
     rows = {"designed N": [], "random N": [], "random 2N": []}
     predicted, predicted_random = [], []
     for d in range(draws):
         rng = np.random.default_rng([d, 11])
-        cands = uniform_configurations(nominal, 1500, rng, feasible)
-        model = design_model(nominal, cands, "full")
+        model = design_model(nominal, draw(n_candidates, rng), "full")
         design = design_configurations(model, n, sigma=sigma)
         predicted.append(design.predicted_rms)
-        predicted_random.append(heldout_rms(model, rng.choice(1500, n, replace=False), sigma))
-        held = uniform_configurations(nominal, 500, rng, feasible)
-        sets = {"designed N": design.joints,
-                "random N": uniform_configurations(nominal, n, rng, feasible),
-                "random 2N": uniform_configurations(nominal, 2 * n, rng, feasible)}
+        predicted_random.append(heldout_rms(model, rng.choice(n_candidates, n, replace=False),
+                                            sigma))
+        held = draw(500, rng)
+        sets = {"designed N": design.joints, "random N": draw(n, rng),
+                "random 2N": draw(2 * n, rng)}
         for key, q in sets.items():
             ds = synthetic_dataset(truth, nominal, q, T_m_b=T_true, sigma=sigma,
                                    rng=rng, prior=prior)
@@ -71,8 +78,9 @@ def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> 
     pred = float(np.sqrt(np.mean(np.square(predicted))))
     # how many random configurations predict the designed set's error (median of 40 draws)
     rng = np.random.default_rng(5)
-    need = next((m for m in range(n, 4 * n + 1) if np.median(
-        [heldout_rms(model, rng.choice(1500, m, replace=False), sigma) for _ in range(40)])
+    need = next((m for m in range(n, min(4 * n, n_candidates // 2) + 1) if np.median(
+        [heldout_rms(model, rng.choice(n_candidates, m, replace=False), sigma)
+         for _ in range(40)])
         <= design.predicted_rms), None)
     print(f"\n{name}: N = {n}, sigma {sigma * 1e3:g} mm, {draws} draws, "
           f"{time.perf_counter() - t0:.0f} s")
@@ -90,16 +98,27 @@ def run(name, nominal, truth, T_true, prior, sigma, n, draws, feasible=None) -> 
           f"  a random set does not reach the designed set's predicted error by {4 * n}")
 
 
-def design_bound(nominal, sigma: float, n: int) -> None:
-    """How far a better optimiser could go: 10,000 candidates and 6 exchange passes, against
-    the predicted error of random sets of 2N from the same candidates."""
-    rng = np.random.default_rng(99)
-    model = design_model(nominal, uniform_configurations(nominal, 10000, rng), "full")
-    best = design_configurations(model, n, sigma=sigma, exchange_passes=6).predicted_rms
-    r2 = np.median([heldout_rms(model, rng.choice(10000, 2 * n, replace=False), sigma)
-                    for _ in range(50)])
-    print(f"  bound: a design of {n} from 10,000 candidates predicts {best * 1e3:.3f} mm; "
-          f"random sets of {2 * n} predict {r2 * 1e3:.3f} mm (ratio {best / r2:.3f})")
+def floor_against_random_2n(nominal, sigma: float, n: int, feasible=None) -> None:
+    """Whether any set of N can match random sets of 2N: the approximate I-optimal design's
+    certified floor (solve.design.design_bound) from 1,500 and 10,000 candidates, against
+    the predicted error of random sets of 2N from the same candidates, and the greedy
+    design's distance from that floor."""
+    for n_cand in (1500, 10000):
+        rng = np.random.default_rng(99)
+        model = design_model(nominal, uniform_configurations(nominal, n_cand, rng, feasible),
+                             "full")
+        t0 = time.perf_counter()
+        bound = design_bound(model)
+        t_bound = time.perf_counter() - t0
+        greedy = design_configurations(model, n, sigma=sigma).predicted_rms
+        r2 = np.median([heldout_rms(model, rng.choice(n_cand, 2 * n, replace=False), sigma)
+                        for _ in range(50)])
+        floor = bound.rms_floor(n, sigma)
+        print(f"  {n_cand:5d} candidates: no set of {n} predicts below {floor * 1e3:.3f} mm "
+              f"(certified, {t_bound:.1f} s); greedy {greedy * 1e3:.3f} mm = "
+              f"{greedy / floor:.3f} of it; random sets of {2 * n} {r2 * 1e3:.3f} mm: "
+              f"floor / random 2N {floor / r2:.3f} (a designed N matches random 2N only "
+              f"if <= 1)")
 
 
 def kiwifruit_visibility(spec):
@@ -130,11 +149,20 @@ def main() -> None:
     T_mb = from_rotvec_t([0.1, -0.2, 0.3], [0.5, -0.2, 1.0])
     run("Robonaut (seed 001 tables)", robonaut_arm_nominal(), robonaut_arm_truth(), T_mb, T_mb,
         0.01, 40, draws)
-    design_bound(robonaut_arm_nominal(), 0.01, 40)
+    floor_against_random_2n(robonaut_arm_nominal(), 0.01, 40)
     spec = build_modules("kiwifruit", 0)["m1"].spec
     run("kiwifruit (simulated module m1)", spec.nominal, spec.true_geometry,
         invert(spec.T_b_w), invert(spec.T_b_w_nominal), 0.001, 10, draws,
         kiwifruit_visibility(spec))
+    floor_against_random_2n(spec.nominal, 0.001, 10, kiwifruit_visibility(spec))
+    # the hand-eye runner's "designed" source: 4 N candidates from the head's prerecorded
+    # configurations of the simulated Robonaut (where it sees the ball), sigma of its finder
+    fixture = SimSphereFixture(get_module("robonaut", 100, "m1", camera_scale=0.5), 100)
+    robo = fixture.module.spec
+    run("Robonaut hand-eye runner (head-visible candidates)", robo.nominal, robo.true_geometry,
+        T_mb, T_mb, 0.001, 30, max(draws // 3, 3),
+        draw=lambda m, rng: fixture.configurations(m, int(rng.integers(2**31))),
+        n_candidates=120)
 
 
 if __name__ == "__main__":

@@ -19,11 +19,11 @@ router = APIRouter(prefix="/api/v1", tags=["plans"])
 class KinematicPlanRequest(BaseModel):
     """The command line's options of `calbench plan kinematic` (FORMATS.md)."""
 
-    n: int = Field(..., ge=1, le=1000, description="configurations to design")
+    n: int = Field(..., ge=1, le=200, description="configurations to design")
     variant: Literal["full", "offsets"] = "full"
     sigma: float = Field(0.005, gt=0, le=1.0, description="measurement noise, m per axis")
     seed: int = Field(0, ge=0, le=2**32 - 1, description="seed of the candidates")
-    candidates: int = Field(1500, ge=2, le=20000, description="candidate configurations drawn")
+    candidates: int = Field(1500, ge=2, le=5000, description="candidate configurations drawn")
 
 
 @router.post("/modules/{module_id}/plans/kinematic", **role("technician"))
