@@ -12,7 +12,16 @@ for each set, noisy tool points of the truth (synthetic_dataset), calibrate(...,
 the nominal, and the RMS distance between calibrated and true tool points at 500 held-out
 uniform configurations. Medians over draws; the design's predicted held-out RMS (linearised at
 the nominal) against the measured one (root mean square over draws, the quantity predicted).
+Then the certified floor (solve.design.design_bound) of any set of N from the same
+candidates against random sets of 2N, and a third arm set: the hand-eye runner's designed
+source, N = 30 from 4 N of the simulated Robonaut head's visible configurations.
 Run: .venv/bin/python bench/bench_design.py [draws]
+
+Measured here (15 draws, 2026-12-16): Robonaut designed / random N 0.755, / random 2N 1.221,
+predicted / measured 1.042; the floor of any 40 is 1.188x (1,500 candidates) and 1.172x
+(10,000) the random 80's, the greedy design 1.026-1.033x that floor. Kiwifruit designed /
+random 2N 0.973, predicted / measured 0.945, floor / random 2N 0.89-0.94. Hand-eye runner
+(5 draws): designed / random N 0.753, / random 2N 1.328, predicted / measured 0.933.
 """
 
 from __future__ import annotations
