@@ -22,7 +22,8 @@ def test_a_plan_is_within_the_limits_and_predicts_below_random_sets(clients) -> 
     assert configs.predicted is not None and configs.predicted.sigma == 0.001
     curve = {p["n"]: p for p in body["curve"]}
     assert set(curve) == {5, 10, 20}
-    assert all(p["designed_heldout_rms_m"] < p["random_heldout_rms_m"] for p in curve.values())
+    assert all(p["floor_heldout_rms_m"] <= p["designed_heldout_rms_m"] < p["random_heldout_rms_m"]
+               for p in curve.values())
     assert curve[10]["designed_heldout_rms_m"] == configs.predicted.heldout_rms
     # judged on other candidates than the plan's own: still below random sets of its size
     arm = rig.nominal_model()

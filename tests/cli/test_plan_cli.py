@@ -35,7 +35,12 @@ def test_plan_writes_a_configuration_set_within_the_limits(tmp_path: Path, capsy
     assert doc["predicted"]["sigma"] == 0.001 and doc["predicted"]["variant"] == "full"
     assert 0.0002 < doc["predicted"]["heldout_rms"] < 0.002
     text = capsys.readouterr().out
-    assert "14 identifiable parameters" in text and "designed   random" in text
+    assert "14 identifiable parameters" in text and "designed   random    floor" in text
+    row = next(line.split() for line in text.splitlines()
+               if line.startswith("  12 ") and len(line.split()) == 4)
+    designed, random, floor = map(float, row[1:4])
+    assert floor <= designed < random
+    assert designed == pytest.approx(doc["predicted"]["heldout_rms"] * 1e3, abs=0.006)
 
 
 @pytest.mark.parametrize(("args", "match"), [

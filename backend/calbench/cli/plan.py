@@ -57,7 +57,9 @@ def plan_kinematic_command(
         model.name, model.joint_names, d.joints, PredictedError(d.predicted_rms, sigma, variant)))
     typer.echo(f"{n} configurations of {model.name} designed for the {variant} variant "
                f"({plan.model.n_parameters} identifiable parameters, sigma {sigma * 1e3:g} mm)")
-    typer.echo("  N    designed   random   (predicted held-out RMS, mm)")
+    typer.echo("  N    designed   random    floor   (predicted held-out RMS, mm; no set of N "
+               "goes below the floor)")
     for p in plan.curve:
-        typer.echo(f"  {p.n:<4d} {p.designed_rms * 1e3:8.2f} {p.random_rms * 1e3:8.2f}")
+        typer.echo(f"  {p.n:<4d} {p.designed_rms * 1e3:8.2f} {p.random_rms * 1e3:8.2f} "
+                   f"{p.floor_rms * 1e3:8.2f}")
     typer.echo(f"  written to {out}")

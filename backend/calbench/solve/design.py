@@ -301,11 +301,13 @@ def design_bound(model: DesignModel, *, gap: float = 1e-2, max_iterations: int =
 @dataclass(frozen=True)
 class PlanPoint:
     """At n configurations: the designed set's and the median random set's predicted
-    held-out RMS (m)."""
+    held-out RMS (m), and the floor no set of n from the candidates predicts below
+    (`design_bound`)."""
 
     n: int
     designed_rms: float
     random_rms: float
+    floor_rms: float
 
 
 @dataclass(frozen=True)
@@ -347,6 +349,7 @@ def plan_kinematic(
     design = design_configurations(model, n, sigma=sigma)
     if curve_ns is None:
         curve_ns = tuple(sorted({max(n // 2, model.min_configurations), n, 2 * n}))
+    bound = design_bound(model)
     curve = []
     for m in curve_ns:
         if m < model.min_configurations or m > n_candidates // 2:
@@ -355,5 +358,6 @@ def plan_kinematic(
                                                                exchange_passes=1)
         random = [heldout_rms(model, rng.choice(n_candidates, m, replace=False), sigma)
                   for _ in range(n_random)]
-        curve.append(PlanPoint(m, designed.predicted_rms, float(np.median(random))))
+        curve.append(PlanPoint(m, designed.predicted_rms, float(np.median(random)),
+                               bound.rms_floor(m, sigma)))
     return KinematicPlan(design, model, tuple(curve))

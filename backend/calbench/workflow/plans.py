@@ -34,8 +34,9 @@ def kinematic_plan(arm: ArmModel, n: int, *, variant: str, sigma: float, seed: i
                    candidates: int) -> dict[str, Any]:
     """n configurations (rad) of `arm` designed for calibrating `variant` with noise sigma
     (m per axis): {"configurations": calbench/configurations@1, "n_parameters", "curve":
-    [{"n", "designed_heldout_rms_m", "random_heldout_rms_m"}]} (the predicted held-out RMS of
-    designed and median random sets at n/2, n and 2n)."""
+    [{"n", "designed_heldout_rms_m", "random_heldout_rms_m", "floor_heldout_rms_m"}]} (the
+    predicted held-out RMS of designed and median random sets at n/2, n and 2n, and the floor
+    no set of that size goes below)."""
     plan = plan_kinematic(arm, n, variant=variant, sigma=sigma, seed=seed,
                           n_candidates=candidates)
     d = plan.design
@@ -44,4 +45,5 @@ def kinematic_plan(arm: ArmModel, n: int, *, variant: str, sigma: float, seed: i
     return {"configurations": configurations_to_dict(configs),
             "n_parameters": plan.model.n_parameters,
             "curve": [{"n": p.n, "designed_heldout_rms_m": p.designed_rms,
-                       "random_heldout_rms_m": p.random_rms} for p in plan.curve]}
+                       "random_heldout_rms_m": p.random_rms,
+                       "floor_heldout_rms_m": p.floor_rms} for p in plan.curve]}
