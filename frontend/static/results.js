@@ -132,6 +132,18 @@ async function renderResults(doc) {
     ]));
     await drawFigure(plotBox(plots, "plot-table", "Errors before and after calibration (seed 000 Tables 4-5)", "plot table"), table, { height: 190 });
     await drawFigure(plotBox(plots, "plot-arrows-after", "Error arrows after calibration (Figs. 10-11)", "plot tall"), after, { height: 560 });
+    const m = r.accuracy_map;
+    if (m) { // the predicted positioning accuracy (solve/accuracy_map.py), the dots' errors over it
+      const map = await figure("accuracy_map", {
+        x_mm: m.x_mm, y_mm: m.y_mm, heights_mm: m.heights_w_mm, std_mm: m.std_mm,
+        slice_labels: m.plate_heights_mm.map((h) => `plate at ${h.toFixed(0)} mm`),
+        target_mm: r.after.target_mm, measured_mm: r.after.measured_mm, dot_std_mm: m.dots.std_commanded_mm,
+        title: "Colour: the predicted std of reaching a fruit the cameras see; circles: the marked dots' measured error, same scale",
+      });
+      const box = plotBox(plots, "plot-accuracy-map", "Predicted positioning accuracy over the workspace", "plot tall");
+      box.before(el("p", { class: "hint", id: "accuracy-summary" }, map.layout.meta.summary));
+      await drawFigure(box, map, { height: 340 });
+    }
     await drawFigure(plotBox(plots, "plot-arrows-before", "Error arrows before calibration", "plot tall"), before, { height: 560 });
   } else {
     nums.append(el("pre", {}, JSON.stringify(r, null, 1).slice(0, 2000)));

@@ -14,10 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from calbench.geometry.se3 import invert
+from calbench.hardware.sim.plate import MarkerSpec
 from calbench.io.robot_format import robot_from_dict
 from calbench.io.schemas import validate
+from calbench.io.uncertainty_format import arm_uncertainty_from_dict
+from calbench.solve.uncertainty import transform_jacobian, transform_points_with_std
 
 from .conftest import run_and_solve, solve_session
 
@@ -124,3 +128,53 @@ def test_the_overlay_puts_both_calibrations_predictions_beside_the_measured_poin
     assert abs(rms - step["result"]["right"]["rms_px"]) < 1e-3
     tilts = step["coverage"]["right"]["tilts_deg"]
     assert len(tilts) == len(step["captures"]) and max(abs(t[0]) for t in tilts) > 15
+
+
+def test_the_verification_carries_an_accuracy_map_the_marked_dots_agree_with(
+    clients, published
+) -> None:
+    """The verification step's accuracy map (solve/accuracy_map.py), read through HTTP: its
+    prediction at the dots is point_base_std's terms (T_b_w and the arm) recomputed here from
+    the session's own results, and the errors the marks measured agree with it. The marks
+    read each dot with noise the prediction leaves out (the simulator's MarkerSpec: 0.05 mm
+    reading noise and 0.1 mm divisions in x, y; the plate's 0.1 mm flatness and the dial's
+    10 um steps in z), so it is added; and every dot shares one draw of T_b_w and the arm, so
+    the errors of all dots are jointly Gaussian with the covariance of the stacked Jacobians
+    (not independent). Then e^T S^-1 e over the 3N components is chi-square with 3N degrees
+    of freedom: within its 0.1 % and 99.9 % quantiles (measured 133 on 123 dof for seed 100)."""
+    viewer, sid = clients["viewer"], published["sid"]
+    steps = {n: viewer.get(f"/api/v1/sessions/{sid}/steps/{n}").json()["result"]
+             for n in ("kinematic", "integration", "verification")}
+    ver = steps["verification"]
+    m = ver["accuracy_map"]
+    std = np.array(m["std_mm"], dtype=np.float64)  # null (masked) -> NaN
+    assert std.shape == (3, len(m["y_mm"]), len(m["x_mm"]))
+    assert m["plate_heights_mm"] == [700.0, 800.0, 900.0]
+    assert 0.2 < np.mean(np.isfinite(std)) < 0.9  # masked beyond the view and the reach
+    assert 0.05 < np.nanmin(std) < np.nanmax(std) < 2.0
+
+    target = np.asarray(ver["after"]["target_mm"])
+    measured = np.asarray(ver["after"]["measured_mm"])
+    T_b_w = np.asarray(steps["integration"]["T_b_w"])
+    cov_b_w = np.asarray(steps["integration"]["cov"])
+    arm = arm_uncertainty_from_dict(steps["kinematic"]["arm_uncertainty"],
+                                    robot_from_dict(steps["kinematic"]["robot"]))
+    p_w = target * 1e-3
+    placed = transform_points_with_std(p_w, T_b_w, cov_b_w, arm=arm)
+    assert placed.reachable is not None and placed.reachable.all()
+    np.testing.assert_allclose(m["dots"]["std_commanded_mm"],
+                               1e3 * np.sqrt(np.sum(placed.std_b**2, axis=1)), rtol=1e-9)
+    assert np.all(np.asarray(m["dots"]["std_mm"]) > np.asarray(m["dots"]["std_commanded_mm"]))
+
+    J_T = transform_jacobian(T_b_w, p_w).reshape(-1, 6)
+    J_a = arm.jacobian(placed.joints).reshape(-1, len(arm.parameter_names))
+    marker = MarkerSpec()
+    xy2 = marker.reading_std**2 + marker.division**2 / 12
+    R = T_b_w[:3, :3]
+    S = (J_T @ cov_b_w @ J_T.T + J_a @ arm.cov @ J_a.T
+         + np.kron(np.eye(len(p_w)), R @ np.diag([xy2, xy2, marker.flatness_std**2
+                                                  + marker.dial_resolution**2 / 12]) @ R.T))
+    e = ((measured - target) * 1e-3 @ R.T).ravel()
+    statistic = float(e @ np.linalg.solve(S, e))
+    lo, hi = chi2.ppf([1e-3, 1 - 1e-3], e.size)
+    assert lo < statistic < hi, (statistic, e.size)

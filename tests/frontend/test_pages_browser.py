@@ -154,6 +154,13 @@ def _step_shots(page, shoot, name: str) -> None:
         page.wait_for_selector("#plot-arrows-before .main-svg", timeout=60_000)
         shoot(page, "plots", readme=True, element=page.locator("#results-card"))
         shoot(page, "error-arrows", readme=True, element=page.locator("#plot-arrows-after"))
+        # the predicted accuracy map with its summary line and the dots drawn over it
+        page.wait_for_selector("#plot-accuracy-map .main-svg .heatmaplayer", timeout=60_000)
+        assert re.match(r"Predicted \d\.\d\d-\d\.\d\d mm \(1 std, 3D\)",
+                        page.text_content("#accuracy-summary") or "")
+        assert page.locator("#plot-accuracy-map .scatterlayer .point").count() >= 20
+        shoot(page, "accuracy-map", readme=True,
+              element=page.locator("#plot-accuracy-map").locator(".."))
 
 
 @pytest.mark.timeout(1500)

@@ -61,6 +61,9 @@ def test_round_trip_keeps_the_rig_and_writes_the_seed_epipolar_constraint(tmp_pa
     doc = json.loads(path.read_text())
     assert doc["format"] == "calbench/stereo@1" and doc["left"]["format"] == "calbench/camera@1"
     assert set(doc["std"]) == {"t", "rotvec", "baseline", "rotation"}
+    # the full covariance of T_r_l, for the accuracy map's rig term; its diagonal is std's
+    np.testing.assert_array_equal(doc["cov_rig"], res.cov_rig)
+    np.testing.assert_allclose(np.sqrt(np.diag(doc["cov_rig"])[3:]), doc["std"]["t"], rtol=1e-9)
     rig = read_stereo(path)
     assert np.allclose(rig.T_r_l, res.T_r_l, atol=1e-15)
     assert np.allclose(rig.camera_l.K, res.camera_l.K) and np.allclose(

@@ -13,6 +13,7 @@ from calbench.geometry.se3 import from_rotvec_t
 from calbench.io.verification_format import polar_table_to_dict
 from calbench.solve.verify import ErrorSummary, PolarErrorTable
 from calbench.viz.figures import (
+    accuracy_map,
     board_tilts_deg,
     coverage_map,
     drift_chart,
@@ -204,3 +205,28 @@ def test_board_tilts_from_poses():
     np.testing.assert_allclose(tilts[0], [0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(np.abs(tilts[1]), [20.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(np.abs(tilts[2]), [0.0, 30.0], atol=1e-9)
+
+
+def test_accuracy_map_holds_the_slices_and_draws_the_dots_on_the_nearest():
+    x, y, z = np.array([-10.0, 0.0, 10.0, 20.0]), np.array([0.0, 10.0]), np.array([-100.0, 0.0])
+    std = np.arange(16, dtype=float).reshape(2, 2, 4) / 10
+    std[0, 0, 0] = np.nan  # masked
+    target = np.array([[0.0, 0.0, -96.0], [10.0, 10.0, 4.0], [20.0, 0.0, 3.0]])
+    measured = target + [[0.3, 0.4, 0.0], [0.0, 0.0, 0.1], [0.0, 0.2, 0.0]]
+    fig = accuracy_map(x, y, z, std.tolist(), slice_labels=["700 mm", "800 mm"],
+                       target_mm=target, measured_mm=measured, dot_std_mm=[0.1, 0.2, 0.3])
+    heat = [t for t in fig["data"] if t["type"] == "heatmap"]
+    dots = [t for t in fig["data"] if t["type"] == "scatter"]
+    assert heat[0]["z"][0][0] is None and heat[1]["z"] == std[1].tolist()
+    assert [len(d["x"]) for d in dots] == [1, 2]  # by z: -96 on the first, 4 and 3 on the second
+    np.testing.assert_allclose(dots[1]["marker"]["color"], [0.1, 0.2])
+    scale = fig["layout"]["coloraxis"]
+    assert scale["cmax"] == 1.5 and "mm" in scale["colorbar"]["title"]["text"]
+    summary = fig["layout"]["meta"]["summary"]
+    assert summary.startswith("Predicted 0.10-1.50 mm (1 std, 3D)")
+    assert "x = +20, y = +10 mm (800 mm)" in summary
+    assert "measured 0.32 mm RMS" in summary and "predicted 0.22 mm" in summary
+    with pytest.raises(InvalidInputError, match=r"std_mm must have shape \(H, ny, nx\)"):
+        accuracy_map(x, y, z, std[:1])
+    with pytest.raises(InvalidInputError, match="measured_mm"):
+        accuracy_map(x, y, z, std, target_mm=target, measured_mm=measured[:2])

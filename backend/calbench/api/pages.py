@@ -48,7 +48,7 @@ PLOTLY_JS = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.mi
 FIGURES = {
     name: getattr(figures, name)
     for name in (
-        "verification_arrows", "verification_table", "reprojection_bars",
+        "verification_arrows", "verification_table", "accuracy_map", "reprojection_bars",
         "residual_histogram", "residual_vectors", "train_vs_heldout", "drift_chart",
         "coverage_map", "tilt_spread",
     )

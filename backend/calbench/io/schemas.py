@@ -175,6 +175,7 @@ def _stereo() -> Schema:
                 "type": "object", "properties": {"view": {"type": "integer"}, "reason": STRING}}},
             "std": {"type": "object", "properties": {
                 "t": vector(3), "rotvec": vector(3), "baseline": NUMBER, "rotation": NUMBER}},
+            "cov_rig": matrix(6, 6),
         },
         ["left", "right", "T_r_l"],
     )  # fmt: skip

@@ -6,8 +6,9 @@ maps left-camera points into it (metres). F and E follow seed 000 Eq. 10 and 12a
 [q_l 1] F [q_r 1]^T = 0 on undistorted pixels, E = K_l^T F K_r = [t_l_r]_x R_l_r (metric).
 Written beside them, and ignored by readers that do not know them: "baseline_m",
 "triangulation_rms_m", "views_used", "views_rejected" (index into the calibrated views and
-reason) and "std" (of "t" m, "rotvec" rad, "baseline" m, "rotation" rad). A reader takes the
-cameras and T_r_l; F and E are derived from them.
+reason), "std" (of "t" m, "rotvec" rad, "baseline" m, "rotation" rad) and "cov_rig" (6x6, the
+covariance of T_r_l's rotation vector rad and translation m, for solve.uncertainty's rig term).
+A reader takes the cameras and T_r_l; F and E are derived from them.
 
 `rig_to_dict` builds the document of a rig calibrated from image pairs (`vision.stereo.
 calibrate_rig`): each camera's camera@1 document with the evidence of its own calibration (its
@@ -83,6 +84,7 @@ def stereo_to_dict(
             for k, v in rig.std.items()
             if k in ("t", "rotvec", "baseline", "rotation")
         }
+        doc["cov_rig"] = np.asarray(rig.cov_rig, dtype=float).tolist()
     return doc
 
 

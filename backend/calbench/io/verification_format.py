@@ -8,6 +8,13 @@ FORMATS.md's `verification.hand_eye` shape: {"r_mm", "theta_deg", "z_mm"} rows. 
 002 Eq. 11-12), "n" (dots) and "per_height" [{"height_m", "r_mm", "theta_deg", "z_mm"}]; a
 before/after pair (`BeforeAfter`) is {"before", "after", "euclidean_rms_ratio"} (after over
 before).
+
+The accuracy map (`solve.accuracy_map.AccuracyMap`), the verification step's "accuracy_map":
+{"x_mm" (nx,), "y_mm" (ny,), "heights_w_mm" (H,) the slices' world z, "plate_heights_mm" (H,)
+the plate's heights above the base they stand for, "std_mm" (H, ny, nx) the predicted 3D std
+of reaching a fruit the cameras see and "std_commanded_mm" that of driving to a known world
+point (point_base_std's terms), null where masked, and "dots": {"std_mm", "std_commanded_mm"}
+(N,) the same at the verification's dots}.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import numpy as np
 
 from calbench.errors import InvalidInputError
 from calbench.io.checks import check_finite, check_positive
+from calbench.solve.accuracy_map import AccuracyMap, PositioningAccuracy
 from calbench.solve.verify import BeforeAfter, ErrorSummary, PolarErrorTable, VerificationReport
 
 _ROWS = ("r_mm", "theta_deg", "z_mm")
@@ -90,3 +98,17 @@ def polar_table_from_dict(d: Any, *, n: int = 0) -> PolarErrorTable:
     if isinstance(count, bool) or not isinstance(count, int) or count < 0:
         raise InvalidInputError(f"verification table: 'n' must be a count, got {count!r}")
     return PolarErrorTable(*rows, n=count)
+
+
+def _mm(values: Any) -> Any:
+    return [_mm(v) for v in values] if np.ndim(values) else _number(1e3 * float(values))
+
+
+def accuracy_map_to_dict(m: AccuracyMap, dots: PositioningAccuracy,
+                         plate_heights_m: Any) -> dict[str, Any]:
+    """The map's document (module docstring), millimetres; masked points null."""
+    shape = m.std.shape
+    return {"x_mm": _mm(m.x_w), "y_mm": _mm(m.y_w), "heights_w_mm": _mm(m.heights_w),
+            "plate_heights_mm": _mm(np.asarray(plate_heights_m, dtype=np.float64)),
+            "std_mm": _mm(m.std), "std_commanded_mm": _mm(m.accuracy.std_commanded.reshape(shape)),
+            "dots": {"std_mm": _mm(dots.std), "std_commanded_mm": _mm(dots.std_commanded)}}

@@ -7,6 +7,8 @@ only JSON types in them (numpy arrays become lists), so the API can return them 
 - verification_arrows: seed 000 Figs. 9-11, arrows from the measured to the target dot on the
   circular array, length in proportion to the error, colour by the z error;
 - verification_table: Tables 3-5, r / theta / z rows of mean, max and range, before and after;
+- accuracy_map: the predicted positioning std over the workspace's slices (solve.accuracy_map),
+  the verification's measured errors drawn over it;
 - reprojection_bars, residual_histogram, residual_vectors: an intrinsics or stereo solve;
 - train_vs_heldout: the closed-loop hand-eye calibration of seed 001;
 - drift_chart: a module's daily checks against its threshold;
@@ -21,6 +23,7 @@ from typing import Any
 import numpy as np
 import plotly.graph_objects as go
 from numpy.typing import ArrayLike, NDArray
+from plotly.subplots import make_subplots
 
 from calbench.errors import InvalidInputError
 from calbench.io.verification_format import polar_table_to_dict
@@ -36,9 +39,9 @@ from calbench.viz.residuals import (
 )
 
 __all__ = [
-    "Coverage", "TiltSpread", "board_tilts_deg", "coverage_map", "drift_chart", "figure_dict",
-    "nice_factor", "reprojection_bars", "residual_histogram", "residual_vectors", "tilt_spread",
-    "train_vs_heldout", "verification_arrows", "verification_table",
+    "Coverage", "TiltSpread", "accuracy_map", "board_tilts_deg", "coverage_map", "drift_chart",
+    "figure_dict", "nice_factor", "reprojection_bars", "residual_histogram", "residual_vectors",
+    "tilt_spread", "train_vs_heldout", "verification_arrows", "verification_table",
 ]
 
 def _auto_exaggeration(target: NDArray[np.float64], error: NDArray[np.float64]) -> float:
@@ -274,5 +277,111 @@ def drift_chart(
         xaxis={"title": {"text": "check"}}, yaxis={"title": {"text": f"drift ({unit})"},
                                                   "rangemode": "tozero"},
         meta={"over_threshold": [i for i, o in enumerate(over) if o]},
+    )
+    return figure_dict(fig)
+
+
+def _accuracy_summary(std: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64],
+                      labels: Sequence[str]) -> str:
+    """One line: the predicted range and where its largest value is."""
+    if not np.any(np.isfinite(std)):
+        return "No point of the slices is both seen by the cameras and reached by the arm."
+    h, r, c = np.unravel_index(int(np.nanargmax(std)), std.shape)
+    return (f"Predicted {np.nanmin(std):.2f}-{np.nanmax(std):.2f} mm (1 std, 3D) where the "
+            f"cameras see and the arm reaches; largest at x = {x[c]:+.0f}, y = {y[r]:+.0f} mm "
+            f"({labels[h]}).")
+
+
+def _accuracy_dots(target_mm: ArrayLike | None, measured_mm: ArrayLike | None,
+                   dot_std_mm: ArrayLike | None
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], str]:
+    """The dots (N, 3) mm, their measured error lengths and predictions (N,) mm, and the
+    summary's sentence on them ("" without dots)."""
+    if target_mm is None:
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0), ""
+    dots = check_points(target_mm, 3, "target_mm", "mm")
+    measured = check_points(measured_mm if measured_mm is not None else [], 3, "measured_mm", "mm")
+    if measured.shape != dots.shape:
+        raise InvalidInputError(f"measured_mm must have the shape of target_mm {dots.shape}, "
+                                f"got {measured.shape}")
+    err = np.linalg.norm(measured - dots, axis=1)
+    if dot_std_mm is None or not len(dots):
+        return dots, err, np.full(len(dots), np.nan), ""
+    pred = check_vector(dot_std_mm, len(dots), "dot_std_mm", "mm")
+    return dots, err, pred, (f" Dots: measured {np.sqrt(np.mean(err**2)):.2f} mm RMS (with the "
+                             f"marks' reading), predicted {np.sqrt(np.mean(pred**2)):.2f} mm.")
+
+
+def accuracy_map(
+    x_mm: ArrayLike,
+    y_mm: ArrayLike,
+    heights_mm: ArrayLike,
+    std_mm: ArrayLike,
+    *,
+    slice_labels: Sequence[str] | None = None,
+    target_mm: ArrayLike | None = None,
+    measured_mm: ArrayLike | None = None,
+    dot_std_mm: ArrayLike | None = None,
+    title: str | None = None,
+) -> dict[str, Any]:
+    """The predicted positioning accuracy as heat maps, one per horizontal slice, side by side.
+
+    x_mm (nx,), y_mm (ny,): the grid, world frame; heights_mm (H,): each slice's world z;
+    std_mm (H, ny, nx): the predicted 3D std in mm, None/NaN where masked (out of view or
+    reach); slice_labels (H,): the slices' names (default "z = ... mm"). target_mm,
+    measured_mm (N, 3) world mm: the verification's dots and where the arm marked them, drawn
+    on the slice nearest in z as circles coloured by the measured error length on the map's
+    colour scale (so a dot brighter than the map around it erred more than predicted);
+    dot_std_mm (N,): the prediction at each dot, in the hover. The title (default) is a
+    one-line summary, also in layout.meta.summary.
+    """
+    x = check_vector(x_mm, None, "x_mm", "mm")
+    y = check_vector(y_mm, None, "y_mm", "mm")
+    z = check_vector(heights_mm, None, "heights_mm", "mm")
+    std = np.asarray(np.where(np.equal(std_mm, None), np.nan, std_mm), dtype=np.float64)
+    if std.shape != (len(z), len(y), len(x)):
+        raise InvalidInputError(f"std_mm must have shape (H, ny, nx) = {(len(z), len(y), len(x))}"
+                                f", got {std.shape}")
+    labels = list(slice_labels) if slice_labels is not None else [f"z = {h:.0f} mm" for h in z]
+    if len(labels) != len(z):
+        raise InvalidInputError(f"slice_labels must name the {len(z)} slices, got {len(labels)}")
+    dots, err, pred, said = _accuracy_dots(target_mm, measured_mm, dot_std_mm)
+    summary = _accuracy_summary(std, x, y, labels) + said
+    top = float(np.nanmax(np.concatenate([std.ravel(), err, [0.0]])))
+    fig = make_subplots(rows=1, cols=len(z), subplot_titles=labels, horizontal_spacing=0.03)
+    half = 0.5 * (float(x[1] - x[0]) if len(x) > 1 else 1.0)
+    finite = np.isfinite(std)  # the axes span the unmasked cells (all when none is)
+    cols = np.any(finite, axis=(0, 1)) if finite.any() else np.ones(len(x), dtype=bool)
+    rows = np.any(finite, axis=(0, 2)) if finite.any() else np.ones(len(y), dtype=bool)
+    x_range = [float(x[cols].min()) - half, float(x[cols].max()) + half]
+    y_range = [float(y[rows].min()) - half, float(y[rows].max()) + half]
+    nearest = np.argmin(np.abs(dots[:, 2:3] - z[None, :]), axis=1) if len(dots) else dots[:, 0]
+    for k in range(len(z)):
+        fig.add_trace(go.Heatmap(
+            x=x, y=y, z=std[k], coloraxis="coloraxis", name=labels[k],
+            hovertemplate="x %{x:.0f}, y %{y:.0f} mm<br>predicted %{z:.3f} mm<extra></extra>",
+        ), row=1, col=k + 1)
+        on = nearest == k
+        fig.add_trace(go.Scatter(
+            x=dots[on, 0], y=dots[on, 1], mode="markers", name="verification dots",
+            marker={"size": 10, "color": err[on], "coloraxis": "coloraxis",
+                    "line": {"color": "#d62728", "width": 2}},
+            customdata=np.column_stack([err[on], pred[on]]),
+            hovertemplate="measured error %{customdata[0]:.3f} mm<br>predicted "
+            "%{customdata[1]:.3f} mm<extra></extra>",
+        ), row=1, col=k + 1)
+        # one scale in x and y, the ranges the grid's, the plots shrunk to fit (not widened)
+        fig.update_xaxes(title={"text": "x (mm)"}, range=x_range,
+                         constrain="domain", row=1, col=k + 1)
+        fig.update_yaxes(title={"text": "y (mm)" if k == 0 else ""}, showticklabels=k == 0,
+                         range=y_range, constrain="domain",
+                         scaleanchor=f"x{k + 1 if k else ''}", row=1, col=k + 1)
+    fig.update_layout(
+        template=_TEMPLATE, title={"text": title or summary, "font": {"size": 13}},
+        coloraxis={"colorscale": PLOTLY_COLORSCALE, "cmin": 0.0, "cmax": top or 1.0,
+                   "colorbar": {"title": {"text": "mm: predicted std<br>(1σ, 3D); circles:"
+                                                  "<br>measured error"}}},
+        showlegend=False, margin={"t": 70, "b": 40},
+        meta={"summary": summary},
     )
     return figure_dict(fig)

@@ -22,7 +22,7 @@ from calbench.workflow import handeye_gather, labtest_run, sessions
 from calbench.workflow.capture import dot_key
 from calbench.workflow.checks import check_views
 from calbench.workflow.procedures import StepSpec
-from calbench.workflow.rig import nominal_of, plate_of
+from calbench.workflow.rig import PlateInfo, nominal_of, plate_of
 from calbench.workflow.targets import default_target, target_to_dict
 
 
@@ -51,6 +51,23 @@ def dot_samples(db: Session, session_id: int, step_name: str) -> list[dict[str, 
                     "dx": m.dx, "dy": m.dy, "model": c.meta.get("model", "nominal"),
                     "height": c.meta.get("height")})
     return out
+
+
+def _accuracy_inputs(results: dict[str, dict[str, Any]], plate: PlateInfo
+                     ) -> dict[str, Any] | None:
+    """What the verification's accuracy map is computed from: the session's rig, T_w_r, arm
+    and T_b_w with their covariances, and the plate's heights (m above the base) with the
+    world z of each; None when a step was solved before its result carried its covariance."""
+    stereo, c2w = results.get("stereo", {}), results.get("camera-to-world", {})
+    kin, integ = results.get("kinematic", {}), results.get("integration", {})
+    if not ("cov_rig" in stereo and "cov" in c2w and "arm_uncertainty" in kin
+            and "cov" in integ):
+        return None
+    return {"stereo": stereo, "T_w_r": c2w["T_w_r"], "cov_w_r": c2w["cov"],
+            "robot": kin["robot"], "arm_uncertainty": kin["arm_uncertainty"],
+            "T_b_w": integ["T_b_w"], "cov_b_w": integ["cov"],
+            "plate_heights_m": list(plate.heights),
+            "heights_w": [float(plate.T_w_g(h)[2, 3]) for h in plate.heights]}
 
 
 def _need(results: dict[str, dict[str, Any]], name: str, step: str) -> dict[str, Any]:
@@ -101,7 +118,8 @@ def solver_inputs(
                     "samples": samples, "variant": "full"}
         if name == "integration":
             return {"kinematic": _need(results, "kinematic", name), "samples": samples}
-        return {"samples": samples, "centre_w": plate.T_w_g(plate.h_ref)[:3, 3].tolist()}
+        return {"samples": samples, "centre_w": plate.T_w_g(plate.h_ref)[:3, 3].tolist(),
+                "accuracy": _accuracy_inputs(results, plate)}
     if name == "offsets":
         base = module_repo.get_publication(db, module_id=cal.module_id,
                                            version=cal.base_version or 0)

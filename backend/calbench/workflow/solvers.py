@@ -24,9 +24,17 @@ from calbench.io.images import decode_image
 from calbench.io.kinematic_format import result_to_dict
 from calbench.io.robot_format import robot_from_dict, robot_to_dict
 from calbench.io.stereo_format import stereo_from_dict, stereo_to_dict
-from calbench.io.verification_format import polar_table_to_dict
+from calbench.io.uncertainty_format import arm_uncertainty_from_dict, arm_uncertainty_to_dict
+from calbench.io.verification_format import accuracy_map_to_dict, polar_table_to_dict
+from calbench.solve.accuracy_map import (
+    CalibrationUnderTest,
+    camera_to_world_cov,
+    positioning_accuracy,
+    positioning_accuracy_map,
+)
 from calbench.solve.kinematic import calibrate, evaluate
 from calbench.solve.kinematic_model import KinematicDataset
+from calbench.solve.uncertainty import arm_uncertainty
 from calbench.solve.verify import verify_points
 from calbench.vision.intrinsics import calibrate_intrinsics, corrected_centroids
 from calbench.vision.stereo import (
@@ -165,7 +173,8 @@ def solve_stereo(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
 def solve_camera_to_world(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     """T_w_r from one view of the dot grid at its reference setting (the world frame is the
     board's centre, T_w_g given): the dots triangulated by the rig in the right camera frame,
-    then the rigid fit of the board's points onto them gives T_r_g, and T_w_r = T_w_g T_g_r."""
+    then the rigid fit of the board's points onto them gives T_r_g, and T_w_r = T_w_g T_g_r;
+    "cov" (6, 6) is T_w_r's covariance from the fit's (for the verification's accuracy map)."""
     target = target_from_dict(inputs["target"])
     rig = stereo_from_dict(inputs["stereo"])
     cap = inputs["capture"]
@@ -185,8 +194,10 @@ def solve_camera_to_world(inputs: Mapping[str, Any], ctx: Context) -> dict[str, 
     uv = {side: _by_object_point(obj, *dets[side]) for side in dets}
     tri = triangulate_points(rig.camera_l, rig.camera_r, rig.T_r_l, uv["left"], uv["right"])
     fit = fit_rigid(obj, tri.points_r)
-    T_w_r = compose(np.asarray(inputs["T_w_g"], dtype=np.float64), invert(fit.T_dst_src))
-    return {"T_w_r": T_w_r.tolist(), "fit_rms_m": float(fit.rms), "n_points": len(obj)}
+    T_w_g = np.asarray(inputs["T_w_g"], dtype=np.float64)
+    T_w_r = compose(T_w_g, invert(fit.T_dst_src))
+    return {"T_w_r": T_w_r.tolist(), "fit_rms_m": float(fit.rms), "n_points": len(obj),
+            "cov": camera_to_world_cov(T_w_g, fit.T_dst_src, fit.cov).tolist()}
 
 
 def _by_object_point(
@@ -226,9 +237,6 @@ def solve_kinematic(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     """The arm's geometry from the marker dots (seed 000 §4.3): LM on the xyz residuals of the
     marked dots in the world frame, the full variant (every identifiable parameter and the
     base pose T_w_b, the prior given). A kinematic-result@1 document."""
-    from calbench.io.uncertainty_format import arm_uncertainty_to_dict
-    from calbench.solve.uncertainty import arm_uncertainty
-
     ctx.progress(0.1, f"calibrating the arm on {len(inputs['samples'])} marker dots")
     dataset = _dataset(inputs, inputs["samples"], inputs["robot"])
     result = calibrate(dataset, inputs.get("variant", "full"))
@@ -284,7 +292,23 @@ def solve_verification(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any
         if len(samples) < 3:
             raise DegenerateDataError(f"only {len(samples)} verification dots marked {which}")
         out[which] = _errors(samples, centre)
+    if inputs.get("accuracy"):  # None for steps solved before they kept their covariances
+        ctx.progress(0.6, "predicting the positioning accuracy over the workspace")
+        out["accuracy_map"] = _accuracy_map(inputs["accuracy"],
+                                            np.asarray(out["after"]["target_mm"]) * 1e-3)
     return out
+
+
+def _accuracy_map(acc: Mapping[str, Any], dots_w: NDArray[np.float64]) -> dict[str, Any]:
+    """The predicted accuracy (solve.accuracy_map) on the plate's heights and at the dots."""
+    rig = stereo_from_dict(acc["stereo"])
+    arm = arm_uncertainty_from_dict(acc["arm_uncertainty"], robot_from_dict(acc["robot"]))
+    cal = CalibrationUnderTest(rig.camera_l, rig.camera_r, rig.T_r_l,
+                               np.asarray(acc["stereo"]["cov_rig"]), np.asarray(acc["T_w_r"]),
+                               np.asarray(acc["cov_w_r"]), np.asarray(acc["T_b_w"]),
+                               np.asarray(acc["cov_b_w"]), arm)
+    return accuracy_map_to_dict(positioning_accuracy_map(cal, acc["heights_w"]),
+                                positioning_accuracy(cal, dots_w), acc["plate_heights_m"])
 
 
 def solve_daily_offsets(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
