@@ -140,9 +140,9 @@ async function renderResults(doc) {
         target_mm: r.after.target_mm, measured_mm: r.after.measured_mm, dot_std_mm: m.dots.std_commanded_mm,
         title: "Colour: the predicted std of reaching a fruit the cameras see; circles: the marked dots' measured error, same scale",
       });
-      const box = plotBox(plots, "plot-accuracy-map", "Predicted positioning accuracy over the workspace", "plot tall");
-      box.before(el("p", { class: "hint", id: "accuracy-summary" }, map.layout.meta.summary));
-      await drawFigure(box, map, { height: 340 });
+      const box = plotBox(plots, "plot-accuracy-map", "Predicted positioning accuracy over the workspace", "plot small");
+      box.before(el("p", { class: "muted", id: "accuracy-summary" }, map.layout.meta.summary));
+      await drawFigure(box, map, { height: 320 });
     }
     await drawFigure(plotBox(plots, "plot-arrows-before", "Error arrows before calibration", "plot tall"), before, { height: 560 });
   } else {

@@ -89,6 +89,10 @@ def test_coverage_figures_carry_their_hint(viewer) -> None:
     ("drift_chart", {"dates": ["2026-12-01"]}, 422, "figure drift_chart"),
     ("drift_chart", {"dates": ["a"], "drift": [1.0, 2.0], "threshold": 1}, 422, "shape"),
     ("drift_chart", [1, 2], 422, "an object of its arguments"),
+    ("accuracy_map", {"x_mm": [0, 1], "y_mm": [0], "heights_mm": [0], "std_mm": [[[0.1]]]},
+     422, "std_mm must have shape (H, ny, nx) = (1, 1, 2)"),
+    ("accuracy_map", {"x_mm": [0, 1], "y_mm": [0], "heights_mm": [0],
+                      "std_mm": [[[0.1], [0.1, "a"]]]}, 422, "std_mm must have shape"),
 ])
 def test_figure_mistakes_are_named(viewer, name, body, status, words) -> None:
     answer = viewer.post(f"/ui/figures/{name}", json=body)

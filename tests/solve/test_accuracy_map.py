@@ -4,6 +4,8 @@ the camera-to-world fit matches finite differences of T_w_g T_r_g^-1."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -99,6 +101,20 @@ def test_a_point_out_of_view_or_reach_is_masked(calibration) -> None:
         assert np.all((uv >= 0) & (uv < camera.image_size))
     assert 0.2 < seen.mean() < 0.95
     assert np.array_equal(seen_by_both(cal, m.accuracy.points_w), seen)
+
+
+def test_a_point_the_lens_model_folds_into_the_image_is_masked(calibration) -> None:
+    """The kiwifruit lens (k1 -0.22, k2 0.11, k3 -0.02) maps a ray 66 degrees off the axis
+    (x/z = 2.3, far beyond its 640x400 view's ~1.1) back into the image; a rig of two such
+    cameras 1 mm apart sees it inside both images, and only the fold check masks it."""
+    cal = replace(calibration, camera_l=calibration.camera_r,
+                  T_r_l=from_rotvec_t(np.zeros(3), [-0.001, 0.0, 0.0]))
+    p_r = np.array([[2.3 * 0.65, 0.0, 0.65], [0.1, 0.05, 0.65]])
+    for camera, T_c_r in ((cal.camera_r, np.eye(4)), (cal.camera_l, invert(cal.T_r_l))):
+        uv = project_points(camera, transform_points(T_c_r, p_r))
+        assert np.all((uv >= 0) & (uv < camera.image_size))
+    np.testing.assert_array_equal(seen_by_both(cal, transform_points(cal.T_w_r, p_r)),
+                                  [False, True])
 
 
 def test_camera_to_world_covariance_matches_finite_differences() -> None:

@@ -44,7 +44,12 @@ from calbench.solve.uncertainty import (
     transform_jacobian,
     transform_points_with_std,
 )
-from calbench.vision.camera import CameraModel, project_points, unproject_points
+from calbench.vision.camera import (
+    CameraModel,
+    project_points,
+    undistort_points,
+    unproject_points,
+)
 
 __all__ = [
     "AccuracyMap",
@@ -158,9 +163,7 @@ def seen_by_both(calibration: CalibrationUnderTest, points_w: ArrayLike) -> NDAr
         w, h = camera.image_size
         inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
         back = np.full_like(xy, np.inf)
-        if np.any(inside):
-            back[inside] = unproject_points(camera, uv[inside])[:, :2] / unproject_points(
-                camera, uv[inside])[:, 2:]
+        back[inside] = undistort_points(camera, uv[inside])
         seen &= front & inside & np.all(np.abs(back - xy) < _FOLD_TOL, axis=1)
     return seen
 

@@ -338,7 +338,11 @@ def accuracy_map(
     x = check_vector(x_mm, None, "x_mm", "mm")
     y = check_vector(y_mm, None, "y_mm", "mm")
     z = check_vector(heights_mm, None, "heights_mm", "mm")
-    std = np.asarray(np.where(np.equal(std_mm, None), np.nan, std_mm), dtype=np.float64)
+    try:  # null (JSON's NaN) marks a masked cell
+        cells = np.array(std_mm, dtype=object)
+        std = np.where(np.equal(cells, None), np.nan, cells).astype(np.float64)
+    except (TypeError, ValueError):
+        std = np.zeros(0)  # ragged or not numbers: refused by its shape below
     if std.shape != (len(z), len(y), len(x)):
         raise InvalidInputError(f"std_mm must have shape (H, ny, nx) = {(len(z), len(y), len(x))}"
                                 f", got {std.shape}")

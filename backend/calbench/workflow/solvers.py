@@ -283,7 +283,9 @@ def _errors(samples: list[Mapping[str, Any]], centre_w: NDArray[np.float64]) -> 
 def solve_verification(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     """Kinematic and hand-eye accuracy on the circular array (seed 000 §5, Tables 4-5): the
     arm driven to each dot in the world with the nominal model ("before") and with the
-    calibration ("after"); the marks' r, theta and z errors against the array's dots."""
+    calibration ("after"); the marks' r, theta and z errors against the array's dots; and
+    "accuracy_map", the predicted positioning accuracy over the workspace and at the dots
+    (io.verification_format), when the inputs carry the calibration's covariances."""
     ctx.progress(0.3, "summarising the verification marks")
     centre = np.asarray(inputs["centre_w"], dtype=np.float64)
     out = {}
