@@ -141,7 +141,8 @@ def test_the_verification_carries_an_accuracy_map_the_marked_dots_agree_with(
     10 um steps in z), so it is added; and every dot shares one draw of T_b_w and the arm, so
     the errors of all dots are jointly Gaussian with the covariance of the stacked Jacobians
     (not independent). Then e^T S^-1 e over the 3N components is chi-square with 3N degrees
-    of freedom: within its 0.1 % and 99.9 % quantiles (measured 133 on 123 dof for seed 100)."""
+    of freedom: within its 0.1 % and 99.9 % quantiles (measured 103-151 on 123-132 dof, p
+    0.12-0.95, for simulator seeds 100-105)."""
     viewer, sid = clients["viewer"], published["sid"]
     steps = {n: viewer.get(f"/api/v1/sessions/{sid}/steps/{n}").json()["result"]
              for n in ("kinematic", "integration", "verification")}

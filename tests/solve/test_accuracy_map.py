@@ -61,6 +61,8 @@ def test_the_map_is_transform_points_with_std_with_the_cameras_terms(calibration
     m = positioning_accuracy_map(cal, HEIGHTS_W, n=15)
     a = m.accuracy
     assert m.std.shape == (3, len(m.y_w), len(m.x_w)) and len(m.x_w) == 15
+    grid = a.points_w.reshape(*m.std.shape, 3)  # std[h, j, i] is at (x_i, y_j, height_h)
+    np.testing.assert_array_equal(grid[2, 1, 4], [m.x_w[4], m.y_w[1], HEIGHTS_W[2]])
     p_w = a.points_w
     p_r = transform_points(invert(cal.T_w_r), p_w)
     J = transform_jacobian(cal.T_w_r, p_r)
