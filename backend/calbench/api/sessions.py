@@ -24,7 +24,7 @@ from calbench.store import results as result_repo
 from calbench.store import sessions as session_repo
 from calbench.store.blobs import check_sha
 from calbench.viz.overlay import draw_overlay
-from calbench.workflow import capture, inputs, overlay, publish, sessions
+from calbench.workflow import capture, inputs, overlay, publish, sessions, view_hint
 from calbench.workflow.checks import check_views, coverage_cells
 
 router = APIRouter(prefix="/api/v1", tags=["sessions"])
@@ -106,6 +106,15 @@ def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     }
     view["coverage"] = _coverage(kept)
     return view
+
+
+@router.get("/sessions/{session_id}/steps/{name}/hint", **role("read"))
+def get_hint(session_id: SessionId, name: str, db: DbDep,
+             side: Literal["left", "right"] = "left") -> dict[str, Any]:
+    """Where to put the board next for one camera of a board step (the next-view hint), or
+    what to capture before there is one."""
+    sessions.refresh(db, session_id)
+    return view_hint.step_hint(db, session_id, name, side)
 
 
 def _coverage(caps) -> dict[str, Any]:
@@ -201,9 +210,11 @@ def drop(session_id: SessionId, name: str, seq: RowId, db: DbDep,
 
 
 @router.post("/sessions/{session_id}/steps/{name}/run", status_code=202, **role("technician"))
-def run(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[str, Any]:
+def run(session_id: SessionId, name: str, db: DbDep, state: StateDep,
+        guided: bool = False) -> dict[str, Any]:
     """Run the step's automatic sequence on the module's fixture (present the board in its
-    views, or drive the marker over the dots): a job in this server, which owns the robot."""
+    views, or drive the marker over the dots): a job in this server, which owns the robot.
+    ?guided=true: after the first views, present each next view where the hint says."""
     cal, spec, _ = sessions.require_open(db, session_id, name)
     rig = state.rig(cal.module_id)
     capture.require_fixture(rig)
@@ -212,10 +223,11 @@ def run(session_id: SessionId, name: str, db: DbDep, state: StateDep) -> dict[st
     def work(ctx: jobs.JobContext) -> None:
         with state.db() as job_db:
             capture.run_sequence(job_db, state.blobs, rig, session_id, name, ctx.progress,
-                                 base=base, dots=dots)
+                                 base=base, dots=dots, guided=guided)
 
     job_id = state.run_hardware_job(kind=f"sequence:{name}", session_id=session_id,
-                                    step_name=name, inputs={"step": name, "dots": dots},
+                                    step_name=name,
+                                    inputs={"step": name, "dots": dots, "guided": guided},
                                     work=work)
     step = session_repo.get_step(db, session_id=session_id, name=name)
     assert step is not None

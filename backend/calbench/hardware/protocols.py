@@ -89,6 +89,12 @@ class Fixture(Protocol):
         cover both cameras' fields (k = 0 .. n-1)."""
         ...
 
+    def present_board(self, T_c_g: NDArray[np.float64], *, camera: str = "left") -> None:
+        """Tilt and shift the board so that it sits at T_c_g (4, 4, m): the mounted board's
+        frame to the `camera` ("left" or "right") camera's; a guided capture follows the
+        wizard's next-view hint with it."""
+        ...
+
     def mark_dots(
         self, xy_g: NDArray[np.float64], *, model: object, T_b_w: NDArray[np.float64]
     ) -> list[DotReading | None]:

@@ -29,7 +29,7 @@ from calbench.vision.camera import CameraModel
 from calbench.vision.stereo import board_pose, target_points
 from calbench.vision.targets import CircularDotArray, DotGrid
 from calbench.viz.coverage import board_tilts_deg
-from calbench.workflow import sessions
+from calbench.workflow import sessions, view_hint
 from calbench.workflow.procedures import PRESS, StepSpec
 from calbench.workflow.rig import ModuleRig
 from calbench.workflow.targets import default_target
@@ -106,18 +106,19 @@ def capture_now(db: Session, blobs: BlobStore, rig: ModuleRig, session_id: int,
 def run_sequence(
     db: Session, blobs: BlobStore, rig: ModuleRig, session_id: int, name: str,
     progress: Progress, *, base: dict[str, Any] | None = None,
-    dots: Sequence[dict[str, Any]] | None = None,
+    dots: Sequence[dict[str, Any]] | None = None, guided: bool = False,
 ) -> int:
     """The step's automatic sequence with the rig's Fixture; returns the captures made.
 
     base: the published calibration a daily check drives with (robot, T_b_w); dots: the
     targets of the dots to drive (a daily check replays the full calibration's), else the
-    step's own choice.
+    step's own choice; guided: a board step presents each view after the first ones where
+    the next-view hint says (workflow.view_hint), for the left and right camera in turn.
     """
     _, spec, _ = sessions.require_open(db, session_id, name)
     require_fixture(rig)
     if spec.capture in ("views", "pose"):
-        return _present_views(db, blobs, rig, session_id, spec, progress)
+        return _present_views(db, blobs, rig, session_id, spec, progress, guided)
     if spec.capture == "dots":
         return _mark(db, rig, session_id, spec, progress, base, dots)
     raise ConflictError(f"step {name} captures nothing; solve it")
@@ -134,16 +135,22 @@ def require_fixture(rig: ModuleRig) -> None:
 
 
 def _present_views(db, blobs, rig: ModuleRig, session_id: int, spec: StepSpec,
-                   progress: Progress) -> int:
+                   progress: Progress, guided: bool) -> int:
     fixture = rig.fixture
     assert fixture is not None
     with rig.lock:
         fixture.mount(spec.target, height=rig.plate.h_ref)
         for k in range(spec.views):
             progress(k / spec.views, f"view {k + 1} of {spec.views}: tilting the board")
-            if spec.capture == "views":
+            meta: dict[str, Any] = {"view": k}
+            if guided and spec.capture == "views":
+                got = view_hint.step_hint(db, session_id, spec.name, ("left", "right")[k % 2])
+                meta["hinted"] = got["hint"] is not None
+            if meta.get("hinted"):
+                fixture.present_board(np.asarray(got["hint"]["T_c_g"]), camera=got["side"])
+            elif spec.capture == "views":
                 fixture.present_view(k, spec.views)
-            store_frame(db, blobs, session_id, spec, rig.camera.capture(), {"view": k})
+            store_frame(db, blobs, session_id, spec, rig.camera.capture(), meta)
     return spec.views
 
 

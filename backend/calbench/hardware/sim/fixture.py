@@ -74,6 +74,16 @@ class SimFixture:
         T_w_g = compose(self.module.rig.T_w_r(), T_r_g)
         self.module.plate.setting = plate_setting_for(T_w_g, plate.T_w_ref, plate.h_ref)
 
+    def present_board(self, T_c_g: NDArray[np.float64], *, camera: str = "left") -> None:
+        """Set the plate so the mounted board is at T_c_g (4, 4, m; board to the `camera`
+        "left" or "right" camera frame): the ball head reaches any pose not edge-on."""
+        if camera not in ("left", "right"):
+            raise InvalidInputError(f"the rig has a left and a right camera, not {camera!r}")
+        T_r_c = self.module.spec.rig.T_r_l if camera == "left" else np.eye(4)
+        plate = self.module.plate
+        T_w_g = compose(self.module.rig.T_w_r(), T_r_c, T_c_g)
+        plate.setting = plate_setting_for(T_w_g, plate.T_w_ref, plate.h_ref)
+
     def mark_dots(
         self, xy_g: NDArray[np.float64], *, model: object, T_b_w: NDArray[np.float64]
     ) -> list[DotReading | None]:

@@ -118,6 +118,9 @@ class SimSphereFixture:
     def present_view(self, k: int, n: int) -> None:
         raise self._no_plate()
 
+    def present_board(self, T_c_g: NDArray[np.float64], *, camera: str = "left") -> None:
+        raise self._no_plate()
+
     def mark_dots(self, xy_g: NDArray[np.float64], *, model: object,
                   T_b_w: NDArray[np.float64]) -> list[DotReading | None]:
         raise self._no_plate()

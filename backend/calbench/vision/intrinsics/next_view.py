@@ -88,15 +88,46 @@ def projection_std(camera: CameraModel, covariance: ArrayLike, distance: float, 
     return np.sqrt(np.clip(var, 0.0, None)).reshape(grid[1], grid[0])
 
 
-def candidate_poses(camera: CameraModel, object_points: ArrayLike, distance: float, n: int,
-                    rng: np.random.Generator) -> list[NDArray[np.float64]]:  # fmt: skip
-    """n board poses (4, 4) with the whole board in view (MARGIN) and within MAX_TILT of
-    facing the camera: the centre at a uniform pixel of the image's middle 70 %, 0.7-1.3 x
-    `distance` m deep, tilted about a uniform axis in the image plane, turned up to 0.3 rad."""
-    obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
-    centre = obj.mean(axis=0)
+def _corner_ray(camera: CameraModel) -> float:
+    """The largest distance from the axis (normalised, z = 1) of the image corners' rays."""
+    w, h = camera.image_size
+    corners = np.array([[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]])
+    xy = cv2.undistortPoints(corners.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
+    return float(np.linalg.norm(xy, axis=1).max())
+
+
+def _in_view(camera: CameraModel, r_max: float, points_c: NDArray[np.float64]) -> bool:
+    """Whether every point (M, 3) of the camera frame is in front and inside the image with
+    MARGIN. A strong barrel polynomial folds back beyond the image (points far outside
+    project inside), so the points' rays must also be no farther off the axis than the image
+    corners' (r_max, `_corner_ray`)."""
+    if np.any(points_c[:, 2] <= 0.0):
+        return False
+    if np.any(np.linalg.norm(points_c[:, :2] / points_c[:, 2:], axis=1) > r_max):
+        return False
+    uv = project_points(camera, points_c)
     w, h = camera.image_size
     m = MARGIN * w
+    return bool((uv.min(axis=0) > m).all() and uv[:, 0].max() < w - m
+                and uv[:, 1].max() < h - m)  # fmt: skip
+
+
+def candidate_poses(camera: CameraModel, object_points: ArrayLike, distance: float, n: int,
+                    rng: np.random.Generator, *, outline: ArrayLike | None = None,
+                    also_seen_by: Sequence[tuple[CameraModel, ArrayLike]] = ()
+                    ) -> list[NDArray[np.float64]]:  # fmt: skip
+    """n board poses (4, 4) with the whole board in view (MARGIN) and within MAX_TILT of
+    facing the camera: the centre at a uniform pixel of the image's middle 70 %, 0.7-1.3 x
+    `distance` m deep, tilted about a uniform axis in the image plane, turned up to 0.3 rad.
+    outline: the board points (M, 3) m that must be in view (default the object points: give
+    the printed corners where the detector needs the whole board); also_seen_by: other cameras
+    o as (camera, T_o_c (4, 4)) that must see the outline too (a stereo view)."""
+    obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
+    edge = obj if outline is None else np.asarray(outline, dtype=np.float64).reshape(-1, 3)
+    views = [(cam, _corner_ray(cam), np.asarray(T, dtype=np.float64))
+             for cam, T in [(camera, np.eye(4)), *also_seen_by]]  # fmt: skip
+    centre = obj.mean(axis=0)
+    w, h = camera.image_size
     out: list[NDArray[np.float64]] = []
     for _ in range(200 * n):
         if len(out) == n:
@@ -108,8 +139,8 @@ def candidate_poses(camera: CameraModel, object_points: ArrayLike, distance: flo
         tilt = np.append(axis / np.linalg.norm(axis), 0.0) * rng.uniform(0.0, MAX_TILT)
         R = cv2.Rodrigues(tilt)[0] @ cv2.Rodrigues(np.array([0.0, 0.0, rng.uniform(-0.3, 0.3)]))[0]
         T = from_R_t(R, np.append(xy, 1.0) * depth - R @ centre)
-        uv = project_points(camera, obj, T)
-        if (uv.min(axis=0) > m).all() and uv[:, 0].max() < w - m and uv[:, 1].max() < h - m:
+        if all(_in_view(cam, r_max, edge @ (T_o @ T)[:3, :3].T + (T_o @ T)[:3, 3])
+               for cam, r_max, T_o in views):
             out.append(T)
     if not out:
         raise InvalidInputError("no board pose keeps this board in view: is it larger than "
@@ -130,12 +161,15 @@ def next_best_view(
     pixel_std: float = 1.0,
     n_candidates: int = 300,
     seed: int = 0,
+    outline: ArrayLike | None = None,
+    also_seen_by: Sequence[tuple[CameraModel, ArrayLike]] = (),
 ) -> ViewHint:
     """The board pose among `n_candidates` (`candidate_poses`, seeded) that, added to the views
     so far (T_c_g (4, 4) each, of the board whose points are object_points (N, 3) m, through
     `camera`, the current estimate), leaves the least RMS projection std over the image
     (module docstring). With fewer views than the intrinsics need, the information is
-    regularised by 1e-9 of its diagonal, so the hint then fills the missing directions first."""
+    regularised by 1e-9 of its diagonal, so the hint then fills the missing directions first.
+    outline and also_seen_by: what must stay in view, as in `candidate_poses`."""
     if len(T_c_g) < 1:
         raise InvalidInputError("a next view needs at least one view so far")
     obj = np.asarray(object_points, dtype=np.float64).reshape(-1, 3)
@@ -151,7 +185,8 @@ def next_best_view(
         return _rms(projection_std(camera, C, distance, distortion=distortion))
 
     candidates = candidate_poses(camera, obj, distance, n_candidates,
-                                 np.random.default_rng(seed))  # fmt: skip
+                                 np.random.default_rng(seed), outline=outline,
+                                 also_seen_by=also_seen_by)  # fmt: skip
     scores = [figure(S + intrinsic_information(camera, [T], [obj], distortion=distortion))
               for T in candidates]  # fmt: skip
     best = candidates[int(np.argmin(scores))]
