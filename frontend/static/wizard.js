@@ -115,6 +115,7 @@ async function loadStep() {
   if (views) startLive(spec.target); else stopLive();
   if (views) renderCaptures(doc);
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
+  renderHint(doc).catch((e) => { $("hint-text").textContent = "No hint: " + e.message; });
   if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
   showResults(doc);
   pickJob(doc).catch(() => {});
@@ -304,6 +305,60 @@ async function renderCoverage(doc) {
     $("tilt-hint").textContent = t.hint;
   }
 }
+
+/* ---------- the next-view hint ---------- */
+
+const HINT = { side: "left", asked: 0 };
+const SVG_NS = "http://www.w3.org/2000/svg";
+
+function svgNode(tag, attrs) {
+  const node = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+  return node;
+}
+
+/* Where the board helps most next, for the chosen camera (GET .../hint): the technician's
+ * words, and the hinted board's printed outline (its corners projected by the hint's T_c_g)
+ * drawn over that camera's last capture. Asked again after every capture (loadStep). */
+async function renderHint(doc) {
+  const card = $("hint-card");
+  const show = stepSpec(doc).capture === "views" && CAPTURING.includes(doc.state);
+  card.classList.toggle("hidden", !show);
+  if (!show) return;
+  for (const b of $("hint-sides").querySelectorAll("button")) b.classList.toggle("secondary", b.dataset.side !== HINT.side);
+  const asked = ++HINT.asked;
+  const got = await api(`${stepPath(doc.name)}/hint?side=${HINT.side}`);
+  if (asked !== HINT.asked) return; // a later capture asked again meanwhile
+  const view = $("hint-view");
+  card.dataset.views = String(got.views);
+  if (!got.hint) {
+    $("hint-text").textContent = upperFirst(got.needed) + ".";
+    view.classList.add("hidden");
+    card.dataset.hint = "needed";
+    return;
+  }
+  const h = got.hint;
+  $("hint-text").textContent = upperFirst(h.text) + ".";
+  const [w, hgt] = h.image_size;
+  const svg = $("hint-svg");
+  svg.setAttribute("viewBox", `0 0 ${w} ${hgt}`);
+  svg.replaceChildren(
+    svgNode("polygon", { class: "hint-board", points: h.outline_px.map((p) => p.join(",")).join(" ") }),
+    svgNode("circle", { class: "hint-centre", cx: h.centre_px[0], cy: h.centre_px[1], r: Math.max(4, w / 100) }));
+  const last = captureList(doc).filter((c) => !c.dropped && c.images.includes(HINT.side)).pop();
+  const img = $("hint-img");
+  const src = last ? `/api/v1${stepPath(doc.name)}/captures/${last.seq}/${HINT.side}.png` : "";
+  if (img.getAttribute("src") !== src) await new Promise((ok) => { img.onload = ok; img.onerror = ok; img.src = src; });
+  view.classList.remove("hidden");
+  card.dataset.hint = "shown";
+}
+
+const upperFirst = (text) => String(text || "").charAt(0).toUpperCase() + String(text || "").slice(1);
+
+$("hint-sides").addEventListener("click", (e) => {
+  const side = e.target.closest("button[data-side]")?.dataset.side;
+  if (side && side !== HINT.side && W.step) { HINT.side = side; renderHint(W.step).catch(() => {}); }
+});
 
 /* ---------- jobs and events ---------- */
 
