@@ -89,11 +89,25 @@ def projection_std(camera: CameraModel, covariance: ArrayLike, distance: float, 
 
 
 def _corner_ray(camera: CameraModel) -> float:
-    """The largest distance from the axis (normalised, z = 1) of the image corners' rays."""
+    """The largest distance from the axis (normalised, z = 1) of a ray that lands in the
+    image: the radius at which the radial distortion brings a ray to the image's farthest
+    corner, or sooner, where the distortion stops growing (beyond it, it folds back). Read
+    off the radial map on a fine grid (the tangential terms are small beside it)."""
+    d = np.zeros(8)
+    d[: min(8, len(camera.dist))] = camera.dist[:8]
+    r = np.linspace(0.0, 4.0, 4001)[1:]
+    r2 = r * r
+    radial = (1 + d[0] * r2 + d[1] * r2**2 + d[4] * r2**3) / (1 + d[5] * r2 + d[6] * r2**2
+                                                                + d[7] * r2**3)  # fmt: skip
+    r_d = r * radial
+    grows = np.nonzero(np.diff(r_d) <= 0)[0]
+    end = len(r) if len(grows) == 0 else int(grows[0]) + 1
     w, h = camera.image_size
-    corners = np.array([[0.0, 0.0], [w - 1.0, 0.0], [w - 1.0, h - 1.0], [0.0, h - 1.0]])
-    xy = cv2.undistortPoints(corners.reshape(-1, 1, 2), camera.K, camera.dist).reshape(-1, 2)
-    return float(np.linalg.norm(xy, axis=1).max())
+    corners = np.array([[0.0, 0.0, 1.0], [w - 1.0, 0.0, 1.0], [w - 1.0, h - 1.0, 1.0],
+                        [0.0, h - 1.0, 1.0]])  # fmt: skip
+    reach = np.linalg.norm((corners @ np.linalg.inv(camera.K).T)[:, :2], axis=1).max()
+    inside = np.nonzero(r_d[:end] >= reach)[0]
+    return float(r[inside[0]] if len(inside) else r[end - 1])
 
 
 def _in_view(camera: CameraModel, r_max: float, points_c: NDArray[np.float64]) -> bool:

@@ -1,0 +1,166 @@
+"""The next-view hint measured by calibrating (issue 10, point 4): on the simulated kiwifruit
+module, through the workflow (a full session's intrinsics step, the step's hint, captures
+rendered and detected), views chosen by following the hint against random views.
+
+Per draw d (DRAWS seeded draws): a random set of FLOOR_VIEWS board poses (`candidate_poses`
+at the fixture's working distance, the board's printed corners inside the left image: what a
+technician without a hint gives) presented by the fixture (`present_board`) and captured; a
+hinted run starts from the first START views of another random draw and then presents, view
+by view, the pose of the left camera's hint (GET .../steps/intrinsics/hint: a quick fit of the
+views so far, then `next_best_view`). After each capture the left camera is calibrated
+(`calibrate_intrinsics`, k1k2p1p2k3, on the stored detections) and compared with the
+simulator's truth: the focal/principal-point error (RMS over fx, fy, cx, cy, px), its
+reported std (the same RMS of the fit's std), and the measured projection error over the
+image (the RMS over an 8x6 grid of pixels of where the fitted camera projects the true ray's
+point at the working distance; the measured counterpart of the predicted projection std).
+
+The floor: the median over draws of the 20-random-view figures. Reported: the views the hint
+needs to reach it (median over draws; a run counts as reaching it at the first view count at
+or below the floor), the same for random views, their ratio; the figures of 10 hinted against
+10 random views; the hint's time per call.
+
+Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_hint_calibrated.py
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from fastapi.testclient import TestClient
+
+from calbench.api.app import create_app
+from calbench.settings import Settings
+from calbench.store import sessions as session_repo
+from calbench.vision.camera import CameraModel, project_points
+from calbench.vision.intrinsics import calibrate_intrinsics, candidate_poses
+from calbench.workflow import capture, sessions, view_hint
+from calbench.workflow.targets import default_target
+
+DRAWS = 5
+START = 3
+FLOOR_VIEWS = 20
+MAX_VIEWS = 20
+COMPARE = 10
+BOARD = default_target("checkerboard")
+
+
+def projection_error(est: CameraModel, truth: CameraModel, distance: float) -> float:
+    """RMS px over an 8x6 grid: the true ray of each pixel, cut at `distance`, through est."""
+    w, h = truth.image_size
+    u, v = np.meshgrid((np.arange(8) + 0.5) * w / 8, (np.arange(6) + 0.5) * h / 6)
+    px = np.stack([u.ravel(), v.ravel()], axis=1)
+    xy = cv2.undistortPoints(px.reshape(-1, 1, 2), truth.K, truth.dist).reshape(-1, 2)
+    uv = project_points(est, np.column_stack([xy, np.ones(len(xy))]) * distance)
+    return float(np.sqrt(np.mean(np.sum((uv - px) ** 2, axis=1))))
+
+
+class Run:
+    """One session's intrinsics step on the simulated module m1."""
+
+    def __init__(self, state, truth: CameraModel, distance: float) -> None:
+        self.state, self.truth, self.distance = state, truth, distance
+        self.rig = state.rig("m1")
+        with state.db() as db:
+            cal = sessions.start_session(db, module_id="m1", kind="full", user="bench")
+            self.sid = cal.id
+        self.rig.fixture.mount("checkerboard", height=self.rig.plate.h_ref)
+        self.hint_s: list[float] = []
+        self.missed: list[str] = []
+
+    def present(self, T_l_g: np.ndarray) -> None:
+        self.rig.fixture.present_board(T_l_g, camera="left")
+        with self.state.db() as db:
+            c = capture.capture_now(db, self.state.blobs, self.rig, self.sid, "intrinsics")
+            if not c.meta["detections"]["left"]["found"]:
+                self.missed.append(f"view {c.seq}")
+
+    def hint(self) -> np.ndarray | None:
+        t = time.perf_counter()
+        with self.state.db() as db:
+            got = view_hint.step_hint(db, self.sid, "intrinsics", "left")
+        self.hint_s.append(time.perf_counter() - t)
+        return None if got["hint"] is None else np.asarray(got["hint"]["T_c_g"])
+
+    def figures(self) -> tuple[float, float, float, int]:
+        """(K error, reported K std, measured projection error, views used) of the left camera
+        calibrated from the captures so far."""
+        with self.state.db() as db:
+            caps = session_repo.list_captures(db, session_id=self.sid, step_name="intrinsics")
+        uv = [np.asarray(c.meta["detections"]["left"]["points"]) for c in caps
+              if c.meta["detections"]["left"]["found"]]  # fmt: skip
+        fit = calibrate_intrinsics([BOARD.object_points()] * len(uv), uv, self.truth.image_size,
+                                   distortion="k1k2p1p2k3")  # fmt: skip
+        K, Kt = fit.camera.K, self.truth.K
+        err = np.array([K[0, 0] - Kt[0, 0], K[1, 1] - Kt[1, 1], K[0, 2] - Kt[0, 2],
+                        K[1, 2] - Kt[1, 2]])  # fmt: skip
+        std = np.array([float(fit.std[k]) for k in ("fx", "fy", "cx", "cy")])  # type: ignore[arg-type]
+        return (float(np.sqrt(np.mean(err**2))), float(np.sqrt(np.mean(std**2))),
+                projection_error(fit.camera, self.truth, self.distance), len(uv))  # fmt: skip
+
+
+def first_at_or_below(series: list[tuple[float, ...]], floor: float, k: int) -> int | None:
+    """The view count (START-based index + START) of the first figure k at or below floor."""
+    return next((START + i for i, f in enumerate(series) if f[k] <= floor), None)
+
+
+def main() -> None:
+    tmp = Path(tempfile.mkdtemp())
+    app = create_app(Settings(data_dir=tmp, sim=1, sim_seed=7, viser_port=-1,
+                              embedded_workers=0), pages=False)  # fmt: skip
+    with TestClient(app):
+        state = app.state.calbench
+        spec_rig = state.rig("m1").fixture.module.spec.rig
+        truth = spec_rig.left
+        fill = BOARD.extent[0] * truth.fx / truth.image_size[0]
+        distance = 1.4 * fill
+        outline = view_hint.board_outline(BOARD)
+        obj = BOARD.object_points()
+        rand, hinted = [], []
+        for d in range(DRAWS):
+            run = Run(state, truth, distance)
+            series = []
+            for k, T in enumerate(candidate_poses(truth, obj, distance, FLOOR_VIEWS,
+                                                  np.random.default_rng(100 + d),
+                                                  outline=outline)):  # fmt: skip
+                run.present(T)
+                if k + 1 >= START:
+                    series.append(run.figures())
+            rand.append(series)
+            run = Run(state, truth, distance)
+            for T in candidate_poses(truth, obj, distance, START, np.random.default_rng(200 + d),
+                                     outline=outline):  # fmt: skip
+                run.present(T)
+            series = [run.figures()]
+            while len(series) < MAX_VIEWS - START + 1:
+                T = run.hint()
+                assert T is not None
+                run.present(T)
+                series.append(run.figures())
+            hinted.append(series)
+            print(f"draw {d}: random 20 views K err {rand[-1][-1][0]:.3f} px (views found "
+                  f"{rand[-1][-1][3]}); hinted {MAX_VIEWS} views {series[-1][0]:.3f} px (found "
+                  f"{series[-1][3]}; board not found in {', '.join(run.missed) or 'none'}); hint "
+                  f"{1e3 * np.median(run.hint_s):.0f} ms median",
+                  flush=True)  # fmt: skip
+        names = ("K error", "reported K std", "projection error")
+        for k, name in enumerate(names):
+            floor = float(np.median([s[-1][k] for s in rand]))
+            need_h = [first_at_or_below(s, floor, k) for s in hinted]
+            need_r = [first_at_or_below(s, floor, k) for s in rand]
+            at_h = float(np.median([s[COMPARE - START][k] for s in hinted]))
+            at_r = float(np.median([s[COMPARE - START][k] for s in rand]))
+            fmt = lambda xs: ", ".join("-" if x is None else str(x) for x in xs)  # noqa: E731
+            med = lambda xs: np.median([MAX_VIEWS + 1 if x is None else x for x in xs])  # noqa: E731
+            print(f"{name}: floor (20 random views, median of {DRAWS}) {floor:.4f} px; views to "
+                  f"reach it: hinted [{fmt(need_h)}] median {med(need_h):.0f}, random "
+                  f"[{fmt(need_r)}] median {med(need_r):.0f}; ratio random/hinted "
+                  f"{med(need_r) / med(need_h):.2f}; at {COMPARE} views hinted {at_h:.4f} vs "
+                  f"random {at_r:.4f} px (ratio {at_r / at_h:.2f})")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
