@@ -29,7 +29,7 @@ from calbench.vision.intrinsics import (
     projection_std,
 )
 from calbench.vision.targets import Checkerboard
-from calbench.workflow.view_hint import HINT_DISTORTION, board_outline, hint_view
+from calbench.workflow.view_hint import HINT_DISTORTION, _T_o_c, board_outline, hint_view
 
 BOARD = Checkerboard()
 CAMERA = CameraModel(np.array([[343.7, 0, 317.7], [0, 342.8, 191.9], [0, 0, 1]]),
@@ -99,3 +99,15 @@ def test_the_words_say_where_the_board_goes_and_how_it_is_turned() -> None:
                            "0.31 px")  # fmt: skip
     np.testing.assert_allclose(got["outline_px"],
                                project_points(CAMERA, board_outline(BOARD), T), atol=0.05)
+
+
+def test_the_other_camera_is_placed_from_the_views_both_saw() -> None:
+    right = CameraModel(CAMERA.K * [[1.01], [1.01], [1]], [-0.18, 0.09, 0.0, 0.0, -0.02],
+                        (640, 400))  # fmt: skip
+    T_r_l = from_rotvec_t([0.01, -0.03, 0.005], [-0.12, 0.002, 0.001])
+    obj = BOARD.object_points()
+    Ts = candidate_poses(CAMERA, obj, DISTANCE, 4, np.random.default_rng(5),
+                         outline=board_outline(BOARD), also_seen_by=[(right, T_r_l)])  # fmt: skip
+    pixels = [[project_points(CAMERA, obj, T) for T in Ts],
+              [project_points(right, obj, T_r_l @ T) for T in Ts]]
+    np.testing.assert_allclose(_T_o_c(CAMERA, right, obj, pixels), T_r_l, atol=1e-6)

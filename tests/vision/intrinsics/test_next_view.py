@@ -8,6 +8,7 @@ two, over 3 runs."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -69,3 +70,31 @@ def test_following_the_hint_reaches_twenty_random_views_sooner() -> None:
 def test_a_hint_needs_a_view() -> None:
     with pytest.raises(InvalidInputError, match="at least one view"):
         next_best_view(CAMERA, [], BOARD.object_points())
+
+
+def test_candidates_keep_the_printed_board_inside_every_camera_and_short_of_the_fold() -> None:
+    # a barrel lens whose polynomial stops growing near the image's corners: rays beyond
+    # that fold project back inside the image, at the pixel of a ray nearer the axis
+    barrel = CameraModel(CAMERA.K, [-0.35, 0.03, 0.0, 0.0, 0.0], (1920, 1200))
+    right = CameraModel(CAMERA.K, [-0.25, 0.1, 0.0, 0.0, 0.0], (1920, 1200))
+    T_r_l = np.eye(4)
+    T_r_l[0, 3] = -0.12
+    w, h = BOARD.extent
+    corners = np.array([[-w, -h, 0], [w, -h, 0], [w, h, 0], [-w, h, 0]]) / 2
+    t = np.linspace(0.0, 1.0, 20)[:, None]
+    edge = np.vstack([corners[i] + t * (corners[(i + 1) % 4] - corners[i]) for i in range(4)])
+    stop = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+    alone = candidate_poses(barrel, BOARD.object_points(), 0.8, 100, np.random.default_rng(3),
+                            outline=corners)  # fmt: skip
+    both = candidate_poses(barrel, BOARD.object_points(), 0.8, 100, np.random.default_rng(3),
+                           outline=corners, also_seen_by=[(right, T_r_l)])  # fmt: skip
+    assert len(alone) == len(both) == 100
+    for cam, T_c in [(barrel, T) for T in alone + both] + [(right, T_r_l @ T) for T in both]:
+        p = edge @ T_c[:3, :3].T + T_c[:3, 3]
+        uv = project_points(cam, p)
+        assert (uv > 0).all() and (uv[:, 0] < 1920).all() and (uv[:, 1] < 1200).all()
+        # each pixel of the board's edge is the image of its own ray (no fold): 22 of these
+        # 100 poses were not when only the pixels were checked
+        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), cam.K, cam.dist,
+                                 criteria=stop).reshape(-1, 2)  # fmt: skip
+        np.testing.assert_allclose(xy, p[:, :2] / p[:, 2:], atol=1e-3)
