@@ -14,10 +14,14 @@ reported std (the same RMS of the fit's std), and the measured projection error 
 image (the RMS over an 8x6 grid of pixels of where the fitted camera projects the true ray's
 point at the working distance; the measured counterpart of the predicted projection std).
 
-The floor: the median over draws of the 20-random-view figures. Reported: the views the hint
-needs to reach it (median over draws; a run counts as reaching it at the first view count at
-or below the floor), the same for random views, their ratio; the figures of 10 hinted against
-10 random views; the hint's time per call.
+Also the predicted projection std (Cramér-Rao at the truth and the fit's poses, 1 px noise:
+what the hint minimises). Per figure, the median over draws at each view count (one draw's
+measured error crosses any line by chance); the floor is the random curve's value at 20
+views. Reported: the view count at which the hinted curve first reaches the floor, the same
+for the random curve (20 by definition, or fewer), their ratio, the count from which the
+hinted curve stays there; the figures of 10 hinted
+against 10 random views; the hint's time per call (quick fit and search) against a capture's
+(render both images, detect, store), the baseline the technician waits for anyway.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_hint_calibrated.py
 """
@@ -36,11 +40,16 @@ from calbench.api.app import create_app
 from calbench.settings import Settings
 from calbench.store import sessions as session_repo
 from calbench.vision.camera import CameraModel, project_points
-from calbench.vision.intrinsics import calibrate_intrinsics, candidate_poses
+from calbench.vision.intrinsics import (
+    calibrate_intrinsics,
+    candidate_poses,
+    cramer_rao_covariance,
+    projection_std,
+)
 from calbench.workflow import capture, sessions, view_hint
 from calbench.workflow.targets import default_target
 
-DRAWS = 5
+DRAWS = 6
 START = 3
 FLOOR_VIEWS = 20
 MAX_VIEWS = 20
@@ -69,12 +78,15 @@ class Run:
             self.sid = cal.id
         self.rig.fixture.mount("checkerboard", height=self.rig.plate.h_ref)
         self.hint_s: list[float] = []
+        self.capture_s: list[float] = []
         self.missed: list[str] = []
 
     def present(self, T_l_g: np.ndarray) -> None:
         self.rig.fixture.present_board(T_l_g, camera="left")
+        t = time.perf_counter()
         with self.state.db() as db:
             c = capture.capture_now(db, self.state.blobs, self.rig, self.sid, "intrinsics")
+            self.capture_s.append(time.perf_counter() - t)
             if not c.meta["detections"]["left"]["found"]:
                 self.missed.append(f"view {c.seq}")
 
@@ -85,9 +97,9 @@ class Run:
         self.hint_s.append(time.perf_counter() - t)
         return None if got["hint"] is None else np.asarray(got["hint"]["T_c_g"])
 
-    def figures(self) -> tuple[float, float, float, int]:
-        """(K error, reported K std, measured projection error, views used) of the left camera
-        calibrated from the captures so far."""
+    def figures(self) -> tuple[float, float, float, float, int]:
+        """(K error, reported K std, measured projection error, predicted projection std at 1
+        px, views used) of the left camera calibrated from the captures so far."""
         with self.state.db() as db:
             caps = session_repo.list_captures(db, session_id=self.sid, step_name="intrinsics")
         uv = [np.asarray(c.meta["detections"]["left"]["points"]) for c in caps
@@ -98,13 +110,26 @@ class Run:
         err = np.array([K[0, 0] - Kt[0, 0], K[1, 1] - Kt[1, 1], K[0, 2] - Kt[0, 2],
                         K[1, 2] - Kt[1, 2]])  # fmt: skip
         std = np.array([float(fit.std[k]) for k in ("fx", "fy", "cx", "cy")])  # type: ignore[arg-type]
+        obj = BOARD.object_points()
+        C = cramer_rao_covariance(self.truth, fit.T_c_g, [obj] * len(fit.T_c_g))
+        predicted = float(np.sqrt(np.mean(projection_std(self.truth, C, self.distance) ** 2)))
         return (float(np.sqrt(np.mean(err**2))), float(np.sqrt(np.mean(std**2))),
-                projection_error(fit.camera, self.truth, self.distance), len(uv))  # fmt: skip
+                projection_error(fit.camera, self.truth, self.distance), predicted,
+                len(uv))  # fmt: skip
 
 
-def first_at_or_below(series: list[tuple[float, ...]], floor: float, k: int) -> int | None:
-    """The view count (START-based index + START) of the first figure k at or below floor."""
-    return next((START + i for i, f in enumerate(series) if f[k] <= floor), None)
+def first_at_or_below(curve: np.ndarray, floor: float) -> int | None:
+    """The view count of the first value of `curve` (one per view count from START) at or
+    below floor."""
+    return next((START + i for i, f in enumerate(curve) if f <= floor), None)
+
+
+def stays_at_or_below(curve: np.ndarray, floor: float) -> int | None:
+    """The view count from which every value of `curve` is at or below floor."""
+    above = [i for i, f in enumerate(curve) if f > floor]
+    if not above:
+        return START
+    return None if above[-1] == len(curve) - 1 else START + above[-1] + 1
 
 
 def main() -> None:
@@ -119,7 +144,7 @@ def main() -> None:
         distance = 1.4 * fill
         outline = view_hint.board_outline(BOARD)
         obj = BOARD.object_points()
-        rand, hinted = [], []
+        rand, hinted, hint_s, capture_s = [], [], [], []
         for d in range(DRAWS):
             run = Run(state, truth, distance)
             series = []
@@ -141,25 +166,38 @@ def main() -> None:
                 run.present(T)
                 series.append(run.figures())
             hinted.append(series)
+            hint_s += run.hint_s
+            capture_s += run.capture_s
             print(f"draw {d}: random 20 views K err {rand[-1][-1][0]:.3f} px (views found "
-                  f"{rand[-1][-1][3]}); hinted {MAX_VIEWS} views {series[-1][0]:.3f} px (found "
-                  f"{series[-1][3]}; board not found in {', '.join(run.missed) or 'none'}); hint "
+                  f"{rand[-1][-1][-1]}); hinted {MAX_VIEWS} views {series[-1][0]:.3f} px (found "
+                  f"{series[-1][-1]}; board not found in {', '.join(run.missed) or 'none'}); hint "
                   f"{1e3 * np.median(run.hint_s):.0f} ms median",
                   flush=True)  # fmt: skip
-        names = ("K error", "reported K std", "projection error")
+        names = ("K error", "reported K std", "measured projection error",
+                 "predicted projection std (1 px)")
         for k, name in enumerate(names):
-            floor = float(np.median([s[-1][k] for s in rand]))
-            need_h = [first_at_or_below(s, floor, k) for s in hinted]
-            need_r = [first_at_or_below(s, floor, k) for s in rand]
-            at_h = float(np.median([s[COMPARE - START][k] for s in hinted]))
-            at_r = float(np.median([s[COMPARE - START][k] for s in rand]))
-            fmt = lambda xs: ", ".join("-" if x is None else str(x) for x in xs)  # noqa: E731
-            med = lambda xs: np.median([MAX_VIEWS + 1 if x is None else x for x in xs])  # noqa: E731
-            print(f"{name}: floor (20 random views, median of {DRAWS}) {floor:.4f} px; views to "
-                  f"reach it: hinted [{fmt(need_h)}] median {med(need_h):.0f}, random "
-                  f"[{fmt(need_r)}] median {med(need_r):.0f}; ratio random/hinted "
-                  f"{med(need_r) / med(need_h):.2f}; at {COMPARE} views hinted {at_h:.4f} vs "
-                  f"random {at_r:.4f} px (ratio {at_r / at_h:.2f})")  # fmt: skip
+            # median over draws per view count: one draw's measured error crosses any line
+            # by chance
+            hint_curve = np.median([[f[k] for f in s] for s in hinted], axis=0)
+            rand_curve = np.median([[f[k] for f in s] for s in rand], axis=0)
+            floor = float(rand_curve[-1])
+            need_h = first_at_or_below(hint_curve, floor)
+            need_r = first_at_or_below(rand_curve, floor)
+            ratio = need_r / need_h if need_h and need_r else float("nan")
+            at = COMPARE - START
+            print(f"{name}: floor (20 random views, median of {DRAWS} draws) {floor:.4f} px; "
+                  f"median curve reaches it with {need_h or f'>{MAX_VIEWS}'} hinted views "
+                  f"against {need_r} random (ratio {ratio:.2f}), stays there from "
+                  f"{stays_at_or_below(hint_curve, floor) or f'>{MAX_VIEWS}'} hinted views"
+                  f"; at {COMPARE} views hinted {hint_curve[at]:.4f} vs random "
+                  f"{rand_curve[at]:.4f} px (ratio {rand_curve[at] / hint_curve[at]:.2f})")
+            print("  hinted by views " + " ".join(f"{x:.4f}" for x in hint_curve))
+            print("  random by views " + " ".join(f"{x:.4f}" for x in rand_curve))
+        print(f"the hint's time per call (quick fit + 300 candidates): median "
+              f"{1e3 * np.median(hint_s):.0f} ms (range {1e3 * min(hint_s):.0f}-"
+              f"{1e3 * max(hint_s):.0f}); a capture (render, detect, store) "
+              f"{1e3 * np.median(capture_s):.0f} ms; ratio "
+              f"{np.median(hint_s) / np.median(capture_s):.2f}")
 
 
 if __name__ == "__main__":
