@@ -24,6 +24,17 @@ against 10 random views; the hint's time per call (quick fit and search) against
 (render both images, detect, store), the baseline the technician waits for anyway.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_hint_calibrated.py
+
+Measured here (2 shared cores, loaded by three other engineers' runs, 2026-12-16; 6 draws,
+640x400 images, corners found to about 0.02 px): the predicted projection std of 20 random
+views (3.03 px at 1 px noise) is reached with 10 hinted views (2.0x fewer; at 10 views 2.99
+against 5.18, 1.73x); the measured projection error (floor 0.049 px) first with 4 hinted
+views and for good from 14 (random: 20); the reported K std (floor 0.031 px) from 16 (1.25x
+fewer; at 10 views 0.038 against 0.049 px); the measured focal/principal-point error (floor
+0.0245 px) touches the floor at 4-6 hinted views but levels off at 0.027-0.029 px, above it
+(random reaches it at 19; at 10 views 0.028 against 0.036 px, 1.27x). One hinted view in 102
+was not detected. The hint took 572 ms per call (median, 321-1818 ms) against 76 ms for a
+capture (ratio 7.5).
 """
 
 from __future__ import annotations
