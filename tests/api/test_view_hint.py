@@ -1,7 +1,7 @@
 """The next-view hint through the API (GET /sessions/{sid}/steps/{name}/hint, issue 10 point
 4): what to capture before there is one, the hint's board inside the image and found where
-the hint put it when the simulated fixture presents it, the refusals, and the automatic
-sequence that follows the hints."""
+the hint put it when the simulated fixture presents it, the stereo step's board kept in both
+images, the refusals, and the automatic sequence that follows the hints."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 from calbench.workflow import procedures
 
-from .conftest import wait_job
+from .conftest import run_and_solve, wait_job
 
 
 def _session(client) -> int:
@@ -121,3 +121,25 @@ def test_the_guided_sequence_presents_the_hinted_views_after_the_first_three(
     # the hints alternate between the cameras; each hinted view is found by its camera
     for c, side in zip(caps[3:], ("right", "left", "right"), strict=True):
         assert c["found"][side] == {"found": True, "n": 54}
+
+
+def test_the_stereo_hint_uses_the_intrinsics_and_keeps_the_board_in_both_images(clients) -> None:
+    tech = clients["technician"]
+    sid = _session(tech)
+    intrinsics = run_and_solve(tech, sid, "intrinsics")
+    assert intrinsics["state"] == "done"
+    fixture = clients.app.state.calbench.rig("m1").fixture
+    fixture.mount("dotgrid", height=0.8)
+    for k in range(3):
+        fixture.present_view(k, 10)
+        assert tech.post(f"/api/v1/sessions/{sid}/steps/stereo/captures").status_code == 201
+    for side in ("left", "right"):
+        body = tech.get(f"/api/v1/sessions/{sid}/steps/stereo/hint?side={side}").json()
+        hint = body["hint"]
+        # the camera is the intrinsics step's: its reprojection RMS is the pixel noise
+        assert hint["pixel_std_px"] == pytest.approx(intrinsics["result"][side]["rms_px"],
+                                                     abs=1e-4)  # fmt: skip
+        fixture.present_board(np.asarray(hint["T_c_g"]), camera=side)
+        cap = tech.post(f"/api/v1/sessions/{sid}/steps/stereo/captures").json()
+        assert cap["found"] == {"left": {"found": True, "n": 221},
+                                "right": {"found": True, "n": 221}}  # fmt: skip
