@@ -317,20 +317,31 @@ function svgNode(tag, attrs) {
   return node;
 }
 
+/* The hinted board's outline and centre, shifted right by dx pixels. */
+function hintShapes(h, dx) {
+  const w = h.image_size[0];
+  return [
+    svgNode("polygon", { class: "hint-board", points: h.outline_px.map(([u, v]) => `${u + dx},${v}`).join(" ") }),
+    svgNode("circle", { class: "hint-centre", cx: h.centre_px[0] + dx, cy: h.centre_px[1], r: Math.max(4, w / 100) }),
+  ];
+}
+
 /* Where the board helps most next, for the chosen camera (GET .../hint): the technician's
  * words, and the hinted board's printed outline (its corners projected by the hint's T_c_g)
- * drawn over that camera's last capture. Asked again after every capture (loadStep). */
+ * drawn over that camera's last capture and over its half of the live view (left and right
+ * side by side). Asked again after every capture (loadStep). */
 async function renderHint(doc) {
   const card = $("hint-card");
   const show = stepSpec(doc).capture === "views" && CAPTURING.includes(doc.state);
   card.classList.toggle("hidden", !show);
-  if (!show) return;
+  if (!show) { $("live-hint-svg").replaceChildren(); return; }
   for (const b of $("hint-sides").querySelectorAll("button")) b.classList.toggle("secondary", b.dataset.side !== HINT.side);
   const asked = ++HINT.asked;
   const got = await api(`${stepPath(doc.name)}/hint?side=${HINT.side}`);
   if (asked !== HINT.asked) return; // a later capture asked again meanwhile
-  const view = $("hint-view");
+  const view = $("hint-view"), live = $("live-hint-svg");
   card.dataset.views = String(got.views);
+  live.replaceChildren();
   if (!got.hint) {
     $("hint-text").textContent = upperFirst(got.needed) + ".";
     view.classList.add("hidden");
@@ -342,9 +353,9 @@ async function renderHint(doc) {
   const [w, hgt] = h.image_size;
   const svg = $("hint-svg");
   svg.setAttribute("viewBox", `0 0 ${w} ${hgt}`);
-  svg.replaceChildren(
-    svgNode("polygon", { class: "hint-board", points: h.outline_px.map((p) => p.join(",")).join(" ") }),
-    svgNode("circle", { class: "hint-centre", cx: h.centre_px[0], cy: h.centre_px[1], r: Math.max(4, w / 100) }));
+  svg.replaceChildren(...hintShapes(h, 0));
+  live.setAttribute("viewBox", `0 0 ${2 * w} ${hgt}`);
+  live.replaceChildren(...hintShapes(h, HINT.side === "right" ? w : 0));
   const last = captureList(doc).filter((c) => !c.dropped && c.images.includes(HINT.side)).pop();
   const img = $("hint-img");
   const src = last ? `/api/v1${stepPath(doc.name)}/captures/${last.seq}/${HINT.side}.png` : "";

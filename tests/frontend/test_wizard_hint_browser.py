@@ -1,7 +1,8 @@
 """The next-view hint in the wizard, in real headless Chromium (issue 10 point 4): before three
 views the card says what to capture; after the automatic sequence it says where to put the
-board in the technician's words and draws the hinted board's outline over the last capture,
-for the camera chosen. The screenshot docs/images/wizard-hint.png shows the card."""
+board in the technician's words and draws the hinted board's outline over the last capture
+and over the live view, for the camera chosen. The screenshot docs/images/wizard-hint.png
+shows the card."""
 
 from __future__ import annotations
 
@@ -43,8 +44,20 @@ def test_the_wizard_shows_and_draws_the_next_view_hint(context, server, login, s
     page.evaluate("document.getElementById('toast')?.classList.add('hidden')")
     shoot(page, "wizard-hint", readme=True, element=page.locator("#hint-card"))
 
+    # the same outline over the left half of the live view (left and right side by side)
+    live = page.locator("#live-hint-svg polygon").get_attribute("points").split()
+    assert [tuple(map(float, p.split(","))) for p in live] == points
+    assert page.locator("#live-hint-svg").get_attribute("viewBox").split()[2:] == [
+        str(int(2 * w)), str(int(h))]
+    page.wait_for_function("() => Number(document.getElementById('live-img').dataset.frames"
+                           " || 0) >= 1")  # fmt: skip
+    shoot(page, "wizard-hint-live", element=page.locator("#live-card"))
+
     page.click("#hint-sides button[data-side='right']")
     page.wait_for_function("() => document.getElementById('hint-text').textContent"
                            ".includes('of the right image')")  # fmt: skip
     assert "right" in page.locator("#hint-img").get_attribute("src")
+    right = [tuple(map(float, p.split(","))) for p in
+             page.locator("#live-hint-svg polygon").get_attribute("points").split()]
+    assert all(w < u < 2 * w for u, _ in right)
     assert not errors, errors
