@@ -20,7 +20,7 @@ from calbench.store.db import current_revision
 from calbench.store.models import Module, Step
 from db_services import postgres_schema_url
 
-HEAD = "0002"
+HEAD = "0003"
 
 
 def test_head_revision_constant_is_alembics_head(engine: Engine) -> None:
@@ -79,6 +79,14 @@ def _old_database_reaches_head(engine: Engine) -> None:
         )
         conn.execute(
             text(
+                "INSERT INTO module (id, name, harvester, position, hardware, board, created_at)"
+                " VALUES ('m2', 'left rear', 'h1', 1, '{}',"
+                " '{\"checkerboard\": \"9x6 80 mm\", \"dotgrid\": \"17x13\"}',"
+                " CURRENT_TIMESTAMP)"
+            )
+        )
+        conn.execute(
+            text(
                 "INSERT INTO apitoken (token_hash, role, label, created_at)"
                 " VALUES ('abc', 'scheduler', 'old', CURRENT_TIMESTAMP)"
             )
@@ -88,6 +96,9 @@ def _old_database_reaches_head(engine: Engine) -> None:
     with Session(engine) as db:
         module = db.get(Module, "m1")
         assert module is not None and module.board == {"kind": "dotgrid"}
+        legacy = db.get(Module, "m2")  # the strings of older rows: the seed's checkerboard
+        assert legacy is not None
+        assert legacy.board == {"kind": "checkerboard", "cols": 9, "rows": 6, "square": 0.08}
         assert module.drift_threshold is None
         assert db.execute(text("SELECT label, last_used_at FROM apitoken")).one() == ("old", None)
     indexes = {i["name"] for i in inspect(engine).get_indexes("job")}

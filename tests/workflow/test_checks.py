@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from calbench.store.models import Capture
+from calbench.vision.targets import CharucoTarget, Checkerboard
 from calbench.workflow.checks import check_views
 from calbench.workflow.procedures import FULL
 
@@ -30,24 +31,31 @@ TILTS = [(20, 0), (-20, 0), (0, 20), (0, -20)]
 
 def test_enough_views_covering_the_image_and_tilted_every_way_pass() -> None:
     caps = [_capture(_grid(*CENTRES[k % 9]), TILTS[k % 4]) for k in range(15)]
-    assert check_views(caps, FULL.step("intrinsics")) == []
+    assert check_views(caps, FULL.step("intrinsics"), Checkerboard()) == []
 
 
 def test_too_few_views_are_counted_per_camera() -> None:
     caps = [_capture(_grid(*CENTRES[k % 9]), TILTS[k % 4]) for k in range(5)]
-    problems = check_views(caps, FULL.step("intrinsics"))
+    problems = check_views(caps, FULL.step("intrinsics"), Checkerboard())
     assert any("left camera saw the whole board in 5 views, 15 are needed" in p for p in problems)
+
+
+def test_a_charuco_boards_partial_views_count_and_the_message_says_so() -> None:
+    caps = [_capture(_grid(*CENTRES[k % 9])[:12], TILTS[k % 4]) for k in range(5)]
+    problems = check_views(caps, FULL.step("intrinsics"), CharucoTarget())
+    assert any("left camera saw at least 6 of the board's corners, not all on one line (part "
+               "of the board is enough) in 5 views" in p for p in problems), problems
 
 
 def test_an_unreached_corner_of_the_image_is_named() -> None:
     caps = [_capture(_grid(*CENTRES[k % 6]), TILTS[k % 4]) for k in range(16)]
-    problems = check_views(caps, FULL.step("intrinsics"))
+    problems = check_views(caps, FULL.step("intrinsics"), Checkerboard())
     assert any("bottom left, bottom, bottom right of the left image" in p for p in problems)
 
 
 def test_a_side_never_tilted_towards_is_named() -> None:
     caps = [_capture(_grid(*CENTRES[k % 9]), TILTS[k % 3]) for k in range(15)]
-    problems = check_views(caps, FULL.step("intrinsics"))
+    problems = check_views(caps, FULL.step("intrinsics"), Checkerboard())
     assert any("towards the up" in p for p in problems), problems
 
 

@@ -23,6 +23,7 @@ from calbench.api import (
     hardware_routes,
     jobs_routes,
     labtest_routes,
+    module_settings,
     scheduler,
     sessions,
 )
@@ -101,7 +102,7 @@ def create_app(settings: Settings, *, pages: bool = True) -> FastAPI:
                   description="Calibration workbench for vision-guided harvesting robots.")
     errors.install(app)
     for module in (auth_routes, scheduler, sessions, jobs_routes, hardware_routes,
-                   handeye_routes, labtest_routes):
+                   handeye_routes, labtest_routes, module_settings):
         app.include_router(module.router)
     if pages:
         try:

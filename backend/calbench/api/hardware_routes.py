@@ -21,8 +21,8 @@ from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.vision.stereo import target_points
 from calbench.viz.overlay import draw_detections
-from calbench.workflow import labtest_run
-from calbench.workflow.targets import default_target
+from calbench.workflow import labtest_run, sessions
+from calbench.workflow.targets import step_board
 
 router = APIRouter(prefix="/api/v1", tags=["hardware"])
 
@@ -59,23 +59,30 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
 
 
 @router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)
-def frame(module_id: str, state: StateDep,
-          target: Literal["checkerboard", "dotgrid", "none"] = "checkerboard") -> Response:
-    """The module's stereo frame now, left and right side by side, with the detections drawn
-    (green when the whole board is found, red otherwise) as JPEG."""
+def frame(module_id: str, state: StateDep, db: DbDep,
+          target: Literal["board", "checkerboard", "dotgrid", "none"] = "board") -> Response:
+    """The module's stereo frame now, left and right side by side, with the detections of
+    `target` drawn (green when the board is found, red otherwise) as JPEG; "board" is the
+    module's board setting. X-Calbench-Found: 1 when both cameras found it."""
     rig = state.rig(module_id)
+    board = None if target == "none" else step_board(target, {}) if target != "board" \
+        else sessions.board_of(db, module_id)
     shot = rig.camera.capture()
-    halves = []
+    halves, found = [], []
     for image in (shot.left, shot.right):
         image = image.copy()
-        if target != "none":
-            got = target_points(image, default_target(target))
+        if board is not None:
+            got = target_points(image, board)
+            found.append(got is not None)
             image = draw_detections(image, np.zeros((0, 2)) if got is None else got[1],
                                     got is not None)
         halves.append(image)
     ok, data = cv2.imencode(".jpg", np.hstack(halves), [cv2.IMWRITE_JPEG_QUALITY, 80])
     assert ok
-    return Response(data.tobytes(), media_type="image/jpeg", headers={"Cache-Control": "no-store"})
+    headers = {"Cache-Control": "no-store"}
+    if found:
+        headers["X-Calbench-Found"] = "1" if all(found) else "0"
+    return Response(data.tobytes(), media_type="image/jpeg", headers=headers)
 
 
 @router.get("/modules/{module_id}/robot", **role("read"))

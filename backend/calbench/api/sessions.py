@@ -26,6 +26,13 @@ from calbench.store.blobs import check_sha
 from calbench.viz.overlay import draw_overlay
 from calbench.workflow import capture, inputs, overlay, publish, sessions
 from calbench.workflow.checks import check_views, coverage_cells
+from calbench.workflow.targets import (
+    BOARD_STEPS,
+    board_words,
+    feature_words,
+    in_view_words,
+    target_to_dict,
+)
 
 router = APIRouter(prefix="/api/v1", tags=["sessions"])
 FileDep = Annotated[UploadFile, File()]
@@ -88,15 +95,18 @@ def _capture_view(c) -> dict[str, Any]:
 def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     """A step: state, instructions, what is missing, its captures, readings and result."""
     sessions.refresh(db, session_id)
-    _, spec, step = sessions.get_step(db, session_id, name)
+    cal, spec, step = sessions.get_step(db, session_id, name)
     caps = session_repo.list_captures(db, session_id=session_id, step_name=name)
     kept = [c for c in caps if c.dropped is None]
+    board = sessions.step_target(db, cal, spec)
     view: dict[str, Any] = {
-        "name": name, "title": spec.title, "instructions": spec.instructions,
+        "name": name, "title": spec.title,
+        "instructions": spec.text(sessions.board_of(db, cal.module_id)),
         "state": step.state, "message": step.message, "needs": list(spec.needs),
         "capture": spec.capture, "target": spec.target, "min_captures": spec.min_captures,
+        "board": _board_view(board) if spec.target in BOARD_STEPS else None,
         "captures": [_capture_view(c) for c in caps],
-        "missing": check_views([c for c in kept if c.images], spec)
+        "missing": check_views([c for c in kept if c.images], spec, board)
         if spec.capture in ("views", "pose") else [],
         "measurements": [{"key": m.key, "dx": m.dx, "dy": m.dy, "source": m.source}
                          for m in session_repo.list_measurements(db, session_id=session_id,
@@ -106,6 +116,13 @@ def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     }
     view["coverage"] = _coverage(kept)
     return view
+
+
+def _board_view(board) -> dict[str, Any]:
+    """The step's board for the pages: its stored form, its name in words, what it shows the
+    detector (corners or dots) and what a view must show of it."""
+    return {"setting": target_to_dict(board), "words": board_words(board),
+            "features": feature_words(board), "in_view": in_view_words(board)}
 
 
 def _coverage(caps) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from calbench.hardware.site import load_site, open_module
 from calbench.io.robot_format import read_robot, robot_to_dict
 from calbench.store import modules as module_repo
 from calbench.workflow.rig import ModuleRig, rig_from_settings
+from calbench.workflow.targets import check_board_setting
 
 SIM_PRESET = "harvester"
 SIM_SPEED = 200.0
@@ -49,8 +50,8 @@ def open_sim_modules(db: Session, n: int, seed: int = 0) -> dict[str, ModuleRig]
         settings = sim_settings(module_id, seed)
         module_repo.upsert_module(
             db, module_id=module_id, name=f"module {k + 1}", harvester="simulated harvester",
-            position=k, hardware=settings, board={"checkerboard": "9x6 80 mm", "dotgrid": "17x13"},
-        )
+            position=k, hardware=settings,
+        )  # no board: a new module uses the seed's checkerboard, a stored one keeps its own
         robot = open_adapter(settings["robot"]["adapter"], "robot", settings["robot"])
         camera = open_adapter(settings["camera"]["adapter"], "camera", settings["camera"])
         fixture = SimLabFixture(get_module(SIM_PRESET, seed, module_id), seed)  # + lab test
@@ -62,7 +63,8 @@ def open_site_modules(db: Session, site_file) -> dict[str, ModuleRig]:
     """Store and open the modules of a site file (hardware/site.py): each through its adapters,
     with its nominal arm and T_b_w from the file's `nominal` table (needed to drive the marker
     before any calibration) and the plate's reference from `plate`; no fixture: the technician
-    mounts, tilts and reads."""
+    mounts, tilts and reads. A module's `[modules.board]` table sets its board (checked first:
+    InvalidInputError naming the module); without one the stored setting is kept."""
     site = load_site(site_file)
     rigs = {}
     for position, m in enumerate(site.modules):
@@ -78,8 +80,14 @@ def open_site_modules(db: Session, site_file) -> dict[str, ModuleRig]:
                         "T_b_w": m.nominal["T_b_w"]},
             "plate": dict(m.plate),
         }
+        board = None
+        if m.board:
+            try:
+                board = check_board_setting(dict(m.board))
+            except InvalidInputError as exc:
+                raise InvalidInputError(f"{site_file}: module {m.id}'s board: {exc}") from exc
         module_repo.upsert_module(db, module_id=m.id, name=m.name, harvester=site.name,
-                                  position=position, hardware=settings)
+                                  position=position, hardware=settings, board=board)
         robot, camera = open_module(m)
         rigs[m.id] = rig_from_settings(m.id, settings, robot, camera)
     return rigs

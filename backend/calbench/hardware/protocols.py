@@ -14,6 +14,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from calbench.vision.targets import Board
+
 
 @dataclass(frozen=True)
 class StereoFrame:
@@ -76,11 +78,12 @@ class Fixture(Protocol):
     driven without a person (the simulator, an automated plate). A real module has none: there
     the technician mounts, tilts and reads, and the pages say what to do.
 
-    Targets are "checkerboard", "dotgrid" or "circular" (the verification array); heights are
-    the plate's height above the robot base in metres.
+    Targets are "checkerboard", "dotgrid" or "circular" (the verification array), or a board
+    (vision.targets: any the workbench calibrates with, e.g. a module's ChArUco board); heights
+    are the plate's height above the robot base in metres.
     """
 
-    def mount(self, target: str, *, height: float) -> None:
+    def mount(self, target: str | Board, *, height: float) -> None:
         """Put `target` on the plate, level, at `height`."""
         ...
 

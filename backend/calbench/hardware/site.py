@@ -47,7 +47,7 @@ from calbench.errors import InvalidInputError
 from calbench.hardware.protocols import Robot, StereoCamera
 from calbench.hardware.registry import adapter_names, open_adapter
 
-_MODULE_KEYS = {"id", "name", "robot", "camera", "nominal", "plate"}
+_MODULE_KEYS = {"id", "name", "robot", "camera", "nominal", "plate", "board"}
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,8 @@ class ModuleConfig:
     known of it before calibrating ("robot": the robot@1 file of the nominal arm, resolved
     against the site file's folder, "T_b_w": the nominal world-to-base transform, 4x4 rows)
     and `plate` where the constraint plate's reference setting is ("T_w_ref", "h_ref",
-    "heights"); both optional tables."""
+    "heights"); `board` the board its technicians use, in the stored form of
+    workflow/targets.py (checked when the server stores it); all three optional tables."""
 
     id: str
     name: str
@@ -72,6 +73,7 @@ class ModuleConfig:
     camera: AdapterConfig
     nominal: Mapping[str, Any] = field(default_factory=dict)
     plate: Mapping[str, Any] = field(default_factory=dict)
+    board: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,7 @@ def _module(
         camera=devices["camera"],
         nominal=MappingProxyType(nominal),
         plate=MappingProxyType(dict(_table(raw.get("plate", {}), f"{where}.plate", source))),
+        board=MappingProxyType(dict(_table(raw.get("board", {}), f"{where}.board", source))),
     )
 
 

@@ -37,7 +37,7 @@ def upsert_module(
     drift_threshold: float | None = None,
 ) -> Module:
     """Create module `module_id` or update its fields (the site file is the source of truth at
-    start-up)."""
+    start-up); board None keeps a stored module's board setting ({} for a new one)."""
     if not module_id or len(module_id) > 32 or not module_id.replace("-", "").isalnum():
         raise InvalidInputError(f"module id {module_id!r}: 1 to 32 letters, digits or '-'")
     module = session.get(Module, module_id) or Module(id=module_id, name=name)
@@ -45,8 +45,22 @@ def upsert_module(
     module.harvester = harvester
     module.position = position
     module.hardware = dict(hardware or {})
-    module.board = dict(board or {})
+    if board is not None:
+        module.board = dict(board)
     module.drift_threshold = drift_threshold
+    session.add(module)
+    session.commit()
+    session.refresh(module)
+    return module
+
+
+def set_board(session: Session, *, module_id: str, board: Mapping[str, Any]) -> Module:
+    """Store module `module_id`'s board setting (checked by the caller); NotFoundError when
+    there is no such module."""
+    module = session.get(Module, module_id)
+    if module is None:
+        raise NotFoundError(f"module {module_id!r} does not exist")
+    module.board = dict(board)
     session.add(module)
     session.commit()
     session.refresh(module)

@@ -34,10 +34,14 @@ class Coverage:
     counts: NDArray[np.int64]
     empty_cells: tuple[tuple[int, int], ...]
     hint: str
+    edge_counts: dict[str, int] | None = None
+    """Corners within the edge band of each side ("left", "right", "top", "bottom"), when the
+    map was asked for them (`coverage_map`'s edge_band)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"figure": self.figure, "counts": self.counts.tolist(),
-                "empty_cells": [list(c) for c in self.empty_cells], "hint": self.hint}
+                "empty_cells": [list(c) for c in self.empty_cells], "hint": self.hint,
+                "edge_counts": self.edge_counts}
 
 
 def region_name(col: int, row: int, cols: int, rows: int) -> str:
@@ -64,23 +68,51 @@ def cell_counts(
     return counts
 
 
+def edge_counts(
+    image_size: tuple[int, int], corners: NDArray[np.float64], band: float
+) -> dict[str, int]:
+    """Corners (N, 2) px inside the image within `band` (a fraction of the width or height)
+    of its left, right, top and bottom edges, where the lens distortion is largest."""
+    width, height = image_size
+    u, v = corners[:, 0] + 0.5, corners[:, 1] + 0.5
+    inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    u, v = u[inside], v[inside]
+    return {"left": int(np.sum(u < band * width)), "right": int(np.sum(u >= (1 - band) * width)),
+            "top": int(np.sum(v < band * height)),
+            "bottom": int(np.sum(v >= (1 - band) * height))}
+
+
+def _edge_hint(edges: dict[str, int], band: float) -> str:
+    missing = [side for side, n in edges.items() if n == 0]
+    reached = ", ".join(f"{side} {n}" for side, n in edges.items())
+    where = (f" None yet at the {', '.join(missing)} edge: let the board leave the image there."
+             if missing else "")
+    return f" Corners within {band:.0%} of the edges: {reached}.{where}"
+
+
 def coverage_map(
     image_size: ArrayLike,
     corners_px_list: Sequence[ArrayLike],
     *,
     grid: tuple[int, int] = (6, 4),
     min_corners: int = 1,
+    edge_band: float = 0.0,
 ) -> Coverage:
     """Where the board's corners fell over the image, with the empty cells named.
 
     image_size: (width, height) px; corners_px_list: one (N_i, 2) array of corner pixels per
-    view; grid: (cols, rows) cells over the image; min_corners: a cell with fewer is empty.
-    The figure: a heat map of the counts, the corners, and the empty cells outlined in red.
+    view; grid: (cols, rows) cells over the image; min_corners: a cell with fewer is empty;
+    edge_band > 0 (a fraction of the image, below 0.5): also count the corners that reached
+    each edge's band (a ChArUco board's partial views put them there), outlined dashed and
+    named in the hint. The figure: a heat map of the counts, the corners, and the empty cells
+    outlined in red.
     """
     width, height = check_image_size(image_size)
     cols, rows = (int(g) for g in grid)
     if cols < 1 or rows < 1:
         raise InvalidInputError(f"grid must be (cols, rows) of at least 1 each, got {grid}")
+    if not 0 <= edge_band < 0.5:
+        raise InvalidInputError(f"edge_band is a fraction of the image, 0 to 0.5, got {edge_band}")
     views = [check_points(c, 2, f"corners_px_list[{i}]", "pixels")
              for i, c in enumerate(corners_px_list)]
     corners = np.concatenate(views) if views else np.zeros((0, 2))
@@ -91,6 +123,9 @@ def coverage_map(
         f"No corners yet at the {', '.join(regions)} of the image: hold the board there."
         if empty else "Corners cover every part of the image."
     )
+    edges = edge_counts((width, height), corners, edge_band) if edge_band > 0 else None
+    if edges is not None:
+        hint += _edge_hint(edges, edge_band)
     cw, ch = width / cols, height / rows
     fig = go.Figure(go.Heatmap(
         z=counts, x=(np.arange(cols) + 0.5) * cw - 0.5, y=(np.arange(rows) + 0.5) * ch - 0.5,
@@ -104,13 +139,18 @@ def coverage_map(
     for c, r in empty:
         fig.add_shape(type="rect", x0=c * cw - 0.5, x1=(c + 1) * cw - 0.5, y0=r * ch - 0.5,
                       y1=(r + 1) * ch - 0.5, line={"color": "#d62728", "width": 2, "dash": "dot"})
+    if edges is not None:
+        fig.add_shape(type="rect", x0=edge_band * width - 0.5,
+                      x1=(1 - edge_band) * width - 0.5, y0=edge_band * height - 0.5,
+                      y1=(1 - edge_band) * height - 0.5,
+                      line={"color": "#ff7f0e", "width": 1, "dash": "dash"})
     fig.update_layout(
         template=TEMPLATE, showlegend=False, title={"text": hint},
         xaxis={"title": {"text": "u (px)"}, "range": [-0.5, width - 0.5], "constrain": "domain"},
         yaxis={"title": {"text": "v (px)"}, "range": [height - 0.5, -0.5], "scaleanchor": "x"},
         meta={"empty_cells": [list(c) for c in empty]},
     )
-    return Coverage(figure_dict(fig), counts, empty, hint)
+    return Coverage(figure_dict(fig), counts, empty, hint, edges)
 
 
 def board_tilts_deg(T_c_g: ArrayLike) -> NDArray[np.float64]:

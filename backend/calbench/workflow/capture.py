@@ -27,12 +27,12 @@ from calbench.store.blobs import BlobStore
 from calbench.store.models import Capture
 from calbench.vision.camera import CameraModel
 from calbench.vision.stereo import board_pose, target_points
-from calbench.vision.targets import CircularDotArray, DotGrid
+from calbench.vision.targets import Board, CircularDotArray, DotGrid
 from calbench.viz.coverage import board_tilts_deg
 from calbench.workflow import sessions
 from calbench.workflow.procedures import PRESS, StepSpec
 from calbench.workflow.rig import ModuleRig
-from calbench.workflow.targets import default_target
+from calbench.workflow.targets import BOARD_STEPS
 
 Progress = Callable[[float, str], None]
 
@@ -52,10 +52,10 @@ def lean_deg(obj: np.ndarray, uv: np.ndarray, image_size: tuple[int, int]) -> li
     return np.round(board_tilts_deg(board_pose(guess, obj, uv)[None])[0], 2).tolist()
 
 
-def detection_summary(frame: StereoFrame, target_kind: str) -> dict[str, Any]:
-    """What the detector found in each image: {"left": {"found", "n", "points", "tilt_deg"},
-    ...}; tilt_deg is the board's estimated lean (see `lean_deg`)."""
-    target = default_target(target_kind)
+def detection_summary(frame: StereoFrame, target: Board) -> dict[str, Any]:
+    """What the detector found of `target` in each image: {"left": {"found", "n", "points",
+    "tilt_deg"}, ...}; found as the board's detector says (a ChArUco board's partial view is
+    found); tilt_deg is the board's estimated lean (see `lean_deg`)."""
     out: dict[str, Any] = {}
     for side, image in (("left", frame.left), ("right", frame.right)):
         got = target_points(image, target)
@@ -73,7 +73,8 @@ def store_frame(
     db: Session, blobs: BlobStore, session_id: int, spec: StepSpec, frame: StereoFrame,
     meta: dict[str, Any] | None = None,
 ) -> Capture:
-    """Store a stereo frame as a capture of the step, with its detections in `meta`."""
+    """Store a stereo frame as a capture of the step, with its detections of the step's board
+    (`sessions.step_target`) in `meta`."""
     if frame.left.shape != frame.right.shape:
         raise InvalidInputError(
             f"the left image is {frame.left.shape[1]}x{frame.left.shape[0]} and the right "
@@ -81,8 +82,10 @@ def store_frame(
         )
     images = {"left": blobs.put(encode_png(frame.left)),
               "right": blobs.put(encode_png(frame.right))}
-    found = detection_summary(frame, spec.target) if spec.target in ("checkerboard", "dotgrid") \
-        else {}
+    found = {}
+    if spec.target in BOARD_STEPS:
+        cal, _ = sessions.get_session(db, session_id)
+        found = detection_summary(frame, sessions.step_target(db, cal, spec))
     capture = session_repo.add_capture(
         db, session_id=session_id, step_name=spec.name, images=images, t=frame.t,
         meta={**(meta or {}), "detections": found,
@@ -137,8 +140,10 @@ def _present_views(db, blobs, rig: ModuleRig, session_id: int, spec: StepSpec,
                    progress: Progress) -> int:
     fixture = rig.fixture
     assert fixture is not None
+    cal, _ = sessions.get_session(db, session_id)
+    board = sessions.step_target(db, cal, spec)
     with rig.lock:
-        fixture.mount(spec.target, height=rig.plate.h_ref)
+        fixture.mount(board, height=rig.plate.h_ref)
         for k in range(spec.views):
             progress(k / spec.views, f"view {k + 1} of {spec.views}: tilting the board")
             if spec.capture == "views":

@@ -1,8 +1,9 @@
 """The checks of a step's captures, in a technician's words: enough views in which each camera
-saw the whole board, and (for intrinsics) the board's corners spread over each image, so that
-the lens distortion is seen near the edges and corners too (seed 000 §4.1: "covering the
-entire field of view"), and tilted every way with the ball head ("multiple orientations"), so
-that the focal length is separated from the board's distance."""
+saw the board (whole, or for a ChArUco board enough of its corners), and (for intrinsics) the
+board's corners spread over each image, so that the lens distortion is seen near the edges and
+corners too (seed 000 §4.1: "covering the entire field of view"), and tilted every way with the
+ball head ("multiple orientations"), so that the focal length is separated from the board's
+distance."""
 
 from __future__ import annotations
 
@@ -12,8 +13,10 @@ from typing import Any
 import numpy as np
 
 from calbench.store.models import Capture
+from calbench.vision.targets import Board
 from calbench.viz.coverage import cell_counts, region_name, tilt_spread
 from calbench.workflow.procedures import StepSpec
+from calbench.workflow.targets import in_view_words
 
 GRID = (3, 3)
 MIN_CELLS = 8
@@ -54,15 +57,18 @@ def _tilt_problem(seen: Sequence[Capture], side: str) -> str | None:
     return None if not spread.missing else f"{side} camera: {spread.hint}"
 
 
-def check_views(captures: Sequence[Capture], spec: StepSpec) -> list[str]:
-    """What the captures of a board step still lack (empty when it can be solved)."""
+def check_views(captures: Sequence[Capture], spec: StepSpec, board: Board) -> list[str]:
+    """What the captures of a board step of `board` still lack (empty when it can be solved).
+    A view counts for a camera when the board's detector found it there (`in_view_words`: a
+    ChArUco board's partial view counts, every other board must be whole)."""
     problems = []
+    need = in_view_words(board)
     for side in ("left", "right"):
         seen = _seen(captures, side)
         if len(seen) < spec.min_captures:
             problems.append(
-                f"the {side} camera saw the whole board in {len(seen)} views, "
-                f"{spec.min_captures} are needed; keep the whole board inside its image"
+                f"the {side} camera saw {need} in {len(seen)} views, "
+                f"{spec.min_captures} are needed; keep {need} inside its image"
             )
         if spec.name != "intrinsics" or not seen:
             continue

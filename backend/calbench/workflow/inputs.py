@@ -23,7 +23,7 @@ from calbench.workflow.capture import dot_key
 from calbench.workflow.checks import check_views
 from calbench.workflow.procedures import StepSpec
 from calbench.workflow.rig import nominal_of, plate_of
-from calbench.workflow.targets import default_target, target_to_dict
+from calbench.workflow.targets import target_to_dict
 
 
 def _frames(db: Session, session_id: int, spec: StepSpec) -> list[Capture]:
@@ -75,10 +75,11 @@ def solver_inputs(
     results = sessions.step_results(db, session_id)
     if spec.capture in ("views", "pose"):
         caps = _frames(db, session_id, spec)
-        problems = check_views(caps, spec)
+        board = sessions.step_target(db, cal, spec)
+        problems = check_views(caps, spec, board)
         if problems:
             raise InvalidInputError(f"step {name} is not ready to solve: " + "; ".join(problems))
-        inputs: dict[str, Any] = {"target": target_to_dict(default_target(spec.target)),
+        inputs: dict[str, Any] = {"target": target_to_dict(board),
                                   "captures": _frame_inputs(caps)}
         if name == "stereo":
             inputs["intrinsics"] = {k: _need(results, "intrinsics", name)[k]

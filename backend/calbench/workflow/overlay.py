@@ -22,7 +22,7 @@ from calbench.vision.camera import CameraModel, project_points
 from calbench.vision.stereo import board_pose, target_points
 from calbench.viz.overlay import overlay_points
 from calbench.workflow import sessions
-from calbench.workflow.targets import default_target
+from calbench.workflow.targets import board_words
 
 
 def _predicted(camera: CameraModel | None, obj: NDArray[np.float64],
@@ -53,9 +53,10 @@ def capture_overlay(
     if capture is None or side not in capture.images:
         raise NotFoundError(f"step {name} of session {session_id} has no {side} image {seq}")
     image = decode_image(blobs.get(capture.images[side]), f"capture {seq} ({side})")
-    found = target_points(image, default_target(spec.target))
+    board = sessions.step_target(db, cal, spec)
+    found = target_points(image, board)
     if found is None:
-        raise ConflictError(f"the {spec.target} is not found whole in {side} image {seq}")
+        raise ConflictError(f"{board_words(board)} is not found in {side} image {seq}")
     obj, uv = found
     result = sessions.result_document(db, step)
     after_doc = result if result is not None and "left" in result else None

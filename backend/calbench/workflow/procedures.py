@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from calbench.errors import InvalidInputError
+from calbench.vision.targets import Board, CharucoTarget
+from calbench.workflow.targets import board_words, in_view_words
 
 PRESS = 0.004
 """The marker spring's compression aimed at when touching off, m (seed 000 §4: the dial gauge
@@ -26,7 +28,10 @@ class StepSpec:
     capture: "views" (stereo frames of a board in many poses), "pose" (one stereo frame of the
     board at its reference setting), "dots" (marker dots driven by the arm and read), or ""
     (nothing is captured: the step only solves). target: the board the step uses
-    ("checkerboard", "dotgrid", "circular"); views: how many the automatic sequence presents.
+    ("board": the module's board setting, see workflow/targets.py; "dotgrid", "circular");
+    views: how many the automatic sequence presents. `instructions` may name the board as
+    {board} (with its size), {board_name} and {in_view} (what a view must show of it), and
+    hold {edges} (a ChArUco board's advice to reach the image's edges): see `text`.
     """
 
     name: str
@@ -38,6 +43,17 @@ class StepSpec:
     min_captures: int = 0
     views: int = 0
     solver: str = ""
+
+    def text(self, board: Board) -> str:
+        """The instructions for a module whose board setting is `board` (the seed's words for
+        the seed's checkerboard)."""
+        edges = (" A ChArUco board may leave the image in part: let it, so that its corners "
+                 "reach the edges of each image, where the lens distortion is largest."
+                 if isinstance(board, CharucoTarget) else "")
+        words = board_words(board)
+        return (self.instructions.replace("{board}", words)
+                .replace("{board_name}", words.split(" (")[0])
+                .replace("{in_view}", in_view_words(board)).replace("{edges}", edges))
 
 
 @dataclass(frozen=True)
@@ -77,20 +93,20 @@ FULL = Procedure(
             name="intrinsics",
             title="Camera intrinsics",
             instructions=(
-                "Install the checkerboard (A1, 80 mm squares, 9x6 vertices) on the constraint "
-                "plate. Take views at multiple orientations, tilting the plate with the ball head "
-                "and moving it between views, so that the board covers the entire field of view "
-                "of both cameras, near the corners too; about 50 views (at least 15 in which each "
-                "camera sees the whole board). Hold the board still for each capture."
+                "Install {board} on the constraint plate. Take views at multiple orientations, "
+                "tilting the plate with the ball head and moving it between views, so that the "
+                "board covers the entire field of view of both cameras, near the corners too; "
+                "about 50 views (at least 15 in which each camera sees {in_view}).{edges} Hold "
+                "the board still for each capture."
             ),
-            capture="views", target="checkerboard", min_captures=15, views=30,
+            capture="views", target="board", min_captures=15, views=30,
             solver="intrinsics",
         ),
         StepSpec(
             name="stereo",
             title="Stereo rig",
             instructions=(
-                "Replace the checkerboard by the board with the grid of dots (13 x 17 dots, 50 mm "
+                "Replace {board_name} by the board with the grid of dots (13 x 17 dots, 50 mm "
                 "apart). Capture it with both cameras in several orientations, tilted with the "
                 "ball head; every dot must be seen by both cameras."
             ),

@@ -18,7 +18,9 @@ from calbench.store import modules as module_repo
 from calbench.store import results as result_repo
 from calbench.store import sessions as session_repo
 from calbench.store.models import CalSession, Step
+from calbench.vision.targets import Board
 from calbench.workflow.procedures import Procedure, StepSpec, procedure
+from calbench.workflow.targets import check_board_setting, module_board, step_board
 
 OPEN_STATES = ("ready", "capturing", "failed", "stale")
 
@@ -46,6 +48,42 @@ def get_session(db: Session, session_id: int) -> tuple[CalSession, Procedure]:
     if cal is None:
         raise NotFoundError(f"session {session_id} does not exist")
     return cal, procedure(cal.kind)
+
+
+def get_module_or_404(db: Session, module_id: str) -> None:
+    """NotFoundError when module `module_id` does not exist."""
+    if module_repo.get_module(db, module_id=module_id) is None:
+        raise NotFoundError(f"module {module_id!r} does not exist")
+
+
+def board_of(db: Session, module_id: str) -> Board:
+    """The board module `module_id`'s technicians use (its board setting)."""
+    module = module_repo.get_module(db, module_id=module_id)
+    return module_board({} if module is None else module.board)
+
+
+def set_board(db: Session, *, module_id: str, setting: object) -> Board:
+    """Set module `module_id`'s board setting after checking it (`check_board_setting`); a
+    module with an open session keeps its board (ConflictError), so that one session's views
+    are all of one board. Nothing is stored when anything is refused."""
+    get_module_or_404(db, module_id)
+    checked = check_board_setting(setting)
+    open_ids = [s.id for s in session_repo.list_sessions(db, module_id=module_id)
+                if s.state == "open"]
+    if open_ids:
+        raise ConflictError(
+            f"module {module_id} has open session {open_ids[0]}: finish or abandon it before "
+            "changing the board its technicians use"
+        )
+    module_repo.set_board(db, module_id=module_id, board=checked)
+    return module_board(checked)
+
+
+def step_target(db: Session, cal: CalSession, spec: StepSpec) -> Board:
+    """The board step `spec` of session `cal` shows the cameras (workflow/targets.py
+    `step_board`: the module's board for the intrinsics, the seed's dot grid after)."""
+    module = module_repo.get_module(db, module_id=cal.module_id)
+    return step_board(spec.target, {} if module is None else module.board)
 
 
 def get_step(db: Session, session_id: int, name: str) -> tuple[CalSession, StepSpec, Step]:

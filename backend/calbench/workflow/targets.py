@@ -3,8 +3,14 @@
 "dot_radius": 0.008}, {"kind": "charuco", "cols": 5, "rows": 7, "square": 0.04, "marker": 0.02,
 "dictionary": "DICT_6X6_250"} or {"kind": "circles" | "acircles", "cols": 4, "rows": 11,
 "square": 0.02, "dot_radius": null}, the fields of the command line's board options
-(FORMATS.md); `board` names a module's default (seed 000 §4: the 9x6 checkerboard of 80 mm
-squares and the 17x13 grid of dots 50 mm apart)."""
+(FORMATS.md).
+
+A module's `board` setting (store `Module.board`) is one such dict: the board its technicians
+show the cameras in the steps whose target is "board" (the intrinsics); {} (never set) and the
+human-readable strings of older rows read as the seed's 9x6 checkerboard of 80 mm squares. The
+stereo, camera-to-world and marker steps keep the seed's 17x13 grid of dots 50 mm apart: the
+marker draws on it and the world frame is its centre (seed 000 §4).
+"""
 
 from __future__ import annotations
 
@@ -12,9 +18,21 @@ from collections.abc import Mapping
 from typing import Any
 
 from calbench.errors import InvalidInputError
+from calbench.vision.detect.charuco import MIN_CORNERS
 from calbench.vision.targets import Board, CharucoTarget, Checkerboard, CircleGrid, DotGrid
 
+BOARD_STEPS = ("board", "checkerboard", "dotgrid")
+"""The step targets that are boards the cameras detect (`step_board`)."""
 KINDS = ("checkerboard", "dotgrid", "charuco", "circles", "acircles")
+FIELDS = {
+    "checkerboard": {"cols", "rows", "square"},
+    "dotgrid": {"cols", "rows", "square", "dot_radius"},
+    "charuco": {"cols", "rows", "square", "marker", "dictionary"},
+    "circles": {"cols", "rows", "square", "dot_radius"},
+    "acircles": {"cols", "rows", "square", "dot_radius"},
+}
+MAX_POINTS = 2000
+"""More features than this is no board a camera resolves (a typo in cols or rows)."""
 
 
 def target_to_dict(target: Board) -> dict[str, Any]:
@@ -54,6 +72,87 @@ def target_from_dict(d: Mapping[str, Any]) -> Board:
     raise InvalidInputError(f"unknown board kind {kind!r}; use one of {', '.join(KINDS)}")
 
 
-def default_target(kind: str) -> Checkerboard | DotGrid:
-    """The seed's board of a kind ("checkerboard" or "dotgrid")."""
-    return DotGrid() if kind == "dotgrid" else Checkerboard()
+def check_board_setting(d: object) -> dict[str, Any]:
+    """A module's board setting checked and in its stored form: a dict of one of KINDS with
+    exactly its fields, whole numbers of rows and columns, sizes in metres that are positive
+    and below 1 m; InvalidInputError naming the first problem."""
+    if not isinstance(d, Mapping):
+        raise InvalidInputError(f"a board is a JSON object with a kind, got {d!r}")
+    kind = d.get("kind")
+    if kind not in FIELDS:
+        raise InvalidInputError(f"unknown board kind {kind!r}; use one of {', '.join(KINDS)}")
+    extra = sorted(set(d) - FIELDS[kind] - {"kind"})
+    if extra:
+        raise InvalidInputError(
+            f"a {kind} board has no field {', '.join(extra)}; its fields are "
+            + ", ".join(sorted(FIELDS[kind]))
+        )
+    for key in ("cols", "rows"):
+        v = d.get(key)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InvalidInputError(f"board {key} must be a whole number, got {v!r}")
+    for key in ("square", "marker", "dot_radius"):
+        v = d.get(key)
+        if v is None and key != "square" and (key != "marker" or kind != "charuco"):
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
+            raise InvalidInputError(f"board {key} must be a length in metres, 0 < {key} < 1, "
+                                    f"got {v!r}")
+    board = target_from_dict(d)
+    if board.cols < 2 or board.rows < 2 or board.n_points > MAX_POINTS:
+        raise InvalidInputError(
+            f"a {board.cols}x{board.rows} {kind} board: a board has at least 2 rows and 2 "
+            f"columns and at most {MAX_POINTS} features"
+        )
+    return target_to_dict(board)
+
+
+def module_board(setting: Mapping[str, Any]) -> Board:
+    """The board of a module's stored setting: the seed's checkerboard when it names none ({}
+    or an older row's strings, which have no "kind")."""
+    return target_from_dict(setting) if "kind" in setting else Checkerboard()
+
+
+def step_board(target: str, setting: Mapping[str, Any]) -> Board:
+    """The board of a step's `target` ("board": the module's board setting; "dotgrid" and
+    "checkerboard": the seed's boards of that kind)."""
+    if target == "board":
+        return module_board(setting)
+    return DotGrid() if target == "dotgrid" else Checkerboard()
+
+
+def _mm(x: float) -> str:
+    return f"{x * 1e3:.4g} mm"
+
+
+def board_words(board: Board) -> str:
+    """The board named for a technician with its size, e.g. "the checkerboard (A1, 80 mm
+    squares, 9x6 vertices)" (the seed's words) or "the ChArUco board (5x7 squares of 40 mm,
+    20 mm markers of DICT_6X6_250)"."""
+    if isinstance(board, CharucoTarget):
+        return (f"the ChArUco board ({board.cols}x{board.rows} squares of {_mm(board.square)}, "
+                f"{_mm(board.marker)} markers of {board.dictionary})")
+    if isinstance(board, CircleGrid):
+        kind = "asymmetric" if board.asymmetric else "symmetric"
+        return (f"the {kind} circle grid ({board.cols}x{board.rows} circles, "
+                f"{_mm(board.spacing)} spacing)")
+    if isinstance(board, DotGrid):
+        return (f"the board with the grid of dots ({board.rows} x {board.cols} dots, "
+                f"{_mm(board.pitch)} apart)")
+    paper = "A1, " if board == Checkerboard() else ""
+    return (f"the checkerboard ({paper}{_mm(board.square)} squares, {board.cols}x{board.rows} "
+            "vertices)")
+
+
+def in_view_words(board: Board) -> str:
+    """What a view must show of `board` to count: a ChArUco board's corners carry their ids,
+    so part of it is enough; every other board must be seen whole."""
+    if isinstance(board, CharucoTarget):
+        return (f"at least {MIN_CORNERS} of the board's corners, not all on one line (part of "
+                "the board is enough)")
+    return "the whole board"
+
+
+def feature_words(board: Board) -> str:
+    """"corners" or "dots": what the detector finds on `board`."""
+    return "dots" if isinstance(board, DotGrid | CircleGrid) else "corners"

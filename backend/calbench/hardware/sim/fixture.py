@@ -16,12 +16,17 @@ from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import compose, invert, transform_points
 from calbench.hardware.protocols import DotReading
 from calbench.hardware.sim.module import SimModule
-from calbench.hardware.sim.plate import PlateSetting
+from calbench.hardware.sim.plate import PlateSetting, Tool
+from calbench.hardware.sim.render_boards import partial_view
 from calbench.hardware.sim.views import board_views
 from calbench.robot.model import KinematicArm
-from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
+from calbench.vision.targets import Board, CharucoTarget, Checkerboard, CircularDotArray, DotGrid
 
 TARGETS = {"checkerboard": Checkerboard, "dotgrid": DotGrid, "circular": CircularDotArray}
+PARTIAL_EVERY = 3
+PARTIAL_FRACTION = 0.3
+"""Every PARTIAL_EVERY-th view of a ChArUco board is slid this fraction of the board outwards,
+off the image's edge, as a technician does with a board that is found in part."""
 
 
 def plate_setting_for(
@@ -40,6 +45,14 @@ def plate_setting_for(
     return PlateSetting(height=h_ref + float(dh), tilt=tuple(tilt), shift=(float(sx), float(sy)))
 
 
+def _off_edge(T_r_g: NDArray[np.float64], board: Board) -> NDArray[np.float64]:
+    """The view T_r_g with the board slid PARTIAL_FRACTION of its size in its own plane away
+    from the camera's axis, so that it leaves the image at the edge it was nearest."""
+    out_c = np.array([T_r_g[0, 3], T_r_g[1, 3], 0.0])  # away from the optical axis
+    direction = float(np.arctan2(out_c @ T_r_g[:3, 1], out_c @ T_r_g[:3, 0]))
+    return partial_view(T_r_g, board, PARTIAL_FRACTION, direction)
+
+
 class SimFixture:
     """The Fixture of one simulated module; `seed` fixes the views and the reading noise."""
 
@@ -48,20 +61,23 @@ class SimFixture:
         self._rng = np.random.default_rng([seed, 23])
         self._views: dict[tuple[str, int], list[NDArray[np.float64]]] = {}
 
-    def _target(self, name: str) -> PlanarTarget:
+    def _target(self, name: str | Board) -> Tool:
+        if not isinstance(name, str):
+            return name
         if name not in TARGETS:
             raise InvalidInputError(f"the plate holds {', '.join(TARGETS)}, not {name!r}")
         return TARGETS[name]()
 
-    def mount(self, target: str, *, height: float) -> None:
-        """Mount `target` on the plate, level, at `height` m."""
+    def mount(self, target: str | Board, *, height: float) -> None:
+        """Mount `target` (a seed tool's name or a board) on the plate, level, at `height` m."""
         self.module.plate.mount(self._target(target), PlateSetting(height=height))
 
     def present_view(self, k: int, n: int) -> None:
         """Set the plate so the mounted board is in the k-th of n views seen whole by both
-        cameras, at 90 to 55 % of the image width (a technician's spread of tilts)."""
+        cameras, at 90 to 55 % of the image width (a technician's spread of tilts); a ChArUco
+        board's every PARTIAL_EVERY-th view is slid part way off the image (`_off_edge`)."""
         target = self.module.plate.target
-        key = (type(target).__name__, n)
+        key = (target, n)
         if key not in self._views:
             rig = self.module.spec.rig
             fill = target.extent[0] * rig.right.fx / rig.right.image_size[0]
@@ -70,6 +86,8 @@ class SimFixture:
                 distance=(1.1 * fill, 1.8 * fill), also_seen_by=[(rig.left, invert(rig.T_r_l))],
             )
         T_r_g = self._views[key][k % n]
+        if isinstance(target, CharucoTarget) and k % PARTIAL_EVERY == PARTIAL_EVERY - 1:
+            T_r_g = _off_edge(T_r_g, target)
         plate = self.module.plate
         T_w_g = compose(self.module.rig.T_w_r(), T_r_g)
         self.module.plate.setting = plate_setting_for(T_w_g, plate.T_w_ref, plate.h_ref)

@@ -2,7 +2,8 @@
 
 The plate hangs from a subframe through a ball head, at an adjustable height h (700, 800 or
 900 mm above the robot base in the seed) and orientation, and holds one calibration tool: the
-9x6 checkerboard (80 mm), the 17x13 dot grid (50 mm) or the circular verification array; the
+9x6 checkerboard (80 mm), the 17x13 dot grid (50 mm), the circular verification array, or the
+board a module's technicians use instead of the checkerboard (a ChArUco board, a circle grid); the
 tool is a calibration target, so its frame is g (DESIGN.md). The world frame is the tool's
 frame (centre of the tool, x along its rows, z up into the plate, away from the cameras below)
 with the plate at its reference setting (h_ref, level).
@@ -23,7 +24,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from calbench.errors import InvalidInputError
 from calbench.geometry.se3 import compose, from_rotvec_t, invert, transform_points
-from calbench.vision.targets import Checkerboard, CircularDotArray, DotGrid, PlanarTarget
+from calbench.vision.targets import Board, Checkerboard, PlanarTarget
+
+Tool = PlanarTarget | Board
+"""What the plate holds: the seed's tools or any board (ChArUco, circle grids)."""
 
 SEED_HEIGHTS = (0.7, 0.8, 0.9)
 
@@ -65,15 +69,15 @@ class ConstraintPlate:
     """The plate and its tool; `T_w_ref` is the tool pose at (h_ref, level) in the world frame
     (the identity for a single module; a harvester's modules share one world frame)."""
 
-    target: PlanarTarget = field(default_factory=Checkerboard)
+    target: Tool = field(default_factory=Checkerboard)
     setting: PlateSetting = field(default_factory=PlateSetting)
     h_ref: float = 0.8
     T_w_ref: NDArray[np.float64] = field(default_factory=lambda: np.eye(4))
     marker: MarkerSpec = field(default_factory=MarkerSpec)
 
-    def mount(self, target: PlanarTarget, setting: PlateSetting | None = None) -> None:
+    def mount(self, target: Tool, setting: PlateSetting | None = None) -> None:
         """Put a tool on the plate (and optionally set height and orientation)."""
-        if not isinstance(target, Checkerboard | DotGrid | CircularDotArray):
+        if not isinstance(target, PlanarTarget | Board):
             raise InvalidInputError(f"the plate holds a planar target, got {type(target).__name__}")
         self.target = target
         if setting is not None:

@@ -30,6 +30,15 @@ from calbench.vision.targets import Board
 
 TEXELS_PER_M = 10000.0
 """Default texture resolution: 0.1 mm texels."""
+MAX_TEXELS = 4096
+"""The longest side of a texture `board_texels_per_m` allows (a large board's 0.1 mm texture
+would take hundreds of MB)."""
+
+
+def board_texels_per_m(board: Board, max_texels: int = MAX_TEXELS) -> float:
+    """TEXELS_PER_M, or fewer so that the board's paper fits `max_texels` texels (an A1 board:
+    0.2 mm texels, still a small fraction of a pixel where it fills the image)."""
+    return min(TEXELS_PER_M, max_texels / max(board_layout(board).size))
 
 
 @lru_cache(maxsize=8)

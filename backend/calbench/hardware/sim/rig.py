@@ -22,8 +22,11 @@ from calbench.geometry.se3 import compose, invert
 from calbench.hardware.protocols import StereoFrame
 from calbench.hardware.sim.faults import SimFaults
 from calbench.hardware.sim.render import Lighting, ray_grid, render_target
+from calbench.hardware.sim.render_boards import board_texels_per_m, render_board
 from calbench.vision.camera import CameraModel
-from calbench.vision.targets import PlanarTarget
+from calbench.vision.targets import Board, PlanarTarget
+
+Tool = PlanarTarget | Board
 
 # A scene renders one camera's view: (camera, T_c_w, rng) -> uint8 BGR image.
 Scene = Callable[[CameraModel, NDArray[np.float64], np.random.Generator], NDArray[np.uint8]]
@@ -112,10 +115,17 @@ class SimStereoRig:
         )
 
     def target_image(
-        self, camera: CameraModel, target: PlanarTarget, T_c_g: NDArray[np.float64]
+        self, camera: CameraModel, target: Tool, T_c_g: NDArray[np.float64]
     ) -> NDArray[np.uint8]:
-        """One camera's image of `target` at T_c_g (target frame to camera frame)."""
+        """One camera's image of `target` at T_c_g (target frame to camera frame): the seed's
+        tools through the exact-coverage `render_target`, any other board (ChArUco, circle
+        grids) through its printed layout (`render_board`, without the lighting's gain field)."""
         r = self.render
+        if not isinstance(target, PlanarTarget):
+            return render_board(camera, target, T_c_g, supersample=r.supersample,
+                                blur_sigma_px=r.blur_sigma_px, noise_std=r.noise_std,
+                                lighting=r.lighting, rng=self._rng,
+                                texels_per_m=board_texels_per_m(target))
         return render_target(
             camera,
             target,

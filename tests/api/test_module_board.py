@@ -1,0 +1,141 @@
+"""A module's board setting through HTTP: read and set by a technician, bad settings refused
+with the reason and nothing stored changed; a simulated module set to a ChArUco board (and
+one set to an asymmetric circle grid) calibrates its cameras' intrinsics in the workbench, the
+live frame detects its board, the step's instructions name it, and the ChArUco board's partial
+views count towards the step and its coverage of the image's edges."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from calbench.api.app import create_app
+from calbench.viz.coverage import coverage_map
+from tests.api.conftest import Clients, make_settings, run_and_solve
+
+CHARUCO = {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.052,
+           "dictionary": "DICT_4X4_50"}
+ACIRCLES = {"kind": "acircles", "cols": 7, "rows": 5, "square": 0.05, "dot_radius": None}
+SEED = {"kind": "checkerboard", "cols": 9, "rows": 6, "square": 0.08}
+F_REL, C_PX = 0.003, 1.0
+"""The bounds the seed's checkerboard calibration meets (tests/api/test_full_calibration.py):
+the solver's own std is a few hundredths of a pixel here, below the renderer's and the circle
+centroids' small systematic errors, so it is no bound for them."""
+
+
+@pytest.fixture(scope="module")
+def clients(tmp_path_factory: pytest.TempPathFactory):
+    app = create_app(make_settings(tmp_path_factory.mktemp("board"), sim=3), pages=False)
+    with TestClient(app) as base:
+        yield Clients(app, base)
+
+
+def test_a_module_reads_the_seeds_checkerboard_until_its_board_is_set(clients) -> None:
+    got = clients["viewer"].get("/api/v1/modules/m3/board")
+    assert got.status_code == 200, got.text
+    assert got.json()["board"] == SEED
+    assert got.json()["words"] == "the checkerboard (A1, 80 mm squares, 9x6 vertices)"
+
+
+@pytest.mark.parametrize(("body", "match"), [
+    ({"kind": "hexagons"}, "unknown board kind 'hexagons'"),
+    ({**CHARUCO, "marker": 0.08}, "smaller than the square"),
+    ({**CHARUCO, "dictionary": "DICT_9X9_1"}, "unknown ArUco dictionary"),
+    ({**SEED, "cols": "nine"}, "cols must be a whole number"),
+    ({**SEED, "square": 0}, "square must be a length"),
+    ({**SEED, "squares": 0.08}, "no field squares"),
+])
+def test_a_bad_board_is_refused_with_the_reason_and_nothing_changes(clients, body, match) -> None:
+    tech = clients["technician"]
+    before = tech.get("/api/v1/modules/m3/board").json()
+    got = tech.put("/api/v1/modules/m3/board", json=body)
+    assert got.status_code == 422, got.text
+    assert match in got.json()["detail"]
+    assert tech.get("/api/v1/modules/m3/board").json() == before
+
+
+def test_only_a_technician_sets_a_board_and_only_of_a_module_that_exists(clients) -> None:
+    assert clients["viewer"].put("/api/v1/modules/m3/board", json=CHARUCO).status_code == 403
+    assert clients["none"].put("/api/v1/modules/m3/board", json=CHARUCO).status_code == 401
+    assert clients["technician"].put("/api/v1/modules/m9/board", json=CHARUCO).status_code == 404
+    assert clients["viewer"].get("/api/v1/modules/m3/board").json()["board"] == SEED
+
+
+def test_a_module_with_an_open_session_keeps_its_board(clients) -> None:
+    tech = clients["technician"]
+    sid = tech.post("/api/v1/modules/m3/sessions", json={"kind": "full"}).json()["id"]
+    got = tech.put("/api/v1/modules/m3/board", json=CHARUCO)
+    assert got.status_code == 409, got.text
+    assert f"open session {sid}" in got.json()["detail"]
+    assert tech.get("/api/v1/modules/m3/board").json()["board"] == SEED
+
+
+def _intrinsics(clients, module_id: str, board: dict) -> dict:
+    tech = clients["technician"]
+    put = tech.put(f"/api/v1/modules/{module_id}/board", json=board)
+    assert put.status_code == 200, put.text
+    assert put.json()["board"] == board
+    sid = tech.post(f"/api/v1/modules/{module_id}/sessions", json={"kind": "full"}).json()["id"]
+    step = run_and_solve(tech, sid, "intrinsics")
+    assert step["state"] == "done", step
+    return {"step": step, "truth": tech.get(f"/api/v1/sim/modules/{module_id}/truth").json()}
+
+
+@pytest.fixture(scope="module")
+def charuco(clients) -> dict:
+    return _intrinsics(clients, "m1", CHARUCO)
+
+
+@pytest.fixture(scope="module")
+def acircles(clients) -> dict:
+    return _intrinsics(clients, "m2", ACIRCLES)
+
+
+def _assert_recovers_the_cameras(run: dict) -> None:
+    for side in ("left", "right"):
+        doc = run["step"]["result"][side]
+        K, K_true = np.asarray(doc["K"]), np.asarray(run["truth"]["stereo"][side]["K"])
+        for i in (0, 1):
+            assert abs(K[i, i] / K_true[i, i] - 1) < F_REL, (side, K, K_true)
+        assert np.hypot(*(K[:2, 2] - K_true[:2, 2])) < C_PX, (side, K, K_true)
+
+
+def test_a_charuco_module_recovers_its_cameras_intrinsics(charuco) -> None:
+    _assert_recovers_the_cameras(charuco)
+
+
+def test_a_circle_grid_module_recovers_its_cameras_intrinsics(acircles) -> None:
+    _assert_recovers_the_cameras(acircles)
+
+
+def test_the_steps_instructions_and_board_are_the_modules(charuco, acircles) -> None:
+    step = charuco["step"]
+    assert step["instructions"].startswith(
+        "Install the ChArUco board (8x6 squares of 70 mm, 52 mm markers of DICT_4X4_50)")
+    assert step["board"]["setting"] == CHARUCO
+    assert "part of the board is enough" in step["board"]["in_view"]
+    assert acircles["step"]["instructions"].startswith(
+        "Install the asymmetric circle grid (7x5 circles, 50 mm spacing)")
+    assert acircles["step"]["board"]["in_view"] == "the whole board"
+
+
+def test_a_charuco_boards_partial_views_count_with_their_corners_near_the_edges(charuco) -> None:
+    step, n_corners = charuco["step"], (8 - 1) * (6 - 1)
+    found = [c["found"]["right"] for c in step["captures"] if c["found"]["right"]["found"]]
+    partial = [f for f in found if f["n"] < n_corners]
+    assert len(found) >= 15 and partial, found
+    cov = step["coverage"]["right"]
+    assert len(cov["points"]) == sum(f["n"] for f in found)  # every found view's corners count
+    edges = coverage_map(cov["image_size"], [cov["points"]], edge_band=0.1).edge_counts
+    assert edges is not None and sum(edges.values()) > 0, edges
+
+
+def test_the_live_frame_detects_the_modules_charuco_board(clients, charuco) -> None:
+    rig = clients.app.state.calbench.rigs["m1"]
+    rig.fixture.present_view(0, 30)  # a whole view (the sequence ended on a partial one)
+    got = clients["viewer"].get("/api/v1/modules/m1/frame.jpg")
+    assert got.status_code == 200
+    assert got.headers["x-calbench-found"] == "1"
+    seed = clients["viewer"].get("/api/v1/modules/m1/frame.jpg?target=checkerboard")
+    assert seed.headers["x-calbench-found"] == "0"
