@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from tests.api.conftest import Clients, make_settings, run_and_solve
 
 from calbench.api.app import create_app
 from calbench.viz.coverage import coverage_map
-from tests.api.conftest import Clients, make_settings, run_and_solve
 
 CHARUCO = {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.052,
            "dictionary": "DICT_4X4_50"}

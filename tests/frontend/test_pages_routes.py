@@ -80,8 +80,21 @@ def test_figures_need_a_logged_in_reader(anonymous, viewer) -> None:
 def test_coverage_figures_carry_their_hint(viewer) -> None:
     out = viewer.post("/ui/figures/coverage_map", json={
         "image_size": [640, 480], "corners_px_list": [[[10, 10], [600, 400]]]}).json()
-    assert set(out) == {"figure", "counts", "empty_cells", "hint"}
-    assert "No corners yet" in out["hint"]
+    assert set(out) == {"figure", "counts", "empty_cells", "hint", "edge_counts"}
+    assert "No corners yet" in out["hint"] and out["edge_counts"] is None
+
+
+def test_a_coverage_map_with_an_edge_band_counts_the_corners_near_each_edge(viewer) -> None:
+    out = viewer.post("/ui/figures/coverage_map", json={
+        "image_size": [640, 480], "corners_px_list": [[[10, 10], [600, 400], [320, 470]]],
+        "edge_band": 0.1}).json()
+    assert out["edge_counts"] == {"left": 1, "right": 1, "top": 1, "bottom": 1}
+    assert "Corners within 10% of the edges: left 1, right 1, top 1, bottom 1." in out["hint"]
+    one = viewer.post("/ui/figures/coverage_map", json={
+        "image_size": [640, 480], "corners_px_list": [[[320, 240], [5, 240]]],
+        "edge_band": 0.1}).json()
+    assert one["edge_counts"] == {"left": 1, "right": 0, "top": 0, "bottom": 0}
+    assert "None yet at the right, top, bottom edge" in one["hint"]
 
 
 @pytest.mark.parametrize("name, body, status, words", [
