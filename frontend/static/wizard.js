@@ -112,7 +112,7 @@ async function loadStep() {
   $("captures-card").classList.toggle("hidden", !views);
   $("measurements-card").classList.toggle("hidden", !dots);
   setButtons(doc, spec);
-  if (views) startLive(spec.target); else stopLive();
+  if (views) startLive(spec.target, doc.board); else stopLive();
   if (views) renderCaptures(doc);
   if (views) renderCoverage(doc).catch((e) => console.warn("coverage", e));
   if (dots) Measurements.show(stepPath(W.current), doc, canWrite() && CAPTURING.includes(doc.state), refresh);
@@ -166,12 +166,15 @@ function frameStats(img, prev) {
   return { grey, diff };
 }
 
-function startLive(target) {
+/* The live view detects the step's board: "board" is the module's own (its words from the
+ * step document: a ChArUco board, a circle grid, the checkerboard). */
+function startLive(target, board) {
   if (W.live && W.live.target === target && W.live.module === W.session.module_id) return;
   stopLive();
   const live = { target, module: W.session.module_id, stop: false, prev: null, still: 0, armed: true, busy: false, url: null };
   W.live = live;
-  $("live-target").textContent = TARGET_NAMES[target] ? `(${TARGET_NAMES[target]})` : "";
+  const name = (board && board.words) || TARGET_NAMES[target];
+  $("live-target").textContent = name ? `(${name})` : "";
   const img = $("live-img"), badge = $("live-badge");
   const tick = async () => {
     if (live.stop) return;
@@ -221,7 +224,8 @@ async function capture(button, how = "manual") {
     const n = cap && cap.seq != null ? ` ${cap.seq}` : "";
     const f = (cap && cap.found) || {};
     const missed = ["left", "right"].filter((side) => f[side] && !f[side].found);
-    const note = missed.length ? ` (the ${missed.join(" and ")} camera did not see the whole board)` : "";
+    const need = (W.step && W.step.board && W.step.board.in_view) || "the whole board";
+    const note = missed.length ? ` (the ${missed.join(" and ")} camera did not see ${need})` : "";
     toast(`${how === "auto" ? "Auto-captured" : "Captured"} view${n}${note}.`, "ok");
     await refresh();
   } finally {
@@ -274,9 +278,14 @@ function renderCaptures(doc) {
 const COMPACT = { title: { text: "" }, margin: { l: 50, r: 10, t: 10, b: 40 }, height: 300 };
 
 /* The coverage of the views, per camera (viz.figures.coverage_map of the step's detected
- * points), and the spread of board tilts when the step document gives the views' tilts. */
+ * points), and the spread of board tilts when the step document gives the views' tilts. A
+ * ChArUco board's partial views reach the image's edges: its map counts the corners there. */
+const EDGE_BAND = 0.1;
 async function renderCoverage(doc) {
   const cov = doc.coverage || {};
+  const board = doc.board || {};
+  const features = board.features || (W.spec.target === "dotgrid" ? "dots" : "corners");
+  const edges = board.setting && board.setting.kind === "charuco" ? { edge_band: EDGE_BAND } : {};
   const sides = [["left", "coverage-plot", "coverage-hint"], ["right", "tilt-plot", "tilt-hint"]];
   // the right camera's tilts: the stereo frame's, which the technician's view follows
   let tilts = cov.tilts_deg || (cov.right && cov.right.tilts_deg) || null;
@@ -286,15 +295,15 @@ async function renderCoverage(doc) {
     const [side, plot, hint] = entry;
     const c = cov[side] || {};
     const title = document.querySelector(`#${plot}`).previousElementSibling;
-    title.textContent = `${W.spec.target === "checkerboard" ? "Corners" : "Dots"} seen over the ${side} image`;
+    title.textContent = `${features[0].toUpperCase() + features.slice(1)} seen over the ${side} image`;
     if (c.image_size && c.points && c.points.length) {
-      const map = await figure("coverage_map", { image_size: c.image_size, corners_px_list: [c.points] });
+      const map = await figure("coverage_map", { image_size: c.image_size, corners_px_list: [c.points], ...edges });
       await drawFigure(plot, map.figure, COMPACT);
       $(hint).textContent = map.hint;
     } else {
       Plotly.purge($(plot));
       $(plot).dataset.rendered = "";
-      $(hint).textContent = `No view yet in which the ${side} camera saw the whole board.`;
+      $(hint).textContent = `No view yet in which the ${side} camera saw ${board.in_view || "the whole board"}.`;
     }
   }
   if (tilts && tilts.length) {

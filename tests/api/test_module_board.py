@@ -114,7 +114,8 @@ def test_the_steps_instructions_and_board_are_the_modules(charuco, acircles) -> 
     assert step["instructions"].startswith(
         "Install the ChArUco board (8x6 squares of 70 mm, 52 mm markers of DICT_4X4_50)")
     assert step["board"]["setting"] == CHARUCO
-    assert "part of the board is enough" in step["board"]["in_view"]
+    assert step["board"]["in_view"] == "at least 6 of the board's corners, not all on one line"
+    assert "A ChArUco board may leave the image in part" in step["instructions"]
     assert acircles["step"]["instructions"].startswith(
         "Install the asymmetric circle grid (7x5 circles, 50 mm spacing)")
     assert acircles["step"]["board"]["in_view"] == "the whole board"

@@ -43,8 +43,8 @@ def test_too_few_views_are_counted_per_camera() -> None:
 def test_a_charuco_boards_partial_views_count_and_the_message_says_so() -> None:
     caps = [_capture(_grid(*CENTRES[k % 9])[:12], TILTS[k % 4]) for k in range(5)]
     problems = check_views(caps, FULL.step("intrinsics"), CharucoTarget())
-    assert any("left camera saw at least 6 of the board's corners, not all on one line (part "
-               "of the board is enough) in 5 views" in p for p in problems), problems
+    assert any("left camera saw at least 6 of the board's corners, not all on one line in 5 "
+               "views" in p for p in problems), problems
 
 
 def test_an_unreached_corner_of_the_image_is_named() -> None:

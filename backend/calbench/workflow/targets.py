@@ -146,10 +146,10 @@ def board_words(board: Board) -> str:
 
 def in_view_words(board: Board) -> str:
     """What a view must show of `board` to count: a ChArUco board's corners carry their ids,
-    so part of it is enough; every other board must be seen whole."""
+    so part of it is enough (the detector's MIN_CORNERS, not on one line); every other board
+    must be seen whole."""
     if isinstance(board, CharucoTarget):
-        return (f"at least {MIN_CORNERS} of the board's corners, not all on one line (part of "
-                "the board is enough)")
+        return f"at least {MIN_CORNERS} of the board's corners, not all on one line"
     return "the whole board"
 
 
