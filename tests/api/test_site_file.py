@@ -7,18 +7,21 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlmodel import Session
 
 from calbench.api.app import create_app
+from calbench.errors import InvalidInputError
 from calbench.hardware.sim import get_module
 from calbench.io.robot_format import robot_to_dict
+from calbench.settings import Settings
 from calbench.store import users
 
 from .conftest import make_settings
 
 
-def test_a_site_files_module_is_served_and_driven_dot_by_dot(tmp_path) -> None:
+def _site(tmp_path, board: str = "") -> Settings:
     spec = get_module("kiwifruit", 7, "m1").spec
     (tmp_path / "arm.json").write_text(json.dumps(robot_to_dict(spec.nominal)))
     rows = ", ".join(str(r) for r in spec.T_b_w_nominal.tolist())
@@ -41,10 +44,13 @@ seed = 7
 [modules.nominal]
 robot = "arm.json"
 T_b_w = [{rows}]
-""")
-    settings = make_settings(tmp_path / "data", sim=0).model_copy(
+{board}""")
+    return make_settings(tmp_path / "data", sim=0).model_copy(
         update={"site_file": tmp_path / "site.toml"})
-    app = create_app(settings, pages=False)
+
+
+def test_a_site_files_module_is_served_and_driven_dot_by_dot(tmp_path) -> None:
+    app = create_app(_site(tmp_path), pages=False)
     with TestClient(app) as client:
         with Session(app.state.calbench.engine) as db:
             token, _ = users.create_token(db, role="technician", label="site")
@@ -58,3 +64,31 @@ T_b_w = [{rows}]
                            json={"height": 0.8, "dot": 110})
         assert made.status_code == 201, made.text
         assert client.get("/api/v1/modules/k1/status").json()["harvester"] == "test bench"
+
+
+BOARD = """[modules.board]
+kind = "charuco"
+cols = 8
+rows = 6
+square = 0.07
+marker = 0.052
+dictionary = "DICT_4X4_50"
+"""
+
+
+def test_a_site_file_names_a_modules_board(tmp_path) -> None:
+    app = create_app(_site(tmp_path, BOARD), pages=False)
+    with TestClient(app) as client:
+        with Session(app.state.calbench.engine) as db:
+            token, _ = users.create_token(db, role="scheduler", label="site")
+        client.headers["Authorization"] = f"Bearer {token}"
+        got = client.get("/api/v1/modules/k1/board").json()
+        assert got["board"] == {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07,
+                                "marker": 0.052, "dictionary": "DICT_4X4_50"}
+
+
+def test_a_site_files_bad_board_is_refused_naming_the_module(tmp_path) -> None:
+    app = create_app(_site(tmp_path, BOARD.replace("0.052", "0.09")), pages=False)
+    with pytest.raises(InvalidInputError, match="module k1's board: .*smaller than the square"):
+        with TestClient(app):
+            pass

@@ -7,7 +7,6 @@ from __future__ import annotations
 import re
 
 import pytest
-
 from tests.frontend.test_pages_browser import JOB_TIMEOUT_MS, _click_and_wait_job, _open_step
 
 pytestmark = pytest.mark.slow
