@@ -132,11 +132,14 @@ def test_a_charuco_boards_partial_views_count_with_their_corners_near_the_edges(
     assert edges is not None and sum(edges.values()) > 0, edges
 
 
-def test_the_live_frame_detects_the_modules_charuco_board(clients, charuco) -> None:
-    rig = clients.app.state.calbench.rigs["m1"]
-    rig.fixture.present_view(0, 30)  # a whole view (the sequence ended on a partial one)
-    got = clients["viewer"].get("/api/v1/modules/m1/frame.jpg")
-    assert got.status_code == 200
+@pytest.mark.parametrize("module_id", ["m1", "m2"])
+def test_the_live_frame_detects_the_modules_board(clients, charuco, acircles, module_id) -> None:
+    rig = clients.app.state.calbench.rigs[module_id]
+    rig.fixture.present_view(0, 30)  # a whole view (a ChArUco sequence ends on a partial one)
+    got = clients["viewer"].get(f"/api/v1/modules/{module_id}/frame.jpg")
+    assert got.status_code == 200 and got.headers["content-type"] == "image/jpeg"
     assert got.headers["x-calbench-found"] == "1"
-    seed = clients["viewer"].get("/api/v1/modules/m1/frame.jpg?target=checkerboard")
+    seed = clients["viewer"].get(f"/api/v1/modules/{module_id}/frame.jpg?target=checkerboard")
     assert seed.headers["x-calbench-found"] == "0"
+    bare = clients["viewer"].get(f"/api/v1/modules/{module_id}/frame.jpg?target=none")
+    assert "x-calbench-found" not in bare.headers

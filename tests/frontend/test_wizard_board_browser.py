@@ -41,6 +41,9 @@ def test_the_wizard_guides_a_charuco_module_through_its_intrinsics(
     # the figures drawn from every view of the sequence (not from a refresh in its middle)
     page.wait_for_function("() => document.querySelectorAll('#tilt-plot .scatterlayer .point')"
                            ".length >= 20", timeout=60_000)
+    # the simulated board holds still between frames: auto-capture would take it
+    page.wait_for_function("() => document.getElementById('live-badge').textContent"
+                           ".includes('still')", timeout=60_000)
     hint = page.inner_text("#coverage-hint")
     assert "Corners within 10% of the edges" in hint, hint
     assert page.inner_text("#coverage-plot").strip() != ""

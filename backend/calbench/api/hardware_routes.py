@@ -65,8 +65,9 @@ def frame(module_id: str, state: StateDep, db: DbDep,
     `target` drawn (green when the board is found, red otherwise) as JPEG; "board" is the
     module's board setting. X-Calbench-Found: 1 when both cameras found it."""
     rig = state.rig(module_id)
-    board = None if target == "none" else step_board(target, {}) if target != "board" \
-        else sessions.board_of(db, module_id)
+    board = None
+    if target != "none":
+        board = sessions.board_of(db, module_id) if target == "board" else step_board(target, {})
     shot = rig.camera.capture()
     halves, found = [], []
     for image in (shot.left, shot.right):

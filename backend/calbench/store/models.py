@@ -95,7 +95,9 @@ class ApiToken(SQLModel, table=True):
 
 class Module(SQLModel, table=True):
     """A module of a harvester (stereo rig plus arm); modules of a harvester share its world
-    frame. `hardware` holds the robot and camera adapter settings, `board` the target."""
+    frame. `hardware` holds the robot and camera adapter settings, `board` the board its
+    technicians use for the intrinsics (workflow/targets.py's stored form; {} for the seed's
+    checkerboard)."""
 
     id: str = Field(primary_key=True)
     name: str

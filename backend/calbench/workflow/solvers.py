@@ -39,7 +39,7 @@ from calbench.vision.stereo import (
 )
 from calbench.vision.targets import Board, dot_radius
 from calbench.workflow.procedures import PRESS
-from calbench.workflow.targets import target_from_dict
+from calbench.workflow.targets import in_view_words, target_from_dict
 
 
 class Blobs(Protocol):
@@ -79,12 +79,12 @@ def target_from_dict_name(inputs: Mapping[str, Any]) -> str:
     return str(inputs["target"].get("kind", "board"))
 
 
-def _camera_doc(side: str, size, found, seqs: list[int]) -> dict[str, Any]:
+def _camera_doc(side: str, size, found, seqs: list[int], target: Board) -> dict[str, Any]:
     ok = [i for i, d in enumerate(found) if d is not None]
     if len(ok) < 3:
         raise DegenerateDataError(
-            f"the board was found in only {len(ok)} {side} views; capture at least 15, the whole "
-            "board inside the image"
+            f"the board was found in only {len(ok)} {side} views; capture at least 15, with "
+            f"{in_view_words(target)} inside the image"
         )
     result = calibrate_intrinsics([found[i][0] for i in ok], [found[i][1] for i in ok], size)
     names = [f"view {seqs[i]}" for i in ok]
@@ -105,8 +105,9 @@ def _camera_doc(side: str, size, found, seqs: list[int]) -> dict[str, Any]:
 
 
 def solve_intrinsics(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
-    """Both cameras' intrinsics from the checkerboard views (seed 000 §4.1): per camera the
-    views in which it saw the whole board; {"left": camera@1, "right": camera@1} with the
+    """Both cameras' intrinsics from the views of the module's board (seed 000 §4.1, any board
+    of workflow/targets.py): per camera the views in which its detector found the board (a
+    ChArUco board's partial views too); {"left": camera@1, "right": camera@1} with the
     per-view RMS and the corners (for the coverage map)."""
     target = target_from_dict(inputs["target"])
     seqs = [int(c["seq"]) for c in inputs["captures"]]
@@ -114,7 +115,7 @@ def solve_intrinsics(inputs: Mapping[str, Any], ctx: Context) -> dict[str, Any]:
     for j, side in enumerate(("left", "right")):
         size, found = _detect_side(inputs, ctx, side, target, 0.45 * j, 0.4)
         ctx.progress(0.45 * j + 0.4, f"calibrating the {side} camera")
-        out[side] = _camera_doc(side, size, found, seqs)
+        out[side] = _camera_doc(side, size, found, seqs, target)
     return out
 
 
