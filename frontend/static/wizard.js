@@ -179,7 +179,8 @@ function startLive(target, board) {
   const tick = async () => {
     if (live.stop) return;
     try {
-      const q = target ? `?target=${encodeURIComponent(target)}` : "";
+      // "board": the board this session started with (the module's setting may have changed)
+      const q = target ? `?target=${encodeURIComponent(target)}` + (target === "board" ? `&session=${SID}` : "") : "";
       const res = await api(`/modules/${encodeURIComponent(live.module)}/frame.jpg${q}`, { raw: true });
       const found = res.headers.get("x-calbench-found") ?? res.headers.get("x-found");
       const blob = await res.blob();

@@ -62,15 +62,6 @@ def test_only_a_technician_sets_a_board_and_only_of_a_module_that_exists(clients
     assert clients["viewer"].get("/api/v1/modules/m3/board").json()["board"] == SEED
 
 
-def test_a_module_with_an_open_session_keeps_its_board(clients) -> None:
-    tech = clients["technician"]
-    sid = tech.post("/api/v1/modules/m3/sessions", json={"kind": "full"}).json()["id"]
-    got = tech.put("/api/v1/modules/m3/board", json=CHARUCO)
-    assert got.status_code == 409, got.text
-    assert f"open session {sid}" in got.json()["detail"]
-    assert tech.get("/api/v1/modules/m3/board").json()["board"] == SEED
-
-
 def _intrinsics(clients, module_id: str, board: dict) -> dict:
     tech = clients["technician"]
     put = tech.put(f"/api/v1/modules/{module_id}/board", json=board)
@@ -143,3 +134,20 @@ def test_the_live_frame_detects_the_modules_board(clients, charuco, acircles, mo
     assert seed.headers["x-calbench-found"] == "0"
     bare = clients["viewer"].get(f"/api/v1/modules/{module_id}/frame.jpg?target=none")
     assert "x-calbench-found" not in bare.headers
+
+
+def test_a_session_keeps_the_board_it_started_with(clients) -> None:
+    tech = clients["technician"]
+    before = tech.post("/api/v1/modules/m3/sessions", json={"kind": "full"}).json()["id"]
+    assert tech.put("/api/v1/modules/m3/board", json=ACIRCLES).status_code == 200
+    after = tech.post("/api/v1/modules/m3/sessions", json={"kind": "full"}).json()["id"]
+    old = tech.get(f"/api/v1/sessions/{before}/steps/intrinsics").json()
+    new = tech.get(f"/api/v1/sessions/{after}/steps/intrinsics").json()
+    assert old["board"]["setting"] == SEED and new["board"]["setting"] == ACIRCLES
+    assert old["instructions"].startswith("Install the checkerboard (A1, 80 mm squares")
+    stereo = tech.get(f"/api/v1/sessions/{after}/steps/stereo").json()
+    assert stereo["instructions"].startswith("Replace the asymmetric circle grid by the board")
+    assert stereo["board"]["setting"]["kind"] == "dotgrid"
+    live = clients["viewer"].get(f"/api/v1/modules/m3/frame.jpg?session={before}")
+    assert live.status_code == 200
+    assert clients["viewer"].get("/api/v1/modules/m3/frame.jpg?session=99999").status_code == 404

@@ -5,11 +5,11 @@ moves), the emergency stop, and the simulator's truth and power cycle (simulator
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import cv2
 import numpy as np
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Query, Response
 from pydantic import BaseModel, Field
 
 from calbench.api.deps import DbDep, StateDep
@@ -60,14 +60,21 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
 
 @router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)
 def frame(module_id: str, state: StateDep, db: DbDep,
-          target: Literal["board", "checkerboard", "dotgrid", "none"] = "board") -> Response:
+          target: Literal["board", "checkerboard", "dotgrid", "none"] = "board",
+          session: Annotated[int | None, Query(ge=1, le=2**62)] = None) -> Response:
     """The module's stereo frame now, left and right side by side, with the detections of
     `target` drawn (green when the board is found, red otherwise) as JPEG; "board" is the
-    module's board setting. X-Calbench-Found: 1 when both cameras found it."""
+    module's board setting, or with `session` the board that session started with.
+    X-Calbench-Found: 1 when both cameras found it."""
     rig = state.rig(module_id)
     board = None
-    if target != "none":
-        board = sessions.board_of(db, module_id) if target == "board" else step_board(target, {})
+    if target == "board" and session is not None:
+        cal, _ = sessions.get_session(db, session)
+        board = sessions.session_board(db, cal)
+    elif target == "board":
+        board = sessions.board_of(db, module_id)
+    elif target != "none":
+        board = step_board(target, {})
     shot = rig.camera.capture()
     halves, found = [], []
     for image in (shot.left, shot.right):

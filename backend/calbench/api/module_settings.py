@@ -10,6 +10,7 @@ from fastapi import APIRouter, Body
 
 from calbench.api.deps import DbDep
 from calbench.api.security import role
+from calbench.vision.targets import Board
 from calbench.workflow import sessions
 from calbench.workflow.targets import board_words, in_view_words, target_to_dict
 
@@ -19,7 +20,7 @@ BoardBody = Annotated[dict[str, Any], Body(examples=[
      "dictionary": "DICT_4X4_50"}])]
 
 
-def _board_doc(module_id: str, board) -> dict[str, Any]:
+def _board_doc(module_id: str, board: Board) -> dict[str, Any]:
     return {"module_id": module_id, "board": target_to_dict(board), "words": board_words(board),
             "in_view": in_view_words(board)}
 
@@ -31,8 +32,8 @@ def get_board(module_id: str, db: DbDep) -> dict[str, Any]:
     return _board_doc(module_id, sessions.board_of(db, module_id))
 
 
-@router.put("/modules/{module_id}/board", **role("technician"), responses={409: {}, 422: {}})
+@router.put("/modules/{module_id}/board", **role("technician"), responses={422: {}})
 def put_board(module_id: str, db: DbDep, board: BoardBody) -> dict[str, Any]:
-    """Set the module's board (refused with the reason, and nothing changed, when the board
-    is not a valid one or a session of the module is open)."""
+    """Set the module's board for the sessions started from now on (refused with the reason,
+    and nothing changed, when it is not a valid board)."""
     return _board_doc(module_id, sessions.set_board(db, module_id=module_id, setting=board))

@@ -23,6 +23,7 @@ from calbench.store import modules as module_repo
 from calbench.store import results as result_repo
 from calbench.store import sessions as session_repo
 from calbench.store.blobs import check_sha
+from calbench.vision.targets import Board
 from calbench.viz.overlay import draw_overlay
 from calbench.workflow import capture, inputs, overlay, publish, sessions
 from calbench.workflow.checks import check_views, coverage_cells
@@ -101,7 +102,7 @@ def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     board = sessions.step_target(db, cal, spec)
     view: dict[str, Any] = {
         "name": name, "title": spec.title,
-        "instructions": spec.text(sessions.board_of(db, cal.module_id)),
+        "instructions": spec.text(sessions.session_board(db, cal)),
         "state": step.state, "message": step.message, "needs": list(spec.needs),
         "capture": spec.capture, "target": spec.target, "min_captures": spec.min_captures,
         "board": _board_view(board) if spec.target in BOARD_STEPS else None,
@@ -118,7 +119,7 @@ def get_step(session_id: SessionId, name: str, db: DbDep) -> dict[str, Any]:
     return view
 
 
-def _board_view(board) -> dict[str, Any]:
+def _board_view(board: Board) -> dict[str, Any]:
     """The step's board for the pages: its stored form, its name in words, what it shows the
     detector (corners or dots) and what a view must show of it."""
     return {"setting": target_to_dict(board), "words": board_words(board),

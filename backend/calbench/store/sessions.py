@@ -41,9 +41,11 @@ def create_session(
     created_by: str = "",
     base_version: int | None = None,
     states: Mapping[str, str] | None = None,
+    data: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> CalSession:
     """A new session of module `module_id` with its steps in procedure order, all `locked`
-    except those `states` names, in one transaction."""
+    except those `states` names, each with the `data` given under its name ({} otherwise), in
+    one transaction."""
     if kind not in SESSION_KINDS:
         raise InvalidInputError(f"session kind {kind!r} is not one of {', '.join(SESSION_KINDS)}")
     if session.get(Module, module_id) is None:
@@ -61,7 +63,8 @@ def create_session(
     assert cal.id is not None
     for position, name in enumerate(steps):
         state = states.get(name, "locked")
-        session.add(Step(session_id=cal.id, name=name, position=position, state=state))
+        session.add(Step(session_id=cal.id, name=name, position=position, state=state,
+                         data=dict((data or {}).get(name, {}))))
     session.commit()
     session.refresh(cal)
     return cal

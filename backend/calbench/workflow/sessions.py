@@ -20,7 +20,13 @@ from calbench.store import sessions as session_repo
 from calbench.store.models import CalSession, Step
 from calbench.vision.targets import Board
 from calbench.workflow.procedures import Procedure, StepSpec, procedure
-from calbench.workflow.targets import check_board_setting, module_board, step_board
+from calbench.workflow.targets import (
+    check_board_setting,
+    module_board,
+    step_board,
+    target_from_dict,
+    target_to_dict,
+)
 
 OPEN_STATES = ("ready", "capturing", "failed", "stale")
 
@@ -37,9 +43,13 @@ def start_session(db: Session, *, module_id: str, kind: str, user: str) -> CalSe
             f"module {module_id} has no published calibration: run a full calibration first"
         )
     states = {s.name: "ready" for s in proc.steps if not s.needs}
+    # the module's board, frozen for the session: a later change of the setting is the next
+    # session's, so one session's views are all of one board
+    board = {"board": target_to_dict(board_of(db, module_id))}
     return session_repo.create_session(
         db, module_id=module_id, kind=kind, steps=[s.name for s in proc.steps],
         created_by=user, base_version=None if base is None else base.version, states=states,
+        data={s.name: board for s in proc.steps if s.target == "board"},
     )
 
 
@@ -63,27 +73,31 @@ def board_of(db: Session, module_id: str) -> Board:
 
 
 def set_board(db: Session, *, module_id: str, setting: object) -> Board:
-    """Set module `module_id`'s board setting after checking it (`check_board_setting`); a
-    module with an open session keeps its board (ConflictError), so that one session's views
-    are all of one board. Nothing is stored when anything is refused."""
+    """Set module `module_id`'s board setting after checking it (`check_board_setting`);
+    nothing is stored when it is refused. Sessions started before keep the board they
+    started with (`session_board`)."""
     get_module_or_404(db, module_id)
     checked = check_board_setting(setting)
-    open_ids = [s.id for s in session_repo.list_sessions(db, module_id=module_id)
-                if s.state == "open"]
-    if open_ids:
-        raise ConflictError(
-            f"module {module_id} has open session {open_ids[0]}: finish or abandon it before "
-            "changing the board its technicians use"
-        )
     module_repo.set_board(db, module_id=module_id, board=checked)
     return module_board(checked)
 
 
+def session_board(db: Session, cal: CalSession) -> Board:
+    """The board session `cal`'s technicians show the cameras in its "board" steps: the
+    module's setting when the session started (kept in those steps' data), or the module's
+    setting now for a session that kept none."""
+    for step in session_repo.list_steps(db, session_id=cal.id or 0):
+        if "board" in step.data:
+            return target_from_dict(step.data["board"])
+    return board_of(db, cal.module_id)
+
+
 def step_target(db: Session, cal: CalSession, spec: StepSpec) -> Board:
-    """The board step `spec` of session `cal` shows the cameras (workflow/targets.py
-    `step_board`: the module's board for the intrinsics, the seed's dot grid after)."""
-    module = module_repo.get_module(db, module_id=cal.module_id)
-    return step_board(spec.target, {} if module is None else module.board)
+    """The board step `spec` of session `cal` shows the cameras: the session's board
+    (`session_board`) for the intrinsics, the seed's dot grid for the steps after."""
+    if spec.target == "board":
+        return session_board(db, cal)
+    return step_board(spec.target, {})
 
 
 def get_step(db: Session, session_id: int, name: str) -> tuple[CalSession, StepSpec, Step]:
