@@ -70,7 +70,8 @@ def _intrinsics(clients, module_id: str, board: dict) -> dict:
     sid = tech.post(f"/api/v1/modules/{module_id}/sessions", json={"kind": "full"}).json()["id"]
     step = run_and_solve(tech, sid, "intrinsics")
     assert step["state"] == "done", step
-    return {"step": step, "truth": tech.get(f"/api/v1/sim/modules/{module_id}/truth").json()}
+    return {"sid": sid, "step": step,
+            "truth": tech.get(f"/api/v1/sim/modules/{module_id}/truth").json()}
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +122,17 @@ def test_a_charuco_boards_partial_views_count_with_their_corners_near_the_edges(
     assert len(cov["points"]) == sum(f["n"] for f in found)  # every found view's corners count
     edges = coverage_map(cov["image_size"], [cov["points"]], edge_band=0.1).edge_counts
     assert edges is not None and sum(edges.values()) > 0, edges
+
+
+def test_the_overlay_of_a_partial_charuco_view_predicts_its_corners(clients, charuco) -> None:
+    step, n_corners = charuco["step"], (8 - 1) * (6 - 1)
+    partial = next(c for c in step["captures"]
+                   if c["found"]["right"]["found"] and c["found"]["right"]["n"] < n_corners)
+    sid = charuco["sid"]
+    points = clients["viewer"].get(f"/api/v1/sessions/{sid}/steps/intrinsics/captures/"
+                                   f"{partial['seq']}/right/overlay.json").json()
+    assert len(points["measured"]) == partial["found"]["right"]["n"]
+    assert points["before"] is None and points["rms_after_px"] < 0.5
 
 
 @pytest.mark.parametrize("module_id", ["m1", "m2"])

@@ -59,7 +59,7 @@ class SimFixture:
     def __init__(self, module: SimModule, seed: int = 0) -> None:
         self.module = module
         self._rng = np.random.default_rng([seed, 23])
-        self._views: dict[tuple[str, int], list[NDArray[np.float64]]] = {}
+        self._views: dict[tuple[Tool, int], list[NDArray[np.float64]]] = {}
 
     def _target(self, name: str | Board) -> Tool:
         if not isinstance(name, str):

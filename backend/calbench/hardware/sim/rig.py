@@ -21,12 +21,11 @@ from numpy.typing import NDArray
 from calbench.geometry.se3 import compose, invert
 from calbench.hardware.protocols import StereoFrame
 from calbench.hardware.sim.faults import SimFaults
+from calbench.hardware.sim.plate import Tool
 from calbench.hardware.sim.render import Lighting, ray_grid, render_target
 from calbench.hardware.sim.render_boards import board_texels_per_m, render_board
 from calbench.vision.camera import CameraModel
-from calbench.vision.targets import Board, PlanarTarget
-
-Tool = PlanarTarget | Board
+from calbench.vision.targets import PlanarTarget
 
 # A scene renders one camera's view: (camera, T_c_w, rng) -> uint8 BGR image.
 Scene = Callable[[CameraModel, NDArray[np.float64], np.random.Generator], NDArray[np.uint8]]
