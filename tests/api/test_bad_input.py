@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 from sqlmodel import Session, func, select
 
-from calbench.store.models import CalSession, Capture, Measurement, Publication
+from calbench.store.models import CalSession, Capture, Measurement, Module, Publication
 
 
-def _counts(clients) -> tuple[int, ...]:
+def _counts(clients) -> tuple[object, ...]:
     with Session(clients.app.state.calbench.engine) as db:
-        return tuple(db.exec(select(func.count()).select_from(t)).one()
-                     for t in (CalSession, Capture, Measurement, Publication))
+        boards = [m.board for m in db.exec(select(Module).order_by(Module.id))]
+        return (*(db.exec(select(func.count()).select_from(t)).one()
+                  for t in (CalSession, Capture, Measurement, Publication)), boards)
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +62,17 @@ CASES = [
      {"json": {"joints": [0.0, 0.0, 9.0]}}, 422, "outside its limits"),
     ("move with too few joints", "POST", "/api/v1/modules/m1/robot/move",
      {"json": {"joints": [0.0]}}, 422, "give 3 joint values"),
+    ("a board of an unknown kind", "PUT", "/api/v1/modules/m1/board",
+     {"json": {"kind": "hexagons", "cols": 9, "rows": 6, "square": 0.08}}, 422, "hexagons"),
+    ("a ChArUco marker as large as its square", "PUT", "/api/v1/modules/m1/board",
+     {"json": {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.07,
+               "dictionary": "DICT_4X4_50"}}, 422, "smaller than the square"),
+    ("a board that is not an object", "PUT", "/api/v1/modules/m1/board", {"json": [9, 6]}, 422,
+     "board"),
+    ("a board of an unknown module", "PUT", "/api/v1/modules/m9/board",
+     {"json": {"kind": "checkerboard", "cols": 9, "rows": 6, "square": 0.08}}, 404, "m9"),
+    ("the live frame of an unknown session", "GET", "/api/v1/modules/m1/frame.jpg?session=9999",
+     {}, 404, "9999"),
     ("unknown job", "GET", "/api/v1/jobs/nope", {}, 404, "nope"),
     ("publish an unsolved session", "POST", "/api/v1/sessions/{sid}/publish", {}, 409, "solve"),
 ]

@@ -15,7 +15,8 @@ from calbench.workflow import sessions
 from calbench.workflow.targets import board_words, in_view_words, target_to_dict
 
 router = APIRouter(prefix="/api/v1", tags=["modules"])
-BoardBody = Annotated[dict[str, Any], Body(examples=[
+# Any JSON: check_board_setting says what is wrong with it in a technician's words
+BoardBody = Annotated[Any, Body(examples=[
     {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.052,
      "dictionary": "DICT_4X4_50"}])]
 
