@@ -10,7 +10,7 @@ from calbench.workflow.procedures import FULL
 from calbench.workflow.targets import (
     check_board_setting,
     module_board,
-    step_board,
+    seed_board,
     target_from_dict,
     target_to_dict,
 )
@@ -72,8 +72,7 @@ def test_bad_module_board_settings_are_refused_naming_the_problem(setting, match
 def test_a_module_without_a_board_setting_uses_the_seeds_checkerboard() -> None:
     assert module_board({}) == Checkerboard()
     assert module_board({"checkerboard": "9x6 80 mm", "dotgrid": "17x13"}) == Checkerboard()
-    assert step_board("dotgrid", {"kind": "charuco", "cols": 5, "rows": 7, "square": 0.04,
-                                  "marker": 0.02}) == DotGrid()
+    assert seed_board("dotgrid") == DotGrid() and seed_board("checkerboard") == Checkerboard()
 
 
 def test_the_instructions_name_the_modules_board_and_what_a_view_must_show() -> None:

@@ -22,7 +22,7 @@ from calbench.store import sessions as session_repo
 from calbench.vision.stereo import target_points
 from calbench.viz.overlay import draw_detections
 from calbench.workflow import labtest_run, sessions
-from calbench.workflow.targets import step_board
+from calbench.workflow.targets import seed_board
 
 router = APIRouter(prefix="/api/v1", tags=["hardware"])
 
@@ -74,7 +74,7 @@ def frame(module_id: str, state: StateDep, db: DbDep,
     elif target == "board":
         board = sessions.board_of(db, module_id)
     elif target != "none":
-        board = step_board(target, {})
+        board = seed_board(target)
     shot = rig.camera.capture()
     halves, found = [], []
     for image in (shot.left, shot.right):

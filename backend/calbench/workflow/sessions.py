@@ -23,7 +23,7 @@ from calbench.workflow.procedures import Procedure, StepSpec, procedure
 from calbench.workflow.targets import (
     check_board_setting,
     module_board,
-    step_board,
+    seed_board,
     target_from_dict,
     target_to_dict,
 )
@@ -97,7 +97,7 @@ def step_target(db: Session, cal: CalSession, spec: StepSpec) -> Board:
     (`session_board`) for the intrinsics, the seed's dot grid for the steps after."""
     if spec.target == "board":
         return session_board(db, cal)
-    return step_board(spec.target, {})
+    return seed_board(spec.target)
 
 
 def get_step(db: Session, session_id: int, name: str) -> tuple[CalSession, StepSpec, Step]:

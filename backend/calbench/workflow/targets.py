@@ -22,8 +22,8 @@ from calbench.vision.detect.charuco import MIN_CORNERS
 from calbench.vision.targets import Board, CharucoTarget, Checkerboard, CircleGrid, DotGrid
 
 BOARD_STEPS = ("board", "checkerboard", "dotgrid")
-"""The step targets that are boards the cameras detect (`step_board`)."""
-KINDS = ("checkerboard", "dotgrid", "charuco", "circles", "acircles")
+"""The step targets that are boards the cameras detect: "board" (the module's setting,
+`module_board`) and the seed's (`seed_board`)."""
 FIELDS = {
     "checkerboard": {"cols", "rows", "square"},
     "dotgrid": {"cols", "rows", "square", "dot_radius"},
@@ -31,6 +31,8 @@ FIELDS = {
     "circles": {"cols", "rows", "square", "dot_radius"},
     "acircles": {"cols", "rows", "square", "dot_radius"},
 }
+"""Each board kind's fields besides "kind" in the stored form."""
+KINDS = tuple(FIELDS)
 MAX_POINTS = 2000
 """More features than this is no board a camera resolves (a typo in cols or rows)."""
 
@@ -91,9 +93,10 @@ def check_board_setting(d: object) -> dict[str, Any]:
         v = d.get(key)
         if isinstance(v, bool) or not isinstance(v, int):
             raise InvalidInputError(f"board {key} must be a whole number, got {v!r}")
+    required = {"square", "marker"} if kind == "charuco" else {"square"}
     for key in ("square", "marker", "dot_radius"):
         v = d.get(key)
-        if v is None and key != "square" and (key != "marker" or kind != "charuco"):
+        if v is None and key not in required:
             continue
         if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < 1:
             raise InvalidInputError(f"board {key} must be a length in metres, 0 < {key} < 1, "
@@ -113,11 +116,9 @@ def module_board(setting: Mapping[str, Any]) -> Board:
     return target_from_dict(setting) if "kind" in setting else Checkerboard()
 
 
-def step_board(target: str, setting: Mapping[str, Any]) -> Board:
-    """The board of a step's `target` ("board": the module's board setting; "dotgrid" and
-    "checkerboard": the seed's boards of that kind)."""
-    if target == "board":
-        return module_board(setting)
+def seed_board(target: str) -> Checkerboard | DotGrid:
+    """The seed's board of a step target "dotgrid" or "checkerboard" (a "board" step's is
+    the module's setting: `module_board`)."""
     return DotGrid() if target == "dotgrid" else Checkerboard()
 
 
