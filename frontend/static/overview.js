@@ -1,6 +1,7 @@
 /* The harvester overview: each module in its place with its published version and age, the
- * drift of its last daily check, whether a full calibration is due, and (for a technician)
- * buttons to start a full calibration or a daily check. Data: GET /modules, /modules/{id}/status. */
+ * drift of its last daily check, whether a full calibration is due, the board its technicians
+ * use, and (for a technician) buttons to start a full calibration or a daily check.
+ * Data: GET /modules, /modules/{id}/status. */
 "use strict";
 
 const PLACES = ["front left", "front right", "rear left", "rear right"];
@@ -36,6 +37,10 @@ function moduleCard(mod, status, index) {
     el("dt", {}, "Full calibration"), el("dd", { dataset: { field: "due" } },
       due ? pill("due", "bad") : pill("not due", "ok"), dueReason ? el("div", { class: "muted" }, dueReason) : null),
   );
+  if (status.board) {
+    // the board its technicians mount for the intrinsics (the module's setting)
+    facts.append(el("dt", {}, "Board"), el("dd", { dataset: { field: "board" } }, status.board.replace(/^the /, "")));
+  }
   const he = status.hand_eye;
   if (he && he.r_mm) {
     facts.append(el("dt", {}, "Hand-eye error"), el("dd", { class: "num", dataset: { field: "hand-eye" } },

@@ -22,7 +22,7 @@ from calbench.store import sessions as session_repo
 from calbench.vision.stereo import target_points
 from calbench.viz.overlay import draw_detections
 from calbench.workflow import labtest_run, sessions
-from calbench.workflow.targets import seed_board
+from calbench.workflow.targets import board_words, seed_board
 
 router = APIRouter(prefix="/api/v1", tags=["hardware"])
 
@@ -30,7 +30,8 @@ router = APIRouter(prefix="/api/v1", tags=["hardware"])
 @router.get("/modules/{module_id}/status", **role("read"))
 def status(module_id: str, db: DbDep) -> dict[str, Any]:
     """The overview card: published version and age, the last daily check's drift and
-    whether a full calibration is due, and the open session."""
+    whether a full calibration is due, the open session, and the board its technicians use
+    (in words)."""
     module = module_repo.get_module(db, module_id=module_id)
     if module is None:
         raise NotFoundError(f"module {module_id!r} does not exist")
@@ -55,6 +56,7 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
         "open_session": None if not open_sessions else open_sessions[0].id,
         "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
         "lab_test": labtest_run.latest_verdict(db, module_id),
+        "board": board_words(sessions.board_of(db, module_id)),
     }
 
 
