@@ -23,6 +23,7 @@ from calbench.hardware.protocols import DotReading, SphereView
 from calbench.hardware.sim.arm import SimArm
 from calbench.hardware.sim.module import SimModule
 from calbench.hardware.sim.sphere_fixture import _aim_neck, _sphere_visible
+from calbench.vision.targets import Board
 
 _TRIES_PER_CONFIGURATION = 60  # as observe_sphere: most random poses hide the hand
 
@@ -112,7 +113,7 @@ class SimSphereFixture:
             "constraint plate: start a handeye-full or handeye-daily session"
         )
 
-    def mount(self, target: str, *, height: float) -> None:
+    def mount(self, target: str | Board, *, height: float) -> None:
         raise self._no_plate()
 
     def present_view(self, k: int, n: int) -> None:

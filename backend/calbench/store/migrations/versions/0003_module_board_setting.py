@@ -2,8 +2,8 @@
 
 Older rows hold human-readable strings ({"checkerboard": "9x6 80 mm", "dotgrid": "17x13"}),
 which named the seed's boards; they become the seed's checkerboard in its stored form, the board
-the module's technicians used for the intrinsics. A row that already names a board (has a
-"kind") is kept. The column's type does not change. Downgrading keeps the new form (revision
+the module's technicians used for the intrinsics. Every other row (one that names a board by
+its "kind", an empty one, a sphere module's) is kept. The column's type does not change. Downgrading keeps the new form (revision
 0002's code never read the column).
 
 Revision ID: 0003
@@ -29,7 +29,7 @@ _module = sa.table("module", sa.column("id", sa.String()), sa.column("board", sa
 def upgrade() -> None:
     conn = op.get_bind()
     for module_id, board in conn.execute(sa.select(_module.c.id, _module.c.board)).all():
-        if not isinstance(board, dict) or "kind" not in board:
+        if isinstance(board, dict) and "checkerboard" in board and "kind" not in board:
             conn.execute(sa.update(_module).where(_module.c.id == module_id)
                          .values(board=SEED_CHECKERBOARD))
 
