@@ -3,8 +3,8 @@
 Older rows hold human-readable strings ({"checkerboard": "9x6 80 mm", "dotgrid": "17x13"}),
 which named the seed's boards; they become the seed's checkerboard in its stored form, the board
 the module's technicians used for the intrinsics. Every other row (one that names a board by
-its "kind", an empty one, a sphere module's) is kept. The column's type does not change. Downgrading keeps the new form (revision
-0002's code never read the column).
+its "kind", an empty one, a sphere module's) is kept. The column's type does not change.
+Downgrading keeps the new form (revision 0002's code never read the column).
 
 Revision ID: 0003
 Revises: 0002
