@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 from tests.api.conftest import Clients, make_settings, run_and_solve
 
 from calbench.api.app import create_app
+from calbench.hardware.sim.fixture import PARTIAL_EVERY
 from calbench.viz.coverage import coverage_map
 
 CHARUCO = {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.052,
@@ -26,7 +27,10 @@ centroids' small systematic errors, so it is no bound for them."""
 
 @pytest.fixture(scope="module")
 def clients(tmp_path_factory: pytest.TempPathFactory):
-    app = create_app(make_settings(tmp_path_factory.mktemp("board"), sim=3), pages=False)
+    # a seed of its own (the counter's never reach it), so that the views are the same in
+    # any run order
+    app = create_app(make_settings(tmp_path_factory.mktemp("board"), sim=3, sim_seed=911),
+                     pages=False)
     with TestClient(app) as base:
         yield Clients(app, base)
 
@@ -116,14 +120,26 @@ def test_the_steps_instructions_and_board_are_the_modules(charuco, acircles) -> 
 
 
 def test_a_charuco_boards_partial_views_count_with_their_corners_near_the_edges(charuco) -> None:
-    step, n_corners = charuco["step"], (8 - 1) * (6 - 1)
-    found = [c["found"]["right"] for c in step["captures"] if c["found"]["right"]["found"]]
-    partial = [f for f in found if f["n"] < n_corners]
-    assert len(found) >= 15 and partial, found
+    step = charuco["step"]
+    seen = [c for c in step["captures"] if c["found"]["right"]["found"]]
+    slid = [c for c in seen if c["meta"]["view"] % PARTIAL_EVERY == PARTIAL_EVERY - 1]
+    assert len(seen) >= 15 and len(slid) >= 8, [c["found"] for c in step["captures"]]
     cov = step["coverage"]["right"]
-    assert len(cov["points"]) == sum(f["n"] for f in found)  # every found view's corners count
-    edges = coverage_map(cov["image_size"], [cov["points"]], edge_band=0.1).edge_counts
-    assert edges is not None and sum(edges.values()) > 0, edges
+    assert len(cov["points"]) == sum(c["found"]["right"]["n"] for c in seen)  # all views count
+    # the coverage's points are the found views' in capture order: the slid views' own
+    ends = np.cumsum([c["found"]["right"]["n"] for c in seen])
+    views = [(c in slid, cov["points"][e - c["found"]["right"]["n"]:e])
+             for c, e in zip(seen, ends, strict=True)]
+
+    def near_edges_per_view(partial: bool) -> float:
+        points = [p for is_slid, p in views if is_slid == partial]
+        edges = coverage_map(cov["image_size"], points, edge_band=0.1).edge_counts
+        assert edges is not None
+        return sum(edges.values()) / len(points)
+
+    assert near_edges_per_view(True) > 2 * near_edges_per_view(False) > 0
+    assert "Corners within 10% of the edges" in coverage_map(
+        cov["image_size"], [cov["points"]], edge_band=0.1).hint
 
 
 def test_the_overlay_of_a_partial_charuco_view_predicts_its_corners(clients, charuco) -> None:
