@@ -19,10 +19,9 @@ CHARUCO = {"kind": "charuco", "cols": 8, "rows": 6, "square": 0.07, "marker": 0.
            "dictionary": "DICT_4X4_50"}
 ACIRCLES = {"kind": "acircles", "cols": 7, "rows": 5, "square": 0.05, "dot_radius": None}
 SEED = {"kind": "checkerboard", "cols": 9, "rows": 6, "square": 0.08}
-F_REL, C_PX = 0.003, 1.0
-"""The bounds the seed's checkerboard calibration meets (tests/api/test_full_calibration.py):
-the solver's own std is a few hundredths of a pixel here, below the renderer's and the circle
-centroids' small systematic errors, so it is no bound for them."""
+SIGMAS = 4.0
+"""The recovered fx, fy, cx, cy lie within this many of the solver's own std (from the
+residuals' noise) of the simulator's truth."""
 
 
 @pytest.fixture(scope="module")
@@ -94,9 +93,9 @@ def _assert_recovers_the_cameras(run: dict) -> None:
     for side in ("left", "right"):
         doc = run["step"]["result"][side]
         K, K_true = np.asarray(doc["K"]), np.asarray(run["truth"]["stereo"][side]["K"])
-        for i in (0, 1):
-            assert abs(K[i, i] / K_true[i, i] - 1) < F_REL, (side, K, K_true)
-        assert np.hypot(*(K[:2, 2] - K_true[:2, 2])) < C_PX, (side, K, K_true)
+        for name, (i, j) in {"fx": (0, 0), "fy": (1, 1), "cx": (0, 2), "cy": (1, 2)}.items():
+            error = K[i, j] - K_true[i, j]
+            assert abs(error) < SIGMAS * doc["std"][name], (side, name, error, doc["std"])
 
 
 def test_a_charuco_module_recovers_its_cameras_intrinsics(charuco) -> None:

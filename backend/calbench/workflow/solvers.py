@@ -28,10 +28,11 @@ from calbench.io.verification_format import polar_table_to_dict
 from calbench.solve.kinematic import calibrate, evaluate
 from calbench.solve.kinematic_model import KinematicDataset
 from calbench.solve.verify import verify_points
-from calbench.vision.intrinsics import calibrate_intrinsics, corrected_centroids
+from calbench.vision.intrinsics import corrected_centroids
 from calbench.vision.stereo import (
     board_pose,
     board_symmetries,
+    calibrate_camera_views,
     calibrate_stereo,
     stereo_views,
     target_points,
@@ -86,7 +87,10 @@ def _camera_doc(side: str, size, found, seqs: list[int], target: Board) -> dict[
             f"the board was found in only {len(ok)} {side} views; capture at least 15, with "
             f"{in_view_words(target)} inside the image"
         )
-    result = calibrate_intrinsics([found[i][0] for i in ok], [found[i][1] for i in ok], size)
+    # a dot board's centroids corrected for their perspective bias, as `calibrate intrinsics`
+    # does on the command line (vision/stereo/rig.py)
+    calibrated = calibrate_camera_views(found, size, dot_radius=dot_radius(target))
+    result, found = calibrated.result, list(calibrated.detections)
     names = [f"view {seqs[i]}" for i in ok]
     missed = [(f"view {seqs[i]}", "board not found") for i, d in enumerate(found) if d is None]
     doc = camera_to_dict(result.camera, result=result, view_names=names, rejected_before=missed)
