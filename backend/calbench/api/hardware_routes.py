@@ -5,11 +5,11 @@ moves), the emergency stop, and the simulator's truth and power cycle (simulator
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import cv2
 import numpy as np
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Query, Response
 from pydantic import BaseModel, Field
 
 from calbench.api.deps import DbDep, StateDep
@@ -21,8 +21,8 @@ from calbench.store import modules as module_repo
 from calbench.store import sessions as session_repo
 from calbench.vision.stereo import target_points
 from calbench.viz.overlay import draw_detections
-from calbench.workflow import labtest_run
-from calbench.workflow.targets import default_target
+from calbench.workflow import labtest_run, sessions
+from calbench.workflow.targets import board_words, seed_board
 
 router = APIRouter(prefix="/api/v1", tags=["hardware"])
 
@@ -30,7 +30,8 @@ router = APIRouter(prefix="/api/v1", tags=["hardware"])
 @router.get("/modules/{module_id}/status", **role("read"))
 def status(module_id: str, db: DbDep) -> dict[str, Any]:
     """The overview card: published version and age, the last daily check's drift and
-    whether a full calibration is due, and the open session."""
+    whether a full calibration is due, the open session, and the board its technicians use
+    (in words)."""
     module = module_repo.get_module(db, module_id=module_id)
     if module is None:
         raise NotFoundError(f"module {module_id!r} does not exist")
@@ -55,27 +56,43 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
         "open_session": None if not open_sessions else open_sessions[0].id,
         "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
         "lab_test": labtest_run.latest_verdict(db, module_id),
+        "board": board_words(sessions.board_of(db, module_id)),
     }
 
 
 @router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)
-def frame(module_id: str, state: StateDep,
-          target: Literal["checkerboard", "dotgrid", "none"] = "checkerboard") -> Response:
-    """The module's stereo frame now, left and right side by side, with the detections drawn
-    (green when the whole board is found, red otherwise) as JPEG."""
+def frame(module_id: str, state: StateDep, db: DbDep,
+          target: Literal["board", "checkerboard", "dotgrid", "none"] = "board",
+          session: Annotated[int | None, Query(ge=1, le=2**62)] = None) -> Response:
+    """The module's stereo frame now, left and right side by side, with the detections of
+    `target` drawn (green when the board is found, red otherwise) as JPEG; "board" is the
+    module's board setting, or with `session` the board that session started with.
+    X-Calbench-Found: 1 when both cameras found it."""
     rig = state.rig(module_id)
+    board = None
+    if target == "board" and session is not None:
+        cal, _ = sessions.get_session(db, session)
+        board = sessions.session_board(db, cal)
+    elif target == "board":
+        board = sessions.board_of(db, module_id)
+    elif target != "none":
+        board = seed_board(target)
     shot = rig.camera.capture()
-    halves = []
+    halves, found = [], []
     for image in (shot.left, shot.right):
         image = image.copy()
-        if target != "none":
-            got = target_points(image, default_target(target))
+        if board is not None:
+            got = target_points(image, board)
+            found.append(got is not None)
             image = draw_detections(image, np.zeros((0, 2)) if got is None else got[1],
                                     got is not None)
         halves.append(image)
     ok, data = cv2.imencode(".jpg", np.hstack(halves), [cv2.IMWRITE_JPEG_QUALITY, 80])
     assert ok
-    return Response(data.tobytes(), media_type="image/jpeg", headers={"Cache-Control": "no-store"})
+    headers = {"Cache-Control": "no-store"}
+    if found:
+        headers["X-Calbench-Found"] = "1" if all(found) else "0"
+    return Response(data.tobytes(), media_type="image/jpeg", headers=headers)
 
 
 @router.get("/modules/{module_id}/robot", **role("read"))

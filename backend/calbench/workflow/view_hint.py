@@ -31,7 +31,6 @@ from calbench.vision.intrinsics import MIN_VIEWS, calibrate_intrinsics, next_bes
 from calbench.vision.intrinsics.next_view import ViewHint
 from calbench.vision.stereo import board_pose
 from calbench.workflow import sessions
-from calbench.workflow.targets import default_target
 
 HINT_DISTORTION = "k1k2p1p2k3"
 """The lens model of the quick fit and of the predicted uncertainty."""
@@ -81,10 +80,10 @@ def step_hint(db: Session, session_id: int, name: str, side: str) -> dict[str, A
     printed board's corners in the image, image_size, text: the technician's words),
     "fit_ms": the time of the camera fit and the search}. ConflictError for a step without
     board views."""
-    _, spec, _ = sessions.get_step(db, session_id, name)
+    cal, spec, _ = sessions.get_step(db, session_id, name)
     if spec.capture != "views":
         raise ConflictError(f"step {name} takes no board views: there is no next view to hint")
-    board = default_target(spec.target)
+    board = sessions.step_target(db, cal, spec)
     obj = board.object_points()
     other = SIDES[1 - SIDES.index(side)]
     # the stereo step's views count only where both cameras saw the whole board
