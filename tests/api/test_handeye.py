@@ -274,3 +274,9 @@ def test_a_configuration_outside_the_limits_is_refused_and_a_new_plan_is_driven(
     assert [r["plan_no"] for r in refused] == [1, 2]
     assert "outside its limits" in refused[0]["reason"] and "nothing moved" in refused[0]["reason"]
     assert len(tech.get(f"/api/v1/sessions/{sid}/handeye/samples").json()) == 4
+
+
+def test_the_overview_names_the_sphere_not_a_board_for_a_module_with_a_head(clients) -> None:
+    status = clients["viewer"].get("/api/v1/modules/r1/status").json()
+    radius = clients.app.state.calbench.rigs["r1"].fixture.module.spec.sphere_radius
+    assert status["board"] == f"the sphere in the hand ({2e3 * radius:.0f} mm)"

@@ -56,8 +56,17 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
         "open_session": None if not open_sessions else open_sessions[0].id,
         "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
         "lab_test": labtest_run.latest_verdict(db, module_id),
-        "board": board_words(sessions.board_of(db, module_id)),
+        "board": _target_words(db, module_id, module.hardware),
     }
+
+
+def _target_words(db, module_id: str, hardware: dict[str, Any]) -> str:
+    """What the module's technicians show the cameras, in words: a module with a moving head
+    calibrates on the sphere in the hand (seed 001) and uses no board."""
+    head = hardware.get("head")
+    if isinstance(head, dict) and "radius" in head:
+        return f"the sphere in the hand ({2e3 * float(head['radius']):.0f} mm)"
+    return board_words(sessions.board_of(db, module_id))
 
 
 @router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)

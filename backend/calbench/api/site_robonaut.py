@@ -57,7 +57,7 @@ def open_robonaut_module(db: Session, seed: int,
     settings = robonaut_settings(seed, camera_scale)
     module_repo.upsert_module(db, module_id=MODULE_ID, name="robonaut (simulated)",
                               harvester="simulated robonaut", position=10, hardware=settings,
-                              board={"sphere": f"{settings['head']['radius'] * 2e3:.0f} mm"})
+                              board={})  # no board: its sessions use the sphere
     robot = open_adapter("sim", "robot", settings["robot"])
     camera = open_adapter("sim", "camera", settings["camera"])
     fixture = SimSphereFixture(get_module(PRESET, seed, "m1", camera_scale=camera_scale), seed)
