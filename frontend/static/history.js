@@ -1,6 +1,6 @@
 /* A module's history: its published versions (GET /modules/{id}/calibration/history), its
- * sessions (GET /sessions?module_id=) and the drift of its daily checks against the module's
- * threshold (viz.figures.drift_chart). */
+ * sessions (GET /sessions?module_id=), the drift of its daily checks against the module's
+ * threshold (viz.figures.drift_chart) and its board setting (board.js). */
 "use strict";
 
 (async function () {
@@ -48,6 +48,7 @@
     } else {
       note.textContent = "No daily check has been published for this module yet.";
     }
+    await mountBoardCard(document.getElementById("board-card"), MID, status);
     document.body.dataset.loaded = "1";
   } catch (e) {
     if (e.status !== 401) toast(e.message, "error", 10000);

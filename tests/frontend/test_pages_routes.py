@@ -1,6 +1,6 @@
 """api/pages.py through HTTP, without a browser: the shells, the static files and plotly.js,
 nothing outside frontend/static, and the /ui/ routes (figures from viz.figures, the
-procedures) for logged-in readers only."""
+procedures, the board choices) for logged-in readers only."""
 
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ from sqlmodel import Session
 from calbench.api.app import create_app
 from calbench.settings import Settings
 from calbench.store.users import create_user
+from calbench.vision.targets import ARUCO_DICTIONARIES
 from calbench.workflow.procedures import PROCEDURES
+from calbench.workflow.targets import FIELDS, check_board_setting
 
 PASSWORD = "orchard-2026"
 
@@ -130,3 +132,17 @@ def test_the_procedures_are_the_workflows(viewer, anonymous) -> None:
         assert procs[kind]["title"] == proc.title
         assert [(s["name"], s["solver"]) for s in procs[kind]["steps"]] == [
             (s.name, s.solver) for s in proc.steps]
+
+
+def test_the_board_choices_are_the_workflows_kinds_and_opencvs_dictionaries(
+    viewer, anonymous
+) -> None:
+    assert anonymous.get("/ui/boards").status_code == 401
+    choices = viewer.get("/ui/boards").json()
+    assert {kind: set(fields) for kind, fields in choices["kinds"].items()} == FIELDS
+    assert "DICT_4X4_50" in choices["dictionaries"]
+    assert len(choices["dictionaries"]) == len(ARUCO_DICTIONARIES)
+    # every name listed is one a ChArUco board takes
+    for name in choices["dictionaries"]:
+        check_board_setting({"kind": "charuco", "cols": 3, "rows": 3, "square": 0.04,
+                             "marker": 0.02, "dictionary": name})

@@ -18,6 +18,7 @@ logged-in reader, as the API's read routes do.
     GET  /static/vendor/plotly.min.js plotly.js as the plotly wheel ships it
     POST /ui/figures/{name}           viz.figures.<name>(**body) as a plotly figure dict
     GET  /ui/procedures               the procedures' steps as data (what each captures, solves)
+    GET  /ui/boards                   the board kinds and their fields, the ArUco dictionaries
 
 `router` is included by `create_app`. The frontend directory is the checkout's `frontend/`
 (the package is installed editable, as `make` does).
@@ -37,8 +38,10 @@ from fastapi.templating import Jinja2Templates
 
 from calbench.api.security import role
 from calbench.errors import InvalidInputError, NotFoundError
+from calbench.vision.targets import ARUCO_DICTIONARIES
 from calbench.viz import figures
 from calbench.workflow.procedures import PROCEDURES
+from calbench.workflow.targets import FIELDS
 
 FRONTEND_DIR = Path(__file__).resolve().parents[3] / "frontend"
 STATIC_DIR = FRONTEND_DIR / "static"
@@ -155,3 +158,12 @@ def procedures() -> dict[str, Any]:
         ]}
         for kind, proc in PROCEDURES.items()
     }
+
+
+@router.get("/ui/boards", **role("read"))
+def boards() -> dict[str, Any]:
+    """The kinds a module's board setting takes with each kind's fields (workflow.targets), and
+    the ArUco dictionaries a ChArUco board may name (OpenCV's that calbench accepts), so the
+    history page's board form has no copy of its own."""
+    return {"kinds": {kind: sorted(fields) for kind, fields in FIELDS.items()},
+            "dictionaries": list(ARUCO_DICTIONARIES)}
