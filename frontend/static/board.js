@@ -79,7 +79,7 @@ function boardForm(card, moduleId, doc, choices) {
   kindSelect.addEventListener("change", showKind);
   showKind();
 
-  const form = el("form", { id: "board-form", class: "board-form tech-only", novalidate: true },
+  const form = el("form", { id: "board-form", class: "board-form", novalidate: true },
     el("h3", {}, "Change the board"),
     el("label", { class: "board-field" }, el("span", {}, "Kind"), kindSelect), ...rows,
     el("div", { class: "buttons" }, save), error);
