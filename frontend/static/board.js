@@ -17,7 +17,6 @@ const BOARD_KINDS = {
 const BOARD_FIELDS = ["cols", "rows", "square", "marker", "dictionary", "dot_radius"]; // form order
 const BOARD_LENGTHS = new Set(["square", "marker", "dot_radius"]);
 const DEFAULT_DICTIONARY = "DICT_6X6_250"; // CharucoTarget's, for a board that names none yet
-const MOVING_HEAD = /^the sphere in the hand\b/; // the status's words for a module with a head
 
 function boardKind(kind) { return BOARD_KINDS[kind] || { title: kind, counts: "", square: "Square" }; }
 
@@ -114,7 +113,7 @@ function boardForm(card, moduleId, doc, choices) {
 /* Fill the board card `card` of module `moduleId`, whose status (GET /modules/{id}/status) is
  * `status`: a module with a moving head calibrates on the sphere in the hand and has no board. */
 async function mountBoardCard(card, moduleId, status) {
-  if (status.board && MOVING_HEAD.test(status.board)) {
+  if (status.uses_board === false) {
     card.querySelector("#board-words").textContent = status.board.replace(/^the /, "");
     card.querySelector("#board-in-view").textContent =
       "This module has a moving head: it calibrates on the sphere in the hand and uses no board.";

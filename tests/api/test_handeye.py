@@ -280,3 +280,7 @@ def test_the_overview_names_the_sphere_not_a_board_for_a_module_with_a_head(clie
     status = clients["viewer"].get("/api/v1/modules/r1/status").json()
     radius = clients.app.state.calbench.rigs["r1"].fixture.module.spec.sphere_radius
     assert status["board"] == f"the sphere in the hand ({2e3 * radius:.0f} mm)"
+    assert status["uses_board"] is False
+    refused = clients["technician"].put("/api/v1/modules/r1/board", json={
+        "kind": "checkerboard", "cols": 9, "rows": 6, "square": 0.08})
+    assert refused.status_code == 409 and "uses no board" in refused.json()["detail"]

@@ -41,6 +41,7 @@ def test_a_module_reads_the_seeds_checkerboard_until_its_board_is_set(clients) -
     assert got.json()["words"] == "the checkerboard (A1, 80 mm squares, 9x6 vertices)"
     status = clients["viewer"].get("/api/v1/modules/m3/status").json()
     assert status["board"] == "the checkerboard (A1, 80 mm squares, 9x6 vertices)"
+    assert status["uses_board"] is True
 
 
 @pytest.mark.parametrize(("body", "match"), [

@@ -82,7 +82,8 @@ def test_a_module_with_a_moving_head_shows_the_sphere_and_no_form(
     login(page, server, "tech")
     status_url = f"{server.url}/api/v1/modules/m2/status"
     # the simulated harvester has no moving head: m2's status as a Robonaut module's says it
-    status = {**page.request.get(status_url).json(), "board": "the sphere in the hand (60 mm)"}
+    status = {**page.request.get(status_url).json(), "board": "the sphere in the hand (60 mm)",
+              "uses_board": False}
     page.route(status_url, lambda route: route.fulfill(
         status=200, content_type="application/json", body=json.dumps(status)))
     _open_history(page, server, "m2")

@@ -36,6 +36,7 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
     if module is None:
         raise NotFoundError(f"module {module_id!r} does not exist")
     pub = module_repo.current_publication(db, module_id=module_id)
+    sphere = sessions.sphere_in_hand(module.hardware)
     daily = None
     for p in module_repo.publication_history(db, module_id=module_id):
         if "daily" in p.document:
@@ -56,17 +57,9 @@ def status(module_id: str, db: DbDep) -> dict[str, Any]:
         "open_session": None if not open_sessions else open_sessions[0].id,
         "hand_eye": None if pub is None else pub.document.get("verification", {}).get("hand_eye"),
         "lab_test": labtest_run.latest_verdict(db, module_id),
-        "board": _target_words(db, module_id, module.hardware),
+        "board": sphere or board_words(sessions.board_of(db, module_id)),
+        "uses_board": sphere is None,
     }
-
-
-def _target_words(db, module_id: str, hardware: dict[str, Any]) -> str:
-    """What the module's technicians show the cameras, in words: a module with a moving head
-    calibrates on the sphere in the hand (seed 001) and uses no board."""
-    head = hardware.get("head")
-    if isinstance(head, dict) and "radius" in head:
-        return f"the sphere in the hand ({2e3 * float(head['radius']):.0f} mm)"
-    return board_words(sessions.board_of(db, module_id))
 
 
 @router.get("/modules/{module_id}/frame.jpg", **role("read"), response_class=Response)

@@ -9,6 +9,7 @@ shows up however the server learns of it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from sqlmodel import Session
@@ -72,11 +73,25 @@ def board_of(db: Session, module_id: str) -> Board:
     return module_board({} if module is None else module.board)
 
 
+def sphere_in_hand(hardware: Mapping[str, Any]) -> str | None:
+    """A module with a moving head ("head" in its hardware settings) calibrates on the sphere
+    in its hand (seed 001) and uses no board: the sphere in words; None for a module whose
+    technicians mount a board."""
+    head = hardware.get("head")
+    if isinstance(head, Mapping) and "radius" in head:
+        return f"the sphere in the hand ({2e3 * float(head['radius']):.0f} mm)"
+    return None
+
+
 def set_board(db: Session, *, module_id: str, setting: object) -> Board:
     """Set module `module_id`'s board setting after checking it (`check_board_setting`);
-    nothing is stored when it is refused. Sessions started before keep the board they
-    started with (`session_board`)."""
+    nothing is stored when it is refused, or when the module uses no board (ConflictError).
+    Sessions started before keep the board they started with (`session_board`)."""
     get_module_or_404(db, module_id)
+    module = module_repo.get_module(db, module_id=module_id)
+    if module is not None and sphere_in_hand(module.hardware):
+        raise ConflictError(f"module {module_id} has a moving head: it calibrates on the sphere "
+                            "in the hand and uses no board")
     checked = check_board_setting(setting)
     module_repo.set_board(db, module_id=module_id, board=checked)
     return module_board(checked)
