@@ -138,6 +138,17 @@ def test_measured_error_of_a_designed_set_is_the_predicted_one_and_beats_random(
     assert np.median(measured) < 0.75 * np.median(random)  # measured: 0.46x
 
 
+def test_a_design_with_a_count_per_group_keeps_it_and_costs_little(kiwi) -> None:
+    _, model = kiwi
+    groups = np.arange(len(model.joints)) % 3
+    free = D.design_configurations(model, 12, sigma=0.001)
+    capped = D.design_configurations(model, 12, sigma=0.001, groups=groups, per_group=4)
+    assert np.bincount(groups[capped.indices], minlength=3).tolist() == [4, 4, 4]
+    assert capped.predicted_rms < 1.2 * free.predicted_rms
+    with pytest.raises(InvalidInputError, match="at most 3 of each of 3 groups"):
+        D.design_configurations(model, 12, groups=groups, per_group=3)
+
+
 def test_too_few_configurations_or_an_unknown_criterion_is_refused(kiwi) -> None:
     _, model = kiwi
     with pytest.raises(InvalidInputError, match="ask for at least 5"):

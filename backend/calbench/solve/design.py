@@ -187,9 +187,13 @@ def design_configurations(
     sigma: float = 0.005,
     criterion: str = "I",
     exchange_passes: int = 2,
+    groups: NDArray[np.int64] | None = None,
+    per_group: int | None = None,
 ) -> PoseDesign:
     """The n candidates minimising the criterion ("I": predicted held-out RMS, "D": -log det
-    A); greedy forward selection then Fedorov exchange (module docstring)."""
+    A); greedy forward selection then Fedorov exchange (module docstring). With `groups` (M,)
+    ints and `per_group`, at most per_group candidates of each group are chosen (a procedure's
+    fixed count per plate height); an exchange then swaps within a group."""
     if criterion not in CRITERIA:
         raise InvalidInputError(f"unknown design criterion {criterion!r}: use 'I' or 'D'")
     if n < model.min_configurations:
@@ -200,6 +204,12 @@ def design_configurations(
         )
     if n > len(model.joints):
         raise InvalidInputError(f"{n} configurations asked for from {len(model.joints)} candidates")
+    group = np.zeros(len(model.joints), np.int64) if groups is None else np.asarray(groups)
+    cap = n if per_group is None else per_group
+    if group.shape != (len(model.joints),) or cap * len(np.unique(group)) < n:
+        raise InvalidInputError(f"{n} configurations cannot be chosen with at most {cap} of "
+                                f"each of {len(np.unique(group))} groups")
+    counts = np.zeros(int(group.max()) + 1, np.int64)
     J = model.blocks
     ridge = _RIDGE * np.trace(model.M_h) / model.n_parameters
     A_inv = np.eye(model.n_parameters) / ridge
@@ -210,10 +220,11 @@ def design_configurations(
         # rewards the directions the ridge already fills and can leave A near singular
         first = "D" if k < model.min_configurations else criterion
         gain = _gains(J, A_inv, model.M_h, first, sign=1.0)
-        best = int(np.argmax(np.where(free, gain, -np.inf)))
+        best = int(np.argmax(np.where(free & (counts[group] < cap), gain, -np.inf)))
         A_inv = _update(A_inv, J[best], 1.0)
         chosen.append(best)
         free[best] = False
+        counts[group[best]] += 1
     # the ridge stays through the exchange: at the fewest configurations, dropping one
     # leaves A singular, and the ridge keeps the swap's score finite (it adds 1e-6 of a
     # configuration's information, below anything the choice depends on)
@@ -226,7 +237,7 @@ def design_configurations(
             A_minus = _update(A_inv, J[out], -1.0)
             loss = -_gains(J[out][None], A_inv, model.M_h, criterion, sign=-1.0)[0]
             gain = _gains(J, A_minus, model.M_h, criterion, sign=1.0)
-            best = int(np.argmax(np.where(free, gain, -np.inf)))
+            best = int(np.argmax(np.where(free & (group == group[out]), gain, -np.inf)))
             if gain[best] > loss * (1.0 + 1e-9):
                 A_inv = _update(A_minus, J[best], 1.0)
                 chosen[slot] = best

@@ -175,23 +175,25 @@ def dot_targets(spec: StepSpec, heights: Sequence[float], seed: int) -> list[dic
 
 
 def designed_dot_targets(spec: StepSpec, rig: ModuleRig) -> list[dict[str, Any]]:
-    """The kinematic step's dots: `spec.views` per plate height on average, chosen among every
-    dot of the grid at every height that the nominal arm reaches (solve/design.py: I-optimal
-    for the full variant, the held-out error taken over the plate's dots), as `dot_targets`
-    gives them. On the simulated kiwifruit module they predict 0.80x the held-out error of
-    the shuffled grid (0.40 against 0.50 mm at 1 mm noise); a daily check replays them."""
+    """The kinematic step's dots: `spec.views` at each plate height (the seed's procedure
+    marks every height; a free design would leave the middle one out, trusting the linear
+    model), chosen among the grid's dots that the nominal arm reaches (solve/design.py:
+    I-optimal for the full variant, the held-out error taken over the plate's dots), as
+    `dot_targets` gives them; a daily check replays them."""
     xy = DotGrid().object_points()[:, :2]
     model = rig.nominal_model()
-    joints, where = [], []
-    for h in rig.plate.heights:
+    joints, where, level = [], [], []
+    for k, h in enumerate(rig.plate.heights):
         aims_b = transform_points(rig.T_b_w_nominal, dot_aims_w(rig.plate.T_w_g(h), xy))
         ik = model.inverse_kinematics(aims_b)
         joints.append(ik.q[ik.success])
         where += [(float(h), int(i)) for i in np.flatnonzero(ik.success)]
+        level += [k] * int(np.sum(ik.success))
     n = spec.views * len(rig.plate.heights)
-    if len(where) < 2 * n:  # too few reachable to choose from: the grid's spread
-        return dot_targets(spec, rig.plate.heights, 0)
-    design = design_configurations(design_model(model, np.vstack(joints), "full"), n)
+    if min(np.bincount(level, minlength=len(rig.plate.heights))) < 2 * spec.views:
+        return dot_targets(spec, rig.plate.heights, 0)  # too few to choose from at a height
+    design = design_configurations(design_model(model, np.vstack(joints), "full"), n,
+                                   groups=np.array(level), per_group=spec.views)
     chosen = sorted(where[k] for k in design.indices)
     return [{"height": h, "dot": i, "xy_g": xy[i].tolist()} for h, i in chosen]
 
