@@ -175,7 +175,7 @@ class CharucoTarget:
         if not 0 < self.marker < self.square:
             raise InvalidInputError(
                 f"the marker side ({self.marker} m) must be positive and smaller than the "
-                f"square ({self.square} m): --marker is the ArUco marker inside a white square"
+                f"square ({self.square} m): the marker is the ArUco marker inside a white square"
             )
         n_dict = aruco_dictionary(self.dictionary).bytesList.shape[0]
         if self.n_markers > n_dict:
@@ -238,7 +238,7 @@ class CircleGrid:
             raise InvalidInputError(f"circle spacing must be positive, got {self.spacing} m")
         if self.dot_radius is not None and not 0 < self.dot_radius < self.neighbour / 2:
             raise InvalidInputError(
-                f"--dot-radius must be positive and below half the distance between "
+                f"the dot radius must be positive and below half the distance between "
                 f"neighbouring circles ({self.neighbour / 2:.4g} m), got {self.dot_radius} m"
             )
 
