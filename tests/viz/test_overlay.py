@@ -110,3 +110,16 @@ def test_detections_green_when_found_red_when_not():
     for p in MEASURED:
         assert _at(lost, p) == list(RED)
     assert lost[int(round(mid[1])), int(round(mid[0]))].tolist() == [90, 90, 90]
+
+
+def test_detections_line_breaks_where_the_board_skips_features():
+    # a row of four corners 30 mm apart with the third missing, then the next row's first
+    grey = np.full((200, 320), 90, np.uint8)
+    px = np.array([[40.0, 50.0], [90.0, 50.0], [190.0, 50.0], [40.0, 120.0]])
+    obj = np.array([[0.0, 0, 0], [0.03, 0, 0], [0.09, 0, 0], [0.0, 0.03, 0]])
+    img = draw_detections(grey, px, True, radius_px=3, object_points=obj)
+    assert img[50, 65][1] > 150  # neighbours joined
+    assert img[50, 140].tolist() == [90, 90, 90]  # the gap where a corner was not seen
+    assert img[85, 115].tolist() == [90, 90, 90]  # no line back to the next row
+    joined = draw_detections(grey, px, True, radius_px=3)
+    assert joined[50, 140][1] > 150  # without board points: joined in order, as before

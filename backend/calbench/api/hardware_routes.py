@@ -87,7 +87,8 @@ def frame(module_id: str, state: StateDep, db: DbDep,
             got = target_points(image, board)
             found.append(got is not None)
             image = draw_detections(image, np.zeros((0, 2)) if got is None else got[1],
-                                    got is not None)
+                                    got is not None,
+                                    object_points=None if got is None else got[0])
         halves.append(image)
     ok, data = cv2.imencode(".jpg", np.hstack(halves), [cv2.IMWRITE_JPEG_QUALITY, 80])
     assert ok

@@ -208,7 +208,8 @@ def overlay_points(
 
 
 def draw_detections(
-    image: ArrayLike, points_px: ArrayLike, found: bool, *, radius_px: int | None = None
+    image: ArrayLike, points_px: ArrayLike, found: bool, *, radius_px: int | None = None,
+    object_points: ArrayLike | None = None,
 ) -> NDArray[np.uint8]:
     """The live view's detections on a copy of image (BGR uint8 (H, W, 3)).
 
@@ -216,16 +217,33 @@ def draw_detections(
     whole target was detected. Found: green markers joined in order by a green polyline (the
     board is complete and its order is right); not found: red markers only (whatever partial
     detection there was), so a technician sees at a glance that this view cannot be captured.
+    object_points (N, 3) m, the features' board points: the line is then broken where two
+    consecutive features are not neighbours on the board (a row's end, or the corners a
+    partial ChArUco view misses), so it never crosses what was not seen.
     """
     img = _as_bgr(image)
     pts = _as_pixels(points_px, None, "points_px")
     assert pts is not None
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    keep = np.all(np.isfinite(pts), axis=1)
+    pts = pts[keep]
     radius = default_radius(img.shape) if radius_px is None else int(radius_px)
     colour = GREEN if found else RED
     if found and len(pts) > 1:
-        fixed = np.array([_fixed(p) for p in pts], dtype=np.int32).reshape(-1, 1, 2)
-        cv2.polylines(img, [fixed], False, colour, 1, cv2.LINE_AA, _SHIFT)
+        for run in _neighbour_runs(pts, None if object_points is None
+                                   else np.asarray(object_points, np.float64)[keep]):
+            fixed = np.array([_fixed(p) for p in run], dtype=np.int32).reshape(-1, 1, 2)
+            cv2.polylines(img, [fixed], False, colour, 1, cv2.LINE_AA, _SHIFT)
     for p in pts:
         _marker(img, p, colour, radius)
     return img
+
+
+def _neighbour_runs(pts: NDArray[np.float64], obj: NDArray[np.float64] | None
+                    ) -> list[NDArray[np.float64]]:  # fmt: skip
+    """pts split where consecutive board points are farther apart than 1.5 board pitches
+    (the smallest step between consecutive ones); all of pts without board points."""
+    if obj is None or len(obj) != len(pts):
+        return [pts]
+    step = np.linalg.norm(np.diff(obj, axis=0), axis=1)
+    breaks = np.flatnonzero(step > 1.5 * np.min(step[step > 0], initial=np.inf)) + 1
+    return [run for run in np.split(pts, breaks) if len(run) > 1]
