@@ -47,6 +47,7 @@ def test_plan_writes_a_configuration_set_within_the_limits(tmp_path: Path, capsy
     (["--n", "3"], "ask for at least 5"),
     (["--n", "10", "--variant", "daily"], "--variant"),
     (["--n", "10", "--sigma", "0"], "--sigma"),
+    (["--n", "10", "--candidates", "15"], "at least 2 n = 20"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys, args, match: str) -> None:
     robot = tmp_path / "robot.json"

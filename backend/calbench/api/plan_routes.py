@@ -10,7 +10,6 @@ from pydantic import BaseModel, Field
 
 from calbench.api.deps import DbDep, StateDep
 from calbench.api.security import role
-from calbench.errors import InvalidInputError
 from calbench.workflow import plans
 
 router = APIRouter(prefix="/api/v1", tags=["plans"])
@@ -33,9 +32,6 @@ def plan_kinematic(module_id: str, body: KinematicPlanRequest, db: DbDep,
     with that prediction against N for designed and random sets; `arm` says which model the
     design is linearised at."""
     rig = state.rig(module_id)
-    if body.candidates < 2 * body.n:
-        raise InvalidInputError(f"candidates must be at least 2 n = {2 * body.n}, "
-                                f"got {body.candidates}")
     arm, source = plans.module_arm(db, rig)
     return {"arm": source, **plans.kinematic_plan(arm, body.n, variant=body.variant,
                                                   sigma=body.sigma, seed=body.seed,

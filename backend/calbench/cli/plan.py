@@ -46,8 +46,6 @@ def plan_kinematic_command(
         raise InvalidInputError(f"--variant must be 'full' or 'offsets', got {variant!r}")
     if not sigma > 0:
         raise InvalidInputError(f"--sigma must be a positive distance in metres, got {sigma}")
-    if candidates < 2 * n:
-        raise InvalidInputError(f"--candidates must be at least 2 N = {2 * n}, got {candidates}")
     check_output_path(out)
     model = read_robot(robot)
     plan = plan_kinematic(model, n, variant=variant, sigma=sigma, seed=seed,

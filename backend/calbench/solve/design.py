@@ -342,21 +342,18 @@ def plan_kinematic(
     feasible: Feasible | None = None,
     curve_ns: tuple[int, ...] | None = None,
     n_random: int = 25,
-    candidates: NDArray[np.float64] | None = None,
 ) -> KinematicPlan:
     """Design n configurations of `robot` (nominal) within its joint limits for calibrating
-    `variant` with noise sigma (m per axis): an I-optimal pick from n_candidates uniform
-    feasible configurations (seeded), or from `candidates` (M, n_joints) rad where the site
-    has its own (configurations a head is known to see the tool in), and the predicted
-    held-out RMS of designed and random sets at curve_ns (default n/2, n, 2n, within what
-    the candidates allow)."""
+    `variant` with noise sigma (m per axis): an I-optimal pick from n_candidates (at least
+    2 n) uniform feasible configurations (seeded), and the predicted held-out RMS of designed
+    and random sets at curve_ns (default n/2, n, 2n, within what the candidates allow)."""
     if not sigma > 0:
         raise InvalidInputError(f"sigma must be a positive distance in metres, got {sigma}")
+    if n_candidates < 2 * n:
+        raise InvalidInputError(f"candidates must be at least 2 n = {2 * n}, got {n_candidates}")
     rng = np.random.default_rng(seed)
-    if candidates is None:
-        candidates = uniform_configurations(robot, n_candidates, rng, feasible)
-    n_candidates = len(candidates)
-    model = design_model(robot, candidates, variant)
+    model = design_model(robot, uniform_configurations(robot, n_candidates, rng, feasible),
+                         variant)
     design = design_configurations(model, n, sigma=sigma)
     if curve_ns is None:
         curve_ns = tuple(sorted({max(n // 2, model.min_configurations), n, 2 * n}))
