@@ -29,7 +29,6 @@ def _board_doc(module_id: str, board: Board) -> dict[str, Any]:
 @router.get("/modules/{module_id}/board", **role("read"))
 def get_board(module_id: str, db: DbDep) -> dict[str, Any]:
     """The board the module's technicians use for the intrinsics, in words too."""
-    sessions.get_module_or_404(db, module_id)
     return _board_doc(module_id, sessions.board_of(db, module_id))
 
 

@@ -18,7 +18,7 @@ from calbench.errors import ConflictError, NotFoundError
 from calbench.store import modules as module_repo
 from calbench.store import results as result_repo
 from calbench.store import sessions as session_repo
-from calbench.store.models import CalSession, Step
+from calbench.store.models import CalSession, Module, Step
 from calbench.vision.targets import Board
 from calbench.workflow.procedures import Procedure, StepSpec, procedure
 from calbench.workflow.targets import (
@@ -61,16 +61,18 @@ def get_session(db: Session, session_id: int) -> tuple[CalSession, Procedure]:
     return cal, procedure(cal.kind)
 
 
-def get_module_or_404(db: Session, module_id: str) -> None:
-    """NotFoundError when module `module_id` does not exist."""
-    if module_repo.get_module(db, module_id=module_id) is None:
+def _module(db: Session, module_id: str) -> Module:
+    """Module `module_id`; NotFoundError when it does not exist."""
+    module = module_repo.get_module(db, module_id=module_id)
+    if module is None:
         raise NotFoundError(f"module {module_id!r} does not exist")
+    return module
 
 
 def board_of(db: Session, module_id: str) -> Board:
-    """The board module `module_id`'s technicians use (its board setting)."""
-    module = module_repo.get_module(db, module_id=module_id)
-    return module_board({} if module is None else module.board)
+    """The board module `module_id`'s technicians use (its board setting); NotFoundError for
+    a module that does not exist."""
+    return module_board(_module(db, module_id).board)
 
 
 def sphere_in_hand(hardware: Mapping[str, Any]) -> str | None:
@@ -87,9 +89,7 @@ def set_board(db: Session, *, module_id: str, setting: object) -> Board:
     """Set module `module_id`'s board setting after checking it (`check_board_setting`);
     nothing is stored when it is refused, or when the module uses no board (ConflictError).
     Sessions started before keep the board they started with (`session_board`)."""
-    get_module_or_404(db, module_id)
-    module = module_repo.get_module(db, module_id=module_id)
-    if module is not None and sphere_in_hand(module.hardware):
+    if sphere_in_hand(_module(db, module_id).hardware):
         raise ConflictError(f"module {module_id} has a moving head: it calibrates on the sphere "
                             "in the hand and uses no board")
     checked = check_board_setting(setting)
