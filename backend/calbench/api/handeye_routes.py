@@ -48,7 +48,7 @@ def run_configurations(session_id: int, body: ConfigurationRun, db: DbDep,
     if designed:
         gather.sphere_fixture(rig)
         n = gather.designed_size(cal, spec, body.n)
-        plan = [{"id": f"d{k + 1:03d}"} for k in range(n)]
+        plan = [{"id": i} for i in gather.designed_ids(n)]
     else:
         plan, new = gather.plan_from(db, rig, cal, spec, source=body.source, n=body.n,
                                      document=body.document, from_session=body.session_id)

@@ -412,7 +412,13 @@ def designed_plan(rig: ModuleRig, kind: str, session_id: int, n: int) -> list[di
     candidates = sphere_fixture(rig).configurations(
         max(DESIGN_CANDIDATES_PER_CONFIGURATION * n, 300), session_id)
     design = design_configurations(design_model(rig.nominal_model(), candidates, variant), n)
-    return [{"id": f"d{k + 1:03d}", "joints": q.tolist()} for k, q in enumerate(design.joints)]
+    return [{"id": i, "joints": q.tolist()} for i, q in zip(designed_ids(n), design.joints,
+                                                            strict=True)]
+
+
+def designed_ids(n: int) -> list[str]:
+    """The ids of a designed plan's n configurations: d001, d002, ..."""
+    return [f"d{k + 1:03d}" for k in range(n)]
 
 
 def session_configurations(db: Session, session_id: int) -> list[dict[str, Any]]:
